@@ -1,0 +1,237 @@
+"""Cross-field checks of a scenario (SPEC §3) and the diagnostics of ``fwat-des check``."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .clock import to_ns
+from .scenario import LAW_PARAMETERS, EdgesGraph, Scenario
+
+SINGLE_LAWS = ("fwat", "pal", "pt-linear", "linear", "finite-time", "fixed-time")
+TF_LAWS = ("fwat", "pal", "pt-linear", "fwat-double")
+
+
+def _per_agent(errors, path: str, value: Any, n: int, *, pairs: bool = False) -> None:
+    if isinstance(value, list) and len(value) != n:
+        errors.append((path, f"must have n = {n} entries, got {len(value)}"))
+    if pairs and isinstance(value, list):
+        for k, item in enumerate(value):
+            if not (isinstance(item, list) and len(item) == 2):
+                errors.append((f"{path}.{k}", "must be an [x, y] pair"))
+
+
+def semantic_errors(sc: Scenario) -> list[tuple[str, str]]:
+    """Every cross-field problem of a structurally valid scenario, as (path, message)."""
+    e: list[tuple[str, str]] = []
+    n = sc.agents.n
+    t0, tf, end = sc.time.t0, sc.time.tf, sc.time.end_time
+    if not tf > t0:
+        e.append(("time.tf", f"must be > t0 = {t0:g}"))
+    if not end >= t0:
+        e.append(("time.end", f"must be ≥ t0 = {t0:g}"))
+    if sc.sampling.period > max(end - t0, 0.0):
+        e.append(("sampling.period", f"must be ≤ end − t0 = {end - t0:g}"))
+
+    # agents and dynamics
+    ag = sc.agents
+    law = sc.protocol.law
+    if ag.dynamics in ("single", "double") and ag.x0 is None:
+        e.append(("agents.x0", "required"))
+    if ag.dynamics == "unicycle":
+        if ag.position0 is None:
+            e.append(("agents.position0", "required for dynamics = 'unicycle'"))
+        if ag.heading0 is None:
+            e.append(("agents.heading0", "required for dynamics = 'unicycle'"))
+        if ag.x0 is not None:
+            e.append(("agents.x0", "not used by dynamics = 'unicycle' (use position0)"))
+    for key in ("x0", "v0", "heading0", "omega0"):
+        _per_agent(e, f"agents.{key}", getattr(ag, key), n)
+    _per_agent(e, "agents.position0", ag.position0, n, pairs=True)
+    if ag.offsets is not None:
+        _per_agent(e, "agents.offsets", ag.offsets, n)
+        want_pairs = ag.dynamics == "unicycle"
+        for k, item in enumerate(ag.offsets):
+            if isinstance(item, list) != want_pairs:
+                kind = "an [x, y] pair" if want_pairs else "a number"
+                e.append((f"agents.offsets.{k}", f"must be {kind} for dynamics = '{ag.dynamics}'"))
+    if ag.dynamics == "single" and law not in SINGLE_LAWS:
+        e.append(("protocol.law", f"'{law}' needs dynamics = 'double' or 'unicycle'"))
+    if ag.dynamics != "single" and law != "fwat-double":
+        e.append(("protocol.law", f"dynamics = '{ag.dynamics}' needs law = 'fwat-double'"))
+    if ag.dynamics == "single":
+        for key in ("v0", "position0", "heading0", "omega0"):
+            if getattr(ag, key) is not None:
+                e.append((f"agents.{key}", "not used by dynamics = 'single'"))
+
+    # protocol
+    pr = sc.protocol
+    for name in LAW_PARAMETERS[law]:
+        if getattr(pr, name) is None:
+            e.append((f"protocol.{name}", f"required by law '{law}'"))
+    if law == "fwat-double" and pr.t1 is not None and not t0 < pr.t1 < tf:
+        e.append(("protocol.t1", f"must satisfy t0 < t1 < tf ({t0:g} < t1 < {tf:g})"))
+    if law == "fixed-time" and pr.mu is not None and pr.nu is not None and not pr.mu < 1 < pr.nu:
+        e.append(("protocol.mu", "must satisfy 0 < mu < 1 < nu"))
+
+    # sampling
+    sa = sc.sampling
+    if isinstance(sa.offsets, list):
+        _per_agent(e, "sampling.offsets", sa.offsets, n)
+        for k, o in enumerate(sa.offsets):
+            if not 0 <= o < sa.period:
+                e.append((f"sampling.offsets.{k}", f"must be in [0, period = {sa.period:g})"))
+    if sa.jitter * 2 >= sa.period:
+        e.append(("sampling.jitter", f"must be < period / 2 = {sa.period / 2:g}"))
+
+    # topology
+    topo = sc.topology
+    for name, spec in topo.graphs.items():
+        base = f"topology.graphs.{name}"
+        if isinstance(spec, EdgesGraph):
+            seen = set()
+            for k, (i, j) in enumerate(spec.edges):
+                if not (0 <= i < n and 0 <= j < n):
+                    e.append((f"{base}.edges.{k}", f"agents must be in 0..{n - 1}, got [{i}, {j}]"))
+                elif i == j:
+                    e.append((f"{base}.edges.{k}", f"self loop [{i}, {j}]"))
+                elif (min(i, j), max(i, j)) in seen:
+                    e.append((f"{base}.edges.{k}", f"duplicate edge [{i}, {j}]"))
+                seen.add((min(i, j), max(i, j)))
+        elif spec.generator == "random_regular":
+            if spec.d >= n or (n * spec.d) % 2:
+                e.append((f"{base}.d", f"no {spec.d}-regular graph on n = {n} agents"))
+    if (topo.cycle is None) == (topo.schedule is None):
+        e.append(("topology", "exactly one of 'schedule' and 'cycle' is required"))
+    if topo.cycle is not None:
+        for k, name in enumerate(topo.cycle.order):
+            if name not in topo.graphs:
+                e.append((f"topology.cycle.order.{k}", f"unknown graph '{name}'"))
+    if topo.schedule is not None:
+        prev = None
+        for k, (start, name) in enumerate(topo.schedule):
+            if name not in topo.graphs:
+                e.append((f"topology.schedule.{k}", f"unknown graph '{name}'"))
+            if k == 0 and start != t0:
+                e.append(("topology.schedule.0", f"must start at t0 = {t0:g}, got {start:g}"))
+            if prev is not None and not start > prev:
+                e.append((f"topology.schedule.{k}", f"start {start:g} must be > {prev:g}"))
+            prev = start
+    for k, (a, b) in enumerate(topo.empty_intervals):
+        if not a < b:
+            e.append((f"topology.empty_intervals.{k}", f"start {a:g} must be < end {b:g}"))
+
+    # network
+    for k, link in enumerate(sc.network.links):
+        for key in ("src", "dst"):
+            if getattr(link, key) >= n:
+                e.append((f"network.links.{k}.{key}", f"must be an agent in 0..{n - 1}"))
+        if link.src == link.dst:
+            e.append((f"network.links.{k}", "src and dst must differ"))
+    for path, model in _delay_models(sc):
+        if model.model == "uniform" and model.low > model.high:
+            e.append((f"{path}.low", f"must be ≤ high = {model.high:g}"))
+    return e
+
+
+def _delay_models(sc: Scenario):
+    yield "network.delay", sc.network.delay
+    for k, link in enumerate(sc.network.links):
+        if link.delay is not None:
+            yield f"network.links.{k}.delay", link.delay
+
+
+def semantic_warnings(sc: Scenario) -> list[str]:
+    """Problems that do not stop a run: disconnected graphs, η below the paper's bound."""
+    from .graphs import Topology
+
+    topo = Topology(sc)
+    out = []
+    for name in topo.used_graphs:
+        if not topo.spectra[name].connected:
+            out.append(f"topology.graphs.{name}: graph is disconnected (λ2 = 0)")
+    lam2 = topo.lambda2_min()
+    law = sc.protocol.law
+    if law in ("fwat", "fwat-double") and lam2 > 0 and sc.protocol.eta is not None:
+        bound = 1.0 / lam2**2
+        if sc.protocol.eta <= bound:
+            out.append(f"protocol.eta: {sc.protocol.eta:g} is below the paper's bound 1/λ̄2² = {bound:.4g}")
+    if law == "pal" and lam2 > 0 and sc.protocol.eta is not None and sc.protocol.eta <= 1 / lam2:
+        out.append(f"protocol.eta: {sc.protocol.eta:g} is below Pal's bound 1/λ̄2 = {1 / lam2:.4g}")
+    if law == "fwat-double" and sc.protocol.eta2 is not None and sc.protocol.eta2 <= 1:
+        out.append(f"protocol.eta2: {sc.protocol.eta2:g} ≤ 1; the paper needs η2 > 1")
+    return out
+
+
+def roundoff_amplification(c: float) -> float:
+    """∏_{1 ≤ m ≤ c/2} |1 − c/m|: growth of round-off over the last samples before tf (SPEC §1.4)."""
+    log_sum = sum(math.log(abs(1.0 - c / m)) for m in range(1, int(c / 2) + 1) if m != c)
+    return math.exp(min(log_sum, 700.0))
+
+
+def diagnostics(sc: Scenario) -> dict[str, Any]:
+    """What ``fwat-des check`` reports: spectra, η bound and margin, end-window instability,
+    round-off amplification and first-sample overshoot."""
+    from .graphs import Topology
+    from .initial import initial_states
+
+    topo = Topology(sc)
+    n = sc.agents.n
+    graphs = {
+        name: {
+            "lambda2": s.lambda2,
+            "lambda_max": s.lambda_max,
+            "connected": s.connected,
+            "edges": len(topo.graphs[name]),
+            "in_schedule": name in topo.used_graphs,
+        }
+        for name, s in topo.spectra.items()
+    }
+    lam2 = topo.lambda2_min()
+    lmax = topo.lambda_max()
+    pr = sc.protocol
+    h = sc.sampling.period
+    out: dict[str, Any] = {"graphs": graphs, "lambda2_min": lam2, "lambda_max": lmax}
+    gain = pr.kappa if pr.law == "pt-linear" else pr.eta
+    out["eta_bound"] = (1 / lam2**2) if lam2 > 0 else None
+    if pr.law == "pal":
+        out["eta_bound_pal"] = (1 / lam2) if lam2 > 0 else None
+    if pr.eta is not None and out["eta_bound"] is not None:
+        out["eta_margin"] = pr.eta / out["eta_bound"]
+    if pr.law in TF_LAWS and gain is not None:
+        c = gain * lmax**2 if pr.law != "pt-linear" else gain * lmax
+        out["c"] = c
+        out["unstable_window_s"] = c * h / 2
+        out["unstable_samples"] = c / 2
+        out["roundoff_amplification"] = roundoff_amplification(c)
+        if pr.guard.gain_cap is not None:
+            out["gain_cap_stable"] = pr.guard.gain_cap * h * (lmax**2 if pr.law != "pt-linear" else lmax) <= 2
+    if sc.agents.dynamics == "single" and pr.law in ("fwat", "pal"):
+        x0 = initial_states(sc)["x"]
+        edges = topo.edges_at(to_ns(sc.time.t0))
+        out["first_sample"] = _first_sample(x0, edges, n, pr.law, pr.param("eta"), sc)
+    return out
+
+
+def _first_sample(x0: np.ndarray, edges, n: int, law: str, eta: float, sc: Scenario) -> dict:
+    from .graphs import laplacian
+
+    L = laplacian(edges, n)
+    s = -(L @ x0)
+    g = eta / (sc.time.tf - sc.time.t0)
+    if sc.protocol.guard.gain_cap is not None:
+        g = min(g, sc.protocol.guard.gain_cap)
+    with np.errstate(over="ignore", invalid="ignore"):
+        u = g * (L @ np.exp(s)) if law == "fwat" else g * (np.exp(s) - 1.0)
+        x1 = x0 + sc.sampling.period * u
+    d0 = float(np.ptp(x0)) if n else 0.0
+    d1 = float(np.ptp(x1)) if np.all(np.isfinite(x1)) else math.inf
+    return {
+        "max_abs_s": float(np.max(np.abs(s))) if n else 0.0,
+        "max_abs_u": float(np.max(np.abs(u))) if np.all(np.isfinite(u)) else math.inf,
+        "disagreement_t0": d0,
+        "disagreement_after_first_sample": d1,
+        "overshoots": bool(d1 > d0),
+    }

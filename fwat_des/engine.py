@@ -1,0 +1,173 @@
+"""``simulate()``: wires an Environment, the topology, the network and the agents, runs, and
+returns a :class:`~fwat_des.results.Result`.
+
+Same-instant order (SimPy processes events at one time by priority, then insertion order):
+
+====================  ========  ======================================================
+what                  priority  why
+====================  ========  ======================================================
+topology change       0         a switch takes effect at its instant for sensing and sending
+agent sample (ph. 1)  1         SimPy's ``Timeout``: sense, send
+phase 2 (shared)      2         after every phase 1 of the instant: read, compute, hold
+log row               3         after every agent has committed its input for the instant
+end of run            4         last of all at ``end``
+====================  ========  ======================================================
+
+Everything else is order-free: states are closed forms evaluated lazily, messages are data.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import simpy
+from simpy.events import Event
+
+from .agent import Agent
+from .clock import log_times_ns, to_ns, to_s
+from .dynamics import DYNAMICS
+from .graphs import Topology
+from .initial import initial_states
+from .laws import make_law
+from .network import Network
+from .results import Result, build_result
+from .scenario import Scenario, ScenarioError
+
+TOPOLOGY, SAMPLE, PHASE2, LOG, END = 0, 1, 2, 3, 4
+
+
+class _At(Event):
+    """An event that fires at ``now + delay`` with a given priority (like SimPy's Timeout)."""
+
+    def __init__(self, env: simpy.Environment, delay: int, priority: int):
+        super().__init__(env)
+        self._ok = True
+        self._value = None
+        env.schedule(self, priority, delay)
+
+
+class Simulation:
+    """One run: the shared pieces every agent process reads."""
+
+    def __init__(self, scenario: Scenario, progress: Callable[[float], None] | None = None):
+        sc = scenario
+        if sc.agents.dynamics not in DYNAMICS:
+            raise ScenarioError(
+                [("agents.dynamics", f"'{sc.agents.dynamics}' is not supported by this version")]
+            )
+        self.scenario = sc
+        self.progress = progress
+        self.t0_ns = to_ns(sc.time.t0)
+        self.tf_ns = to_ns(sc.time.tf)
+        self.end_ns = to_ns(sc.time.end_time)
+        self.env = simpy.Environment(initial_time=self.t0_ns)
+        self.topology = Topology(sc)
+        self.network = Network(sc)
+        self.law = make_law(sc.protocol, sc.time.tf)
+        guard = sc.protocol.guard
+        self.freeze_ns = (
+            self.tf_ns - to_ns(guard.freeze_before)
+            if guard.freeze_before is not None and self.law.prescribed_time
+            else math.inf
+        )
+        self.input_limit = guard.input_limit
+        self.blowup = sc.log.blowup
+        self.dynamics = DYNAMICS[sc.agents.dynamics](initial_states(sc), self.t0_ns)
+        self.agents = [Agent(self, i) for i in range(sc.agents.n)]
+        self._phase2: dict[int, Event] = {}
+        self.done = self.env.event()
+        self.stop_ns = self.end_ns
+        self.diverged_at: int | None = None
+        self.diverged_detail = ""
+        self.log_times = log_times_ns(
+            sc.time.t0, sc.time.tf, sc.time.end_time, sc.sampling.period, sc.log.every
+        )
+        cols = self.dynamics.state_columns + self.dynamics.input_columns
+        self.rows = {c: np.empty((len(self.log_times), sc.agents.n)) for c in cols}
+        self.rows_logged = 0
+
+    # shared events ---------------------------------------------------------------------
+    def phase2(self, t_ns: int) -> Event:
+        """The instant's phase-2 event, shared by every agent sampling at ``t_ns``."""
+        ev = self._phase2.get(t_ns)
+        if ev is None:
+            ev = _At(self.env, 0, PHASE2)
+            ev.callbacks.append(lambda _ev: self._phase2.pop(t_ns, None))
+            self._phase2[t_ns] = ev
+        return ev
+
+    def diverge(self, t_ns: int, detail: str) -> None:
+        if self.diverged_at is None:
+            self.diverged_at = t_ns
+            self.diverged_detail = detail
+            self.stop_ns = t_ns
+            self.done.succeed()
+
+    # processes -------------------------------------------------------------------------
+    def topology_process(self):
+        topo = self.topology
+        env = self.env
+        for k in range(1, len(topo.segments)):
+            seg = topo.segments[k]
+            if seg.start_ns > self.end_ns:
+                return
+            yield _At(env, seg.start_ns - env.now, TOPOLOGY)
+            removed = topo.edges_of_segment(k - 1) - topo.edges_of_segment(k)
+            for i, j in sorted(removed):
+                self.network.remove_edge(i, j, seg.start_ns)
+
+    def log_process(self):
+        env = self.env
+        dyn = self.dynamics
+        for row, t in enumerate(self.log_times):
+            yield _At(env, t - env.now, LOG)
+            snap = dyn.snapshot(t)
+            bad = [c for c, v in snap.items() if not np.all(np.isfinite(v))]
+            if not bad and np.max(np.abs(snap[dyn.state_columns[0]])) > self.blowup:
+                bad = [dyn.state_columns[0]]
+            if bad:
+                self.diverge(t, f"non-finite or blown-up {', '.join(bad)} at a log row")
+                return
+            for c, v in snap.items():
+                self.rows[c][row] = v
+            self.rows_logged = row + 1
+            if self.progress is not None:
+                self.progress(to_s(t))
+        _At(env, 0, END).callbacks.append(lambda _ev: self.done.succeed())
+
+    def run(self) -> None:
+        env = self.env
+        for agent in self.agents:
+            env.process(agent.run())
+        env.process(self.topology_process())
+        env.process(self.log_process())
+        env.run(until=self.done)
+        self.network.finish(self.stop_ns)
+
+
+def simulate(
+    scenario: Scenario, *, progress: Callable[[float], None] | None = None
+) -> Result:
+    """Run one scenario through the discrete-event engine.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        From :func:`fwat_des.load_scenario`.
+    progress : callable, optional
+        Called with the simulation time (s) of each log row.
+
+    Returns
+    -------
+    Result
+        ``states``, ``messages``, ``events`` and ``metrics`` (SPEC §4).
+    """
+    wall = time.perf_counter()
+    sim = Simulation(scenario, progress)
+    sim.run()
+    extra: dict[str, Any] = {"wall_time_s": time.perf_counter() - wall}
+    return build_result(sim, extra)

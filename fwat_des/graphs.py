@@ -1,0 +1,200 @@
+"""Named graphs, the topology schedule (graph at t, switches, empty intervals) and spectra."""
+
+from __future__ import annotations
+
+import bisect
+from dataclasses import dataclass
+from functools import cached_property
+
+import networkx as nx
+import numpy as np
+
+from .clock import to_ns, to_s
+from .scenario import EdgesGraph, Scenario
+from .streams import name_id, stream
+
+Edge = tuple[int, int]
+
+
+def build_graph(name: str, spec, n: int, seed: int) -> frozenset[Edge]:
+    """The undirected edge set ``{(i, j): i < j}`` of a named graph.
+
+    A random generator without its own ``seed`` draws from the scenario's stream keyed
+    ``("graph", crc32(name))``.
+    """
+    if isinstance(spec, EdgesGraph):
+        return frozenset((min(i, j), max(i, j)) for i, j in spec.edges)
+    gen = spec.generator
+    own = spec.seed
+    if own is None:
+        own = int(stream(seed, "graph", name_id(name)).integers(0, 2**31 - 1))
+    if gen == "cycle":
+        g = nx.cycle_graph(n) if n > 2 else nx.path_graph(n)
+    elif gen == "path":
+        g = nx.path_graph(n)
+    elif gen == "complete":
+        g = nx.complete_graph(n)
+    elif gen == "star":
+        g = nx.star_graph(n - 1)
+    elif gen == "random_regular":
+        g = nx.random_regular_graph(spec.d, n, seed=own)
+    elif gen == "erdos_renyi":
+        g = nx.gnp_random_graph(n, spec.p, seed=own)
+    elif gen == "random_geometric":
+        g = nx.random_geometric_graph(n, spec.radius, seed=own)
+    else:  # pragma: no cover - the schema admits no other
+        raise ValueError(gen)
+    return frozenset((min(i, j), max(i, j)) for i, j in g.edges() if i != j)
+
+
+def laplacian(edges: frozenset[Edge] | list[Edge], n: int) -> np.ndarray:
+    """Dense graph Laplacian, shape (n, n)."""
+    L = np.zeros((n, n))
+    for i, j in edges:
+        L[i, j] -= 1.0
+        L[j, i] -= 1.0
+        L[i, i] += 1.0
+        L[j, j] += 1.0
+    return L
+
+
+@dataclass(frozen=True)
+class Spectrum:
+    lambda2: float
+    lambda_max: float
+    connected: bool
+
+
+def spectrum(edges: frozenset[Edge], n: int) -> Spectrum:
+    """λ2, λmax and connectedness of a graph on ``n`` agents."""
+    if n == 1:
+        return Spectrum(0.0, 0.0, True)
+    ev = np.linalg.eigvalsh(laplacian(edges, n))
+    g = nx.Graph()
+    g.add_nodes_from(range(n))
+    g.add_edges_from(edges)
+    return Spectrum(float(max(ev[1], 0.0)), float(ev[-1]), nx.is_connected(g))
+
+
+@dataclass(frozen=True)
+class Segment:
+    """A half-open interval ``[start_ns, stop_ns)`` with one graph in force."""
+
+    start_ns: int
+    stop_ns: int
+    graph: str | None  # the scheduled graph's name
+    empty: bool  # inside an empty interval: no edges whatever the schedule
+
+
+class Topology:
+    """The piecewise-constant topology over ``[t0, end]``.
+
+    ``neighbours(t_ns)`` is the list of sorted neighbour lists in force at ``t_ns`` (a switch
+    takes effect at its instant). ``segments`` lists every interval; ``changes`` the instants
+    where the edge set or the schedule changes.
+    """
+
+    def __init__(self, scenario: Scenario):
+        sc = scenario
+        n = sc.agents.n
+        self.n = n
+        t0, end = to_ns(sc.time.t0), to_ns(sc.time.end_time)
+        self.graphs: dict[str, frozenset[Edge]] = {
+            name: build_graph(name, spec, n, sc.seed) for name, spec in sc.topology.graphs.items()
+        }
+        steps = _schedule_steps(sc, t0, end)
+        self.used_graphs: list[str] = list(dict.fromkeys(name for _, name in steps))
+        empties = sorted((to_ns(a), to_ns(b)) for a, b in sc.topology.empty_intervals)
+        cuts = {t for t, _ in steps} | {t for iv in empties for t in iv}
+        cuts = sorted(t for t in cuts if t0 <= t <= end) + [max(end, t0) + 1]
+        step_times = [t for t, _ in steps]
+        segs: list[Segment] = []
+        for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+            name = steps[bisect.bisect_right(step_times, a) - 1][1]
+            empty = any(s <= a < e for s, e in empties)
+            if segs and segs[-1].graph == name and segs[-1].empty == empty:
+                segs[-1] = Segment(segs[-1].start_ns, b, name, empty)
+            else:
+                segs.append(Segment(a, b, name, empty))
+        self.segments = segs
+        self.starts = [s.start_ns for s in segs]
+        self._adj = {name: _adjacency(edges, n) for name, edges in self.graphs.items()}
+        self._no_edges: list[list[int]] = [[] for _ in range(n)]
+        self.empty_intervals_ns = empties
+
+    def segment_index(self, t_ns: int) -> int:
+        return max(bisect.bisect_right(self.starts, t_ns) - 1, 0)
+
+    def segment_at(self, t_ns: int) -> Segment:
+        return self.segments[self.segment_index(t_ns)]
+
+    def neighbours_of_segment(self, k: int) -> list[list[int]]:
+        seg = self.segments[k]
+        return self._no_edges if seg.empty or seg.graph is None else self._adj[seg.graph]
+
+    def neighbours(self, t_ns: int) -> list[list[int]]:
+        return self.neighbours_of_segment(self.segment_index(t_ns))
+
+    def edges_of_segment(self, k: int) -> frozenset[Edge]:
+        seg = self.segments[k]
+        return frozenset() if seg.empty or seg.graph is None else self.graphs[seg.graph]
+
+    def edges_at(self, t_ns: int) -> frozenset[Edge]:
+        return self.edges_of_segment(self.segment_index(t_ns))
+
+    @cached_property
+    def spectra(self) -> dict[str, Spectrum]:
+        return {name: spectrum(edges, self.n) for name, edges in self.graphs.items()}
+
+    def lambda2_min(self) -> float:
+        """λ̄2: the smallest λ2 over the schedule's non-empty graphs (0 if none)."""
+        vals = [self.spectra[g].lambda2 for g in self.used_graphs if self.graphs[g]]
+        return min(vals) if vals else 0.0
+
+    def lambda_max(self) -> float:
+        """The largest λmax over the schedule's graphs."""
+        vals = [self.spectra[g].lambda_max for g in self.used_graphs]
+        return max(vals) if vals else 0.0
+
+    def events(self) -> list[tuple[float, str, str]]:
+        """Switches and empty-interval bounds inside ``(t0, end]`` as ``(t, kind, detail)``."""
+        out: list[tuple[int, int, str, str]] = []
+        prev = self.segments[0]
+        for seg in self.segments[1:]:
+            if seg.graph != prev.graph:
+                out.append((seg.start_ns, 1, "switch", f"{prev.graph} -> {seg.graph}"))
+            prev = seg
+        t0, stop = self.segments[0].start_ns, self.segments[-1].stop_ns
+        for a, b in self.empty_intervals_ns:
+            if t0 <= a < stop:
+                out.append((a, 0, "empty_start", f"[{to_s(a):g}, {to_s(b):g})"))
+            if t0 <= b < stop:
+                out.append((b, 2, "empty_end", f"[{to_s(a):g}, {to_s(b):g})"))
+        out.sort()
+        return [(to_s(t), kind, detail) for t, _, kind, detail in out]
+
+
+def _adjacency(edges: frozenset[Edge], n: int) -> list[list[int]]:
+    adj: list[list[int]] = [[] for _ in range(n)]
+    for i, j in edges:
+        adj[i].append(j)
+        adj[j].append(i)
+    for row in adj:
+        row.sort()
+    return adj
+
+
+def _schedule_steps(sc: Scenario, t0: int, end: int) -> list[tuple[int, str]]:
+    """The schedule as ``[(start_ns, graph)]`` from t0, covering ``[t0, end]``."""
+    topo = sc.topology
+    if topo.schedule is not None:
+        return [(to_ns(t), name) for t, name in topo.schedule]
+    assert topo.cycle is not None
+    period = to_ns(topo.cycle.period)
+    order = topo.cycle.order
+    steps = []
+    k = 0
+    while t0 + k * period <= end:
+        steps.append((t0 + k * period, order[k % len(order)]))
+        k += 1
+    return steps

@@ -1,0 +1,161 @@
+"""Control laws, per agent (SPEC §1.1).
+
+A law is one small class with one method: given what agent i sensed and received at a sample
+instant, return u_i. The engine calls it from :mod:`fwat_des.agent`; the matrix forms that the
+engine is checked against live, separately, in :mod:`fwat_des.reference`.
+
+Contract (checked by ``tests/test_laws.py`` for every entry of :data:`LAWS`):
+
+``u = law.input(t_ns, s, rel, received)`` where
+
+* ``t_ns`` — the sample instant on the integer clock;
+* ``s`` — the relative-state sum ``s_i = Σ_{j∈N_i} (x_j − x_i)`` agent i sensed;
+* ``rel`` — the individual relative measurements ``x_j − x_i`` (same order as ``N_i``);
+* ``received`` — the ``s_j`` carried by the freshest usable message of each neighbour that has
+  one (neighbours never heard from contribute no term).
+
+``law.sends`` says whether the law needs messages (only ``fwat`` here). A law with a prescribed
+time returns 0 for ``t ≥ tf`` (decided on the integer clock). Exponentials overflow to ``inf`` (like
+numpy); the agent reports a non-finite input as divergence, unless ``input_limit`` saturates it.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import ClassVar
+
+from .clock import NS_PER_S, to_ns
+from .scenario import ProtocolSection
+
+
+def exp(y: float) -> float:
+    """``math.exp`` that overflows to ``inf`` (as numpy does) instead of raising."""
+    return math.exp(y) if y < 709.78 else math.inf
+
+
+class Law:
+    """Base class: stores the parameters and the time gain of SPEC §1.1 and §2 (guards)."""
+
+    name: ClassVar[str]
+    sends: ClassVar[bool] = False
+    prescribed_time: ClassVar[bool] = True  # u = 0 for t ≥ tf
+
+    def __init__(self, protocol: ProtocolSection, tf: float):
+        self.p = protocol
+        self.tf_ns = to_ns(tf)
+        cap = protocol.guard.gain_cap
+        c = self.gain_constant()
+        # (tf − t) is replaced by max(tf − t, c / gain_cap): g = c / (tf − t) ≤ gain_cap
+        self._floor = (c / cap) if (cap is not None and c is not None) else 0.0
+
+    def gain_constant(self) -> float | None:
+        """The constant c of the time gain g = c / (tf − t): η, or κ for pt-linear."""
+        return self.p.eta
+
+    def horizon(self, t_ns: int) -> float:
+        """``tf − t`` in seconds (with the gain_cap floor); only called for t < tf."""
+        return max((self.tf_ns - t_ns) / NS_PER_S, self._floor)
+
+    def gain(self, t_ns: int) -> float:
+        """g(t) = c / (tf − t)."""
+        return self.gain_constant() / self.horizon(t_ns)  # type: ignore[operator]
+
+    def input(self, t_ns: int, s: float, rel: list[float], received: list[float]) -> float:
+        raise NotImplementedError
+
+
+class FwAT(Law):
+    """``u_i = g(t) Σ_{j∈N_i} (e^{s_i} − e^{s_j})`` — the paper's eq. (our_consensus_law)."""
+
+    name = "fwat"
+    sends = True
+
+    def input(self, t_ns, s, rel, received):
+        if t_ns >= self.tf_ns or not received:
+            return 0.0
+        es = exp(s)
+        total = 0.0
+        for sj in received:
+            total += es - exp(sj)
+        return self.gain(t_ns) * total
+
+
+class Pal(Law):
+    """``u_i = −g(t) (1 − e^{s_i})`` — Pal et al. 2020, eq. (Pal_consensus_law)."""
+
+    name = "pal"
+
+    def input(self, t_ns, s, rel, received):
+        if t_ns >= self.tf_ns or not rel:
+            return 0.0
+        return -self.gain(t_ns) * (1.0 - exp(s))
+
+
+class PrescribedTimeLinear(Law):
+    """``u_i = κ/(tf − t) · s_i`` — prescribed-time linear baseline."""
+
+    name = "pt-linear"
+
+    def gain_constant(self):
+        return self.p.kappa
+
+    def input(self, t_ns, s, rel, received):
+        if t_ns >= self.tf_ns:
+            return 0.0
+        return self.gain(t_ns) * s
+
+
+class Linear(Law):
+    """``u_i = k · s_i`` for all t — classic asymptotic consensus."""
+
+    name = "linear"
+    prescribed_time = False
+
+    def gain_constant(self):
+        return None
+
+    def input(self, t_ns, s, rel, received):
+        return self.p.param("k") * s
+
+
+def _sig(y: float, a: float) -> float:
+    return math.copysign(abs(y) ** a, y) if y != 0.0 else 0.0
+
+
+class FiniteTime(Law):
+    """``u_i = k Σ_j sig(x_j − x_i)^α``, 0 < α < 1 — Wang & Xiao 2010."""
+
+    name = "finite-time"
+    prescribed_time = False
+
+    def gain_constant(self):
+        return None
+
+    def input(self, t_ns, s, rel, received):
+        alpha = self.p.param("alpha")
+        return self.p.param("k") * sum(_sig(r, alpha) for r in rel)
+
+
+class FixedTime(Law):
+    """``u_i = Σ_j [a·sig(x_j − x_i)^μ + b·sig(x_j − x_i)^ν]``, 0 < μ < 1 < ν."""
+
+    name = "fixed-time"
+    prescribed_time = False
+
+    def gain_constant(self):
+        return None
+
+    def input(self, t_ns, s, rel, received):
+        p = self.p
+        a, b, mu, nu = p.param("a"), p.param("b"), p.param("mu"), p.param("nu")
+        return sum(a * _sig(r, mu) + b * _sig(r, nu) for r in rel)
+
+
+#: law name → class; adding a law is one class plus one line here.
+LAWS: dict[str, type[Law]] = {
+    cls.name: cls for cls in (FwAT, Pal, PrescribedTimeLinear, Linear, FiniteTime, FixedTime)
+}
+
+
+def make_law(protocol: ProtocolSection, tf: float) -> Law:
+    return LAWS[protocol.law](protocol, tf)

@@ -1,0 +1,317 @@
+"""The network: delay and loss models, per-directed-link state, mailboxes, the message log.
+
+The life of one message, all in this file:
+
+1. **send** (:meth:`Network.send`, called by the sender at its sample instant, only to a
+   current neighbour): the link draws a delay (always, so the delay stream never depends on
+   losses) and a loss decision (Gilbert–Elliott advances once per message). A lost message is
+   logged ``lost``; otherwise it goes into the link's ``pending`` list stamped with
+   ``arrives_at = sent_at + delay`` — data, not a SimPy event.
+2. **arrival** is processed lazily, in arrival order, whenever the receiver reads the link
+   (:meth:`Link.deliver_until`), when the link is removed, or when the run ends. A message
+   newer (by send time) than everything delivered before on this link becomes the held one
+   (``delivered``); an older one is discarded (``stale``).
+3. **link removed** while the message is in flight (:meth:`Network.remove_edge`): arrivals
+   before the removal instant are delivered first, the receiver forgets the held message, and
+   what is still in flight is dropped (``link_down``) or, with ``on_link_removed = "deliver"``,
+   left to arrive.
+4. **end of run** (:meth:`Network.finish`): arrivals up to the stop time are delivered; the
+   rest are ``in_flight``.
+
+Timing of same-instant messages: a message arriving exactly at a sample instant is delivered
+*between* the two phases of that instant (after the senders of phase 1, before anyone computes
+in phase 2): phase-1 reads see arrivals strictly before now, phase-2 reads arrivals up to now.
+"""
+
+from __future__ import annotations
+
+import math
+from array import array
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from .clock import NS_PER_S, to_ns, to_s
+from .scenario import Scenario
+from .streams import BufferedDraws, stream
+
+STATUSES = ("delivered", "lost", "stale", "link_down", "in_flight")
+DELIVERED, LOST, STALE, LINK_DOWN, IN_FLIGHT = range(5)
+
+
+# ---------------------------------------------------------------------------------------------
+# delay and loss models: "given a message and an RNG, return a delay or a loss"
+
+
+class ConstantDelay:
+    def __init__(self, spec, rng):
+        self.value_ns = to_ns(spec.value)
+        self.max_ns = self.value_ns
+
+    def draw_ns(self) -> int:
+        return self.value_ns
+
+
+class _RandomDelay:
+    """A delay ``offset + draw`` with draws buffered from the link's own stream."""
+
+    def __init__(self, spec, rng):
+        self.spec = spec
+        self.draws = BufferedDraws(rng, self.sample)
+        self.offset_ns = to_ns(getattr(spec, "offset", 0.0))
+        self.max_ns = math.inf
+
+    def draw_ns(self) -> int:
+        return self.offset_ns + round(self.draws.next() * NS_PER_S)
+
+
+class UniformDelay(_RandomDelay):
+    def __init__(self, spec, rng):
+        super().__init__(spec, rng)
+        self.max_ns = to_ns(spec.high)
+
+    def sample(self, rng, size):
+        return rng.uniform(self.spec.low, self.spec.high, size)
+
+
+class ExponentialDelay(_RandomDelay):
+    def sample(self, rng, size):
+        return rng.exponential(self.spec.mean, size)
+
+
+class LognormalDelay(_RandomDelay):
+    def sample(self, rng, size):
+        return rng.lognormal(math.log(self.spec.median), self.spec.sigma, size)
+
+
+DELAYS = {
+    "constant": ConstantDelay,
+    "uniform": UniformDelay,
+    "exponential": ExponentialDelay,
+    "lognormal": LognormalDelay,
+}
+
+
+class NoLoss:
+    def __init__(self, spec, rng):
+        pass
+
+    def lost(self) -> bool:
+        return False
+
+
+class BernoulliLoss:
+    def __init__(self, spec, rng):
+        self.p = spec.p
+        self.u = BufferedDraws(rng, lambda r, size: r.random(size))
+
+    def lost(self) -> bool:
+        return self.u.next() < self.p
+
+
+class GilbertElliottLoss:
+    """Two-state Markov loss: lose with ``loss_good``/``loss_bad`` in the current state, then
+    move good → bad with ``p_gb`` or bad → good with ``p_bg``. The first state is drawn from the
+    stationary distribution, P(bad) = p_gb / (p_gb + p_bg)."""
+
+    def __init__(self, spec, rng):
+        self.spec = spec
+        self.u = BufferedDraws(rng, lambda r, size: r.random(size))
+        total = spec.p_gb + spec.p_bg
+        p_bad = spec.p_gb / total if total > 0 else 0.0
+        self.bad = self.u.next() < p_bad
+
+    def lost(self) -> bool:
+        s = self.spec
+        lost = self.u.next() < (s.loss_bad if self.bad else s.loss_good)
+        flip = self.u.next() < (s.p_bg if self.bad else s.p_gb)
+        if flip:
+            self.bad = not self.bad
+        return lost
+
+
+LOSSES = {"none": NoLoss, "bernoulli": BernoulliLoss, "gilbert_elliott": GilbertElliottLoss}
+
+
+# ---------------------------------------------------------------------------------------------
+# the message log: columnar, ~33 bytes per message
+
+
+class MessageLog:
+    """Every message sent, as columns; or, with ``record=False``, only the counts."""
+
+    def __init__(self, record: bool):
+        self.record = record
+        self.counts = [0] * len(STATUSES)
+        self.sent = 0
+        self.src = array("i")
+        self.dst = array("i")
+        self.seq = array("q")
+        self.sent_at = array("q")
+        self.arrives_at = array("q")
+        self.status = array("b")
+
+    def new(self, src: int, dst: int, seq: int, sent_ns: int, arrives_ns: int, status: int) -> int:
+        self.sent += 1
+        self.counts[status] += 1
+        if not self.record:
+            return -1
+        self.src.append(src)
+        self.dst.append(dst)
+        self.seq.append(seq)
+        self.sent_at.append(sent_ns)
+        self.arrives_at.append(arrives_ns)
+        self.status.append(status)
+        return len(self.status) - 1
+
+    def set_status(self, msg_id: int, old: int, new: int) -> None:
+        self.counts[old] -= 1
+        self.counts[new] += 1
+        if msg_id >= 0:
+            self.status[msg_id] = new
+
+    def frame(self) -> pd.DataFrame:
+        status = np.frombuffer(self.status, dtype=np.int8) if len(self.status) else np.zeros(0, np.int8)
+        arrives = np.frombuffer(self.arrives_at, dtype=np.int64).astype(float) / NS_PER_S
+        arrived = (status == DELIVERED) | (status == STALE)
+        return pd.DataFrame(
+            {
+                "src": np.frombuffer(self.src, dtype=np.int32).astype(np.int64),
+                "dst": np.frombuffer(self.dst, dtype=np.int32).astype(np.int64),
+                "seq": np.frombuffer(self.seq, dtype=np.int64),
+                "sent_at": np.frombuffer(self.sent_at, dtype=np.int64) / NS_PER_S,
+                "arrives_at": np.where(arrived, arrives, np.nan),
+                "status": pd.Categorical.from_codes(status, categories=list(STATUSES)),
+            }
+        )
+
+
+# ---------------------------------------------------------------------------------------------
+# links
+
+
+class Link:
+    """One directed link src → dst: its models, its messages in flight, the held message."""
+
+    __slots__ = ("src", "dst", "delay", "loss", "pending", "held_sent", "held", "newest_sent")
+
+    def __init__(self, src: int, dst: int, delay, loss):
+        self.src = src
+        self.dst = dst
+        self.delay = delay
+        self.loss = loss
+        self.pending: list[tuple[int, int, Any, int]] = []  # (arrives, sent, payload, id)
+        self.held: Any = None  # payload of the held (newest delivered) message, or None
+        self.held_sent = 0
+        self.newest_sent = -(2**62)  # send time of the newest message ever delivered
+
+    def deliver_until(self, t_ns: int, log: MessageLog, *, inclusive: bool = True) -> None:
+        """Process, in arrival order, the messages arriving before (or at) ``t_ns``."""
+        pending = self.pending
+        if not pending:
+            return
+        if inclusive:
+            due = [m for m in pending if m[0] <= t_ns]
+            if not due:
+                return
+            self.pending = [m for m in pending if m[0] > t_ns]
+        else:
+            due = [m for m in pending if m[0] < t_ns]
+            if not due:
+                return
+            self.pending = [m for m in pending if m[0] >= t_ns]
+        if len(due) > 1:
+            due.sort(key=lambda m: (m[0], m[1]))
+        for _arrives, sent, payload, msg_id in due:
+            if sent > self.newest_sent:
+                self.newest_sent = sent
+                self.held_sent = sent
+                self.held = payload
+                log.set_status(msg_id, IN_FLIGHT, DELIVERED)
+            else:
+                log.set_status(msg_id, IN_FLIGHT, STALE)
+
+
+class Network:
+    """All directed links of the scenario, created on first use."""
+
+    def __init__(self, sc: Scenario):
+        self.seed = sc.seed
+        self.default_delay = sc.network.delay
+        self.default_loss = sc.network.loss
+        self.overrides = {(lk.src, lk.dst): lk for lk in sc.network.links}
+        self.drop_on_removal = sc.network.on_link_removed == "drop"
+        self.max_age_ns = math.inf if math.isinf(sc.network.max_age) else to_ns(sc.network.max_age)
+        self.log = MessageLog(sc.log.messages)
+        self.links: dict[tuple[int, int], Link] = {}
+        # inbox[i][j] is the link j → i
+        self.inbox: list[dict[int, Link]] = [{} for _ in range(sc.agents.n)]
+
+    def link(self, src: int, dst: int) -> Link:
+        link = self.links.get((src, dst))
+        if link is None:
+            over = self.overrides.get((src, dst))
+            dspec = over.delay if over is not None and over.delay is not None else self.default_delay
+            lspec = over.loss if over is not None and over.loss is not None else self.default_loss
+            delay = DELAYS[dspec.model](dspec, stream(self.seed, "delay", src, dst))
+            loss = LOSSES[lspec.model](lspec, stream(self.seed, "loss", src, dst))
+            link = Link(src, dst, delay, loss)
+            self.links[(src, dst)] = link
+            self.inbox[dst][src] = link
+        return link
+
+    def max_delay_ns(self, src: int, dst: int) -> float:
+        return self.link(src, dst).delay.max_ns
+
+    def send(self, src: int, dst: int, seq: int, t_ns: int, payload: Any) -> None:
+        """Agent ``src`` sends ``payload`` to its current neighbour ``dst`` at ``t_ns``."""
+        link = self.links.get((src, dst)) or self.link(src, dst)
+        arrives = t_ns + link.delay.draw_ns()
+        if link.loss.lost():
+            self.log.new(src, dst, seq, t_ns, arrives, LOST)
+            return
+        msg_id = self.log.new(src, dst, seq, t_ns, arrives, IN_FLIGHT)
+        link.pending.append((arrives, t_ns, payload, msg_id))
+
+    def held(self, dst: int, src: int, t_ns: int, *, inclusive: bool = True) -> Any:
+        """The payload ``dst`` holds from ``src`` at ``t_ns`` (None if none or too old)."""
+        link = self.inbox[dst].get(src)
+        if link is None:
+            return None
+        link.deliver_until(t_ns, self.log, inclusive=inclusive)
+        if link.held is None or t_ns - link.held_sent > self.max_age_ns:
+            return None
+        return link.held
+
+    def remove_edge(self, i: int, j: int, t_ns: int) -> None:
+        """The undirected edge {i, j} disappears at ``t_ns``."""
+        for src, dst in ((i, j), (j, i)):
+            link = self.links.get((src, dst))
+            if link is None:
+                continue
+            link.deliver_until(t_ns, self.log, inclusive=False)
+            link.held = None  # the receiver forgets its neighbour's message
+            if self.drop_on_removal and link.pending:
+                for _a, _s, _p, msg_id in link.pending:
+                    self.log.set_status(msg_id, IN_FLIGHT, LINK_DOWN)
+                link.pending = []
+
+    def finish(self, t_ns: int) -> None:
+        """Deliver what arrives by ``t_ns``; whatever is still travelling stays in flight."""
+        for link in self.links.values():
+            link.deliver_until(t_ns, self.log, inclusive=True)
+
+    def counts(self) -> dict[str, int]:
+        c = self.log.counts
+        return {
+            "messages_sent": self.log.sent,
+            "messages_delivered": c[DELIVERED],
+            "messages_lost": c[LOST],
+            "messages_stale": c[STALE],
+            "messages_link_down": c[LINK_DOWN],
+            "messages_in_flight": c[IN_FLIGHT],
+        }
+
+
+__all__ = ["Network", "Link", "MessageLog", "STATUSES", "DELAYS", "LOSSES", "to_s"]

@@ -1,0 +1,145 @@
+"""``Result`` and the metrics of SPEC §4 (all functions of the tables)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pandas as pd
+
+from .clock import to_s
+from .scenario import Scenario
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from .engine import Simulation
+
+EVENT_COLUMNS = ["t", "kind", "detail"]
+
+
+@dataclass
+class Result:
+    """What one run leaves behind.
+
+    Attributes
+    ----------
+    states : DataFrame
+        Long format, one row per (log time, agent): ``t, agent``, the state columns
+        (``x`` for single integrators) and the input columns (``u``).
+    messages : DataFrame
+        ``src, dst, seq, sent_at, arrives_at, status`` (empty if ``log.messages = false``).
+    events : DataFrame
+        ``t, kind, detail``: ``switch``, ``empty_start``, ``empty_end``, ``diverged``.
+    metrics : dict
+        Scalars, JSON-serialisable (SPEC §4).
+    scenario : Scenario
+        The scenario that was run.
+    """
+
+    states: pd.DataFrame
+    messages: pd.DataFrame
+    events: pd.DataFrame
+    metrics: dict[str, Any]
+    scenario: Scenario
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def plot(self, kind: str = "states", **kwargs: Any) -> Figure:
+        """Draw a figure of this run (see :mod:`fwat_des.plotting`)."""
+        from . import plotting
+
+        return plotting.plot_result(self, kind, **kwargs)
+
+
+def disagreement(states: pd.DataFrame) -> pd.Series:
+    """max_i x_i(t) − min_i x_i(t) on each logged row (max over coordinates)."""
+    cols = [c for c in ("x", "ex", "ey") if c in states.columns]
+    if states.empty:
+        return pd.Series(dtype=float, name="disagreement")
+    g = states.groupby("t", sort=True)[cols]
+    spread = (g.max() - g.min()).max(axis=1)
+    spread.name = "disagreement"
+    return spread
+
+
+def settling_time(spread: pd.Series, tol: float) -> float | None:
+    """First logged t after which the disagreement stays ≤ tol · disagreement(t0)."""
+    if spread.empty:
+        return None
+    d0 = float(spread.iloc[0])
+    above = np.flatnonzero(spread.to_numpy() > tol * d0)
+    if len(above) == 0:
+        return float(spread.index[0])
+    last = above[-1]
+    if last + 1 >= len(spread):
+        return None
+    return float(spread.index[last + 1])
+
+
+def _finite_or_none(v: float | None) -> float | None:
+    return None if v is None or not math.isfinite(v) else float(v)
+
+
+def compute_metrics(
+    states: pd.DataFrame,
+    scenario: Scenario,
+    initial_mean: np.ndarray,
+    *,
+    status: str,
+    diverged_at: float | None,
+) -> dict[str, Any]:
+    """The table-derived metrics: disagreement, consensus error and drift at tf, settling."""
+    tf = scenario.time.tf
+    cols = [c for c in ("x", "ex", "ey") if c in states.columns]
+    at_tf = states[states["t"] == tf]
+    out: dict[str, Any] = {"status": status, "diverged_at": diverged_at}
+    if len(at_tf) and status == "ok":
+        vals = at_tf[cols].to_numpy()
+        out["disagreement_at_tf"] = float((vals.max(axis=0) - vals.min(axis=0)).max())
+        out["consensus_error_at_tf"] = float(np.abs(vals - initial_mean).max())
+        out["average_drift"] = float(np.abs(vals.mean(axis=0) - initial_mean).max())
+    else:
+        out["disagreement_at_tf"] = None
+        out["consensus_error_at_tf"] = None
+        out["average_drift"] = None
+    spread = disagreement(states)
+    out["settling_time"] = (
+        settling_time(spread, scenario.log.settle_tol) if status == "ok" else None
+    )
+    return out
+
+
+def build_result(sim: Simulation, extra: dict[str, Any]) -> Result:
+    sc = sim.scenario
+    n = sc.agents.n
+    rows = sim.rows_logged
+    times = np.array(sim.log_times[:rows], dtype=np.int64) / 1e9
+    data: dict[str, Any] = {
+        "t": np.repeat(times, n),
+        "agent": np.tile(np.arange(n, dtype=np.int64), rows),
+    }
+    for c, arr in sim.rows.items():
+        data[c] = arr[:rows].reshape(-1)
+    states = pd.DataFrame(data)
+    messages = sim.network.log.frame()
+    events = [(t, kind, detail) for t, kind, detail in sim.topology.events() if t <= to_s(sim.stop_ns)]
+    status = "ok"
+    diverged_at = None
+    if sim.diverged_at is not None:
+        status = "diverged"
+        diverged_at = to_s(sim.diverged_at)
+        events.append((diverged_at, "diverged", sim.diverged_detail))
+    events_df = pd.DataFrame(events, columns=EVENT_COLUMNS)
+    x0 = sim.dynamics.initial_consensus_values()
+    metrics = compute_metrics(
+        states, sc, x0.mean(axis=0), status=status, diverged_at=diverged_at
+    )
+    metrics["max_abs_input"] = max((a.max_abs_input for a in sim.agents), default=0.0)
+    metrics.update(sim.network.counts())
+    lam2 = sim.topology.lambda2_min()
+    metrics["lambda2_min"] = lam2
+    metrics["eta_bound"] = _finite_or_none(1.0 / lam2**2) if lam2 > 0 else None
+    metrics.update(extra)
+    return Result(states, messages, events_df, metrics, sc)
