@@ -14,13 +14,16 @@ SINGLE_LAWS = ("fwat", "pal", "pt-linear", "linear", "finite-time", "fixed-time"
 TF_LAWS = ("fwat", "pal", "pt-linear", "fwat-double")
 
 
-def _per_agent(errors, path: str, value: Any, n: int, *, pairs: bool = False) -> None:
+#: Largest number of switches a periodic cycle may make over [t0, end] (each is a segment the
+#: topology keeps in memory).
+MAX_CYCLE_STEPS = 1_000_000
+#: Spectral warnings use dense eigenvalues; above this many agents they are skipped.
+MAX_SPECTRAL_N = 2000
+
+
+def _per_agent(errors, path: str, value: Any, n: int) -> None:
     if isinstance(value, list) and len(value) != n:
         errors.append((path, f"must have n = {n} entries, got {len(value)}"))
-    if pairs and isinstance(value, list):
-        for k, item in enumerate(value):
-            if not (isinstance(item, list) and len(item) == 2):
-                errors.append((f"{path}.{k}", "must be an [x, y] pair"))
 
 
 def semantic_errors(sc: Scenario) -> list[tuple[str, str]]:
@@ -28,12 +31,24 @@ def semantic_errors(sc: Scenario) -> list[tuple[str, str]]:
     e: list[tuple[str, str]] = []
     n = sc.agents.n
     t0, tf, end = sc.time.t0, sc.time.tf, sc.time.end_time
+
+    # time and sampling
     if not tf > t0:
         e.append(("time.tf", f"must be > t0 = {t0:g}"))
-    if not end >= t0:
+    if sc.time.end is not None and not end >= t0:
         e.append(("time.end", f"must be ≥ t0 = {t0:g}"))
-    if sc.sampling.period > max(end - t0, 0.0):
+    sa = sc.sampling
+    if to_ns(sa.period) < 1:
+        e.append(("sampling.period", "must be ≥ 1e-09 (the clock counts whole ns)"))
+    elif end >= t0 and sa.period > end - t0:
         e.append(("sampling.period", f"must be ≤ end − t0 = {end - t0:g}"))
+    if isinstance(sa.offsets, list):
+        _per_agent(e, "sampling.offsets", sa.offsets, n)
+        for k, o in enumerate(sa.offsets):
+            if not 0 <= o < sa.period:
+                e.append((f"sampling.offsets.{k}", f"must be in [0, period = {sa.period:g})"))
+    if sa.jitter * 2 >= sa.period:
+        e.append(("sampling.jitter", f"must be < period / 2 = {sa.period / 2:g}"))
 
     # agents and dynamics
     ag = sc.agents
@@ -47,11 +62,9 @@ def semantic_errors(sc: Scenario) -> list[tuple[str, str]]:
             e.append(("agents.heading0", "required for dynamics = 'unicycle'"))
         if ag.x0 is not None:
             e.append(("agents.x0", "not used by dynamics = 'unicycle' (use position0)"))
-    for key in ("x0", "v0", "heading0", "omega0"):
+    for key in ("x0", "v0", "position0", "heading0", "omega0", "offsets"):
         _per_agent(e, f"agents.{key}", getattr(ag, key), n)
-    _per_agent(e, "agents.position0", ag.position0, n, pairs=True)
     if ag.offsets is not None:
-        _per_agent(e, "agents.offsets", ag.offsets, n)
         want_pairs = ag.dynamics == "unicycle"
         for k, item in enumerate(ag.offsets):
             if isinstance(item, list) != want_pairs:
@@ -65,6 +78,10 @@ def semantic_errors(sc: Scenario) -> list[tuple[str, str]]:
         for key in ("v0", "position0", "heading0", "omega0"):
             if getattr(ag, key) is not None:
                 e.append((f"agents.{key}", "not used by dynamics = 'single'"))
+    if ag.dynamics == "double":
+        for key in ("position0", "heading0", "omega0"):
+            if getattr(ag, key) is not None:
+                e.append((f"agents.{key}", "not used by dynamics = 'double'"))
 
     # protocol
     pr = sc.protocol
@@ -73,18 +90,6 @@ def semantic_errors(sc: Scenario) -> list[tuple[str, str]]:
             e.append((f"protocol.{name}", f"required by law '{law}'"))
     if law == "fwat-double" and pr.t1 is not None and not t0 < pr.t1 < tf:
         e.append(("protocol.t1", f"must satisfy t0 < t1 < tf ({t0:g} < t1 < {tf:g})"))
-    if law == "fixed-time" and pr.mu is not None and pr.nu is not None and not pr.mu < 1 < pr.nu:
-        e.append(("protocol.mu", "must satisfy 0 < mu < 1 < nu"))
-
-    # sampling
-    sa = sc.sampling
-    if isinstance(sa.offsets, list):
-        _per_agent(e, "sampling.offsets", sa.offsets, n)
-        for k, o in enumerate(sa.offsets):
-            if not 0 <= o < sa.period:
-                e.append((f"sampling.offsets.{k}", f"must be in [0, period = {sa.period:g})"))
-    if sa.jitter * 2 >= sa.period:
-        e.append(("sampling.jitter", f"must be < period / 2 = {sa.period / 2:g}"))
 
     # topology
     topo = sc.topology
@@ -103,12 +108,20 @@ def semantic_errors(sc: Scenario) -> list[tuple[str, str]]:
         elif spec.generator == "random_regular":
             if spec.d >= n or (n * spec.d) % 2:
                 e.append((f"{base}.d", f"no {spec.d}-regular graph on n = {n} agents"))
-    if (topo.cycle is None) == (topo.schedule is None):
+    if topo.cycle is None and topo.schedule is None:
         e.append(("topology", "exactly one of 'schedule' and 'cycle' is required"))
+    elif topo.cycle is not None and topo.schedule is not None:
+        e.append(("topology", "exactly one of 'schedule' and 'cycle' is allowed, not both"))
     if topo.cycle is not None:
         for k, name in enumerate(topo.cycle.order):
             if name not in topo.graphs:
                 e.append((f"topology.cycle.order.{k}", f"unknown graph '{name}'"))
+        period_ns = to_ns(topo.cycle.period)
+        if period_ns < 1:
+            e.append(("topology.cycle.period", "must be ≥ 1e-09 (the clock counts whole ns)"))
+        elif (to_ns(end) - to_ns(t0)) // period_ns > MAX_CYCLE_STEPS:
+            too_many = f"switches more than {MAX_CYCLE_STEPS} times over [t0, end]"
+            e.append(("topology.cycle.period", too_many))
     if topo.schedule is not None:
         prev = None
         for k, (start, name) in enumerate(topo.schedule):
@@ -124,12 +137,17 @@ def semantic_errors(sc: Scenario) -> list[tuple[str, str]]:
             e.append((f"topology.empty_intervals.{k}", f"start {a:g} must be < end {b:g}"))
 
     # network
+    seen_links: dict[tuple[int, int], int] = {}
     for k, link in enumerate(sc.network.links):
         for key in ("src", "dst"):
             if getattr(link, key) >= n:
                 e.append((f"network.links.{k}.{key}", f"must be an agent in 0..{n - 1}"))
         if link.src == link.dst:
             e.append((f"network.links.{k}", "src and dst must differ"))
+        first = seen_links.setdefault((link.src, link.dst), k)
+        if first != k:
+            dup = f"duplicate override of link {link.src} → {link.dst} (see network.links.{first})"
+            e.append((f"network.links.{k}", dup))
     for path, model in _delay_models(sc):
         if model.model == "uniform" and model.low > model.high:
             e.append((f"{path}.low", f"must be ≤ high = {model.high:g}"))
@@ -144,7 +162,14 @@ def _delay_models(sc: Scenario):
 
 
 def semantic_warnings(sc: Scenario) -> list[str]:
-    """Problems that do not stop a run: disconnected graphs, η below the paper's bound."""
+    """Problems that do not stop a run: disconnected graphs, η below the paper's bound.
+
+    Runs on a scenario that passed :func:`semantic_errors`.
+    """
+    if sc.agents.n > MAX_SPECTRAL_N:
+        return [
+            f"agents.n: spectral checks (connectedness, η bound) skipped for n > {MAX_SPECTRAL_N}"
+        ]
     from .graphs import Topology
 
     topo = Topology(sc)
@@ -157,7 +182,9 @@ def semantic_warnings(sc: Scenario) -> list[str]:
     if law in ("fwat", "fwat-double") and lam2 > 0 and sc.protocol.eta is not None:
         bound = 1.0 / lam2**2
         if sc.protocol.eta <= bound:
-            out.append(f"protocol.eta: {sc.protocol.eta:g} is below the paper's bound 1/λ̄2² = {bound:.4g}")
+            out.append(
+                f"protocol.eta: {sc.protocol.eta:g} is below the paper's bound 1/λ̄2² = {bound:.4g}"
+            )
     if law == "pal" and lam2 > 0 and sc.protocol.eta is not None and sc.protocol.eta <= 1 / lam2:
         out.append(f"protocol.eta: {sc.protocol.eta:g} is below Pal's bound 1/λ̄2 = {1 / lam2:.4g}")
     if law == "fwat-double" and sc.protocol.eta2 is not None and sc.protocol.eta2 <= 1:
@@ -201,13 +228,16 @@ def diagnostics(sc: Scenario) -> dict[str, Any]:
     if pr.eta is not None and out["eta_bound"] is not None:
         out["eta_margin"] = pr.eta / out["eta_bound"]
     if pr.law in TF_LAWS and gain is not None:
-        c = gain * lmax**2 if pr.law != "pt-linear" else gain * lmax
+        # linearised, one sample multiplies mode k by 1 − g·h·λ_k^p: p = 2 for the exponential
+        # diffusive laws (fwat, fwat-double), p = 1 for pal and pt-linear
+        lam = lmax**2 if pr.law in ("fwat", "fwat-double") else lmax
+        c = gain * lam
         out["c"] = c
         out["unstable_window_s"] = c * h / 2
         out["unstable_samples"] = c / 2
         out["roundoff_amplification"] = roundoff_amplification(c)
         if pr.guard.gain_cap is not None:
-            out["gain_cap_stable"] = pr.guard.gain_cap * h * (lmax**2 if pr.law != "pt-linear" else lmax) <= 2
+            out["gain_cap_stable"] = pr.guard.gain_cap * h * lam <= 2
     if sc.agents.dynamics == "single" and pr.law in ("fwat", "pal"):
         x0 = initial_states(sc)["x"]
         edges = topo.edges_at(to_ns(sc.time.t0))

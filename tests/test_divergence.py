@@ -1,0 +1,73 @@
+"""Numerical faults end as ``status = "diverged"`` with a time — never a crash or a NaN — and
+the guards keep the same scenarios finite. Each case is predicted by ``fwat-des check``."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+import fwat_des as fd
+from fwat_des.checks import diagnostics
+
+RING = {"graphs": {"r": {"generator": "cycle"}}, "schedule": [[0.0, "r"]]}
+REGULAR = {"graphs": {"g": {"generator": "random_regular", "d": 6}}, "schedule": [[0.0, "g"]]}
+
+
+def assert_finite_tables(res):
+    for col in ("x", "u"):
+        assert np.all(np.isfinite(res.states[col].to_numpy()))
+
+
+def test_large_initial_spread_overflows_and_is_reported(make):
+    sc = make({"agents.x0": {"uniform": [0.0, 40.0]}}, topology=RING)
+    assert diagnostics(sc)["first_sample"]["overshoots"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # nothing may leak to the user's console
+        res = fd.simulate(sc)
+    assert res.metrics["status"] == "diverged"
+    assert 0.0 < res.metrics["diverged_at"] < 0.01
+    assert res.metrics["disagreement_at_tf"] is None
+    assert_finite_tables(res)
+    assert (res.states.t < res.metrics["diverged_at"]).all()
+    assert res.events.kind.iloc[-1] == "diverged"
+    assert res.events.t.iloc[-1] == res.metrics["diverged_at"]
+
+
+def test_input_limit_keeps_the_overflow_finite(make):
+    sc = make({"agents.x0": {"uniform": [0.0, 40.0]}, "protocol.guard.input_limit": 10.0}, topology=RING)
+    res = fd.simulate(sc)
+    assert res.metrics["status"] == "ok"
+    assert res.metrics["max_abs_input"] <= 10.0
+    assert_finite_tables(res)
+
+
+def test_end_of_horizon_instability_and_gain_cap(make):
+    """50 agents, 6-regular: c = η·λmax² ≈ 103, so the last ~51 ms before tf amplify round-off
+    by ~1e29 (SPEC §1.4): the run diverges inside that window. gain_cap = 15 makes every step
+    stable (cap·h·λmax² ≤ 2) and the run ends in consensus."""
+    base = {"agents.n": 50, "protocol.eta": 1.0, "log.every": 100, "time.tf": 1.0}
+    sc = make(base, topology=REGULAR)
+    d = diagnostics(sc)
+    assert d["roundoff_amplification"] > 1e20
+    res = fd.simulate(sc)
+    assert res.metrics["status"] == "diverged"
+    assert 1.0 - d["unstable_window_s"] <= res.metrics["diverged_at"] < 1.0
+    assert_finite_tables(res)
+    capped = make({**base, "protocol.guard.gain_cap": 15.0}, topology=REGULAR)
+    assert diagnostics(capped)["gain_cap_stable"]
+    res = fd.simulate(capped)
+    assert res.metrics["status"] == "ok"
+    assert res.metrics["disagreement_at_tf"] < 1e-6
+
+
+def test_blowup_threshold(make):
+    """A linear law with a huge gain oscillates with growing amplitude; |x| > blowup ends it."""
+    sc = make(
+        {"protocol": {"law": "linear", "k": 2000.0}, "log.blowup": 1e6, "time.tf": 1.0},
+        topology=RING,
+    )
+    res = fd.simulate(sc)
+    assert res.metrics["status"] == "diverged"
+    assert np.abs(res.states.x).max() <= 1e6
+    assert_finite_tables(res)

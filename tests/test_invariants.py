@@ -1,0 +1,169 @@
+"""Invariants of the engine: what must hold in every run, whatever the numbers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import fwat_des as fd
+from fwat_des.clock import to_ns
+from fwat_des.graphs import Topology
+
+
+def test_fwat_preserves_average_with_ideal_network(make):
+    res = fd.simulate(make({"time.end": 4.5}))
+    means = res.states.groupby("t")["x"].mean()
+    x0_mean = means.iloc[0]
+    assert np.max(np.abs(means - x0_mean)) < 1e-14 * max(1.0, abs(x0_mean)) * 100
+    assert res.metrics["average_drift"] < 1e-13
+
+
+def test_pal_average_can_only_rise(make):
+    res = fd.simulate(make({"protocol.law": "pal", "protocol.eta": 2.0}))
+    means = res.states.groupby("t")["x"].mean().to_numpy()
+    assert np.all(np.diff(means) >= -1e-15)
+    assert means[-1] - means[0] > 1e-3  # and it does rise: pal does not preserve the average
+
+
+def test_states_bit_for_bit_constant_during_empty_interval(make):
+    res = fd.simulate(make({"topology.empty_intervals": [[1.0, 1.5]], "log.every": 1}))
+    st = res.states
+    inside = st[(st.t >= 1.0) & (st.t < 1.5)]
+    wide = inside.pivot(index="t", columns="agent", values="x").to_numpy()
+    assert len(wide) == 500
+    assert np.array_equal(wide, np.broadcast_to(wide[0], wide.shape))  # exactly, not approx
+    assert (inside["u"] == 0.0).all()
+    # and the states do move before and after it
+    before = st[(st.t >= 0.9) & (st.t < 1.0)].pivot(index="t", columns="agent", values="x")
+    assert not np.array_equal(before.to_numpy()[0], before.to_numpy()[-1])
+    # the two events are there
+    kinds = set(res.events.kind)
+    assert {"empty_start", "empty_end"} <= kinds
+
+
+@pytest.mark.parametrize(
+    "network",
+    [
+        {"delay": {"model": "uniform", "low": 0.0, "high": 0.004}, "loss": {"model": "bernoulli", "p": 0.2}},
+        {"delay": {"model": "exponential", "mean": 0.002}, "loss": {"model": "none"}},
+        {
+            "delay": {"model": "lognormal", "median": 0.002, "sigma": 0.8, "offset": 0.0005},
+            "loss": {"model": "gilbert_elliott", "p_gb": 0.05, "p_bg": 0.3},
+            "on_link_removed": "deliver",
+        },
+        {"delay": {"model": "constant", "value": 0.3}, "max_age": 0.01},
+    ],
+)
+def test_message_conservation_and_edges(make, network):
+    sc = make(network=network, **{"log": {"every": 10}})
+    res = fd.simulate(sc)
+    m = res.metrics
+    counts = res.messages.status.value_counts()
+    total = sum(int(counts.get(s, 0)) for s in ("delivered", "lost", "stale", "link_down", "in_flight"))
+    assert total == m["messages_sent"] == len(res.messages)
+    for s in ("delivered", "lost", "stale", "link_down"):
+        assert int(counts.get(s, 0)) == m[f"messages_{s}"]
+    # no message crosses a non-edge: {src, dst} is an edge of the graph in force at sent_at
+    topo = Topology(sc)
+    msgs = res.messages
+    for src, dst, sent in zip(msgs.src, msgs.dst, msgs.sent_at, strict=True):
+        assert (min(src, dst), max(src, dst)) in topo.edges_at(to_ns(sent))
+    # arrival times are within the delay model's support
+    arrived = msgs[msgs.status.isin(["delivered", "stale"])]
+    delay = arrived.arrives_at - arrived.sent_at
+    assert (delay >= -1e-12).all()
+    spec = sc.network.delay
+    if spec.model == "uniform":
+        assert (delay <= spec.high + 1e-9).all()
+    if spec.model == "constant":
+        assert np.allclose(delay, spec.value, atol=1e-9)
+    if spec.model == "lognormal":
+        assert (delay >= spec.offset - 1e-9).all()
+    # lost, link_down and in_flight messages have not arrived
+    assert msgs[~msgs.status.isin(["delivered", "stale"])].arrives_at.isna().all()
+
+
+def test_stale_rule_rederived_from_the_table(make):
+    """Per link, in arrival order, a message older (by send time) than one already delivered
+    is stale; every other arrival is delivered. Re-derive that from the table."""
+    sc = make(network={"delay": {"model": "uniform", "low": 0.0, "high": 0.01}}, **{"time": {"tf": 1.0}})
+    res = fd.simulate(sc)
+    msgs = res.messages
+    arrived = msgs[msgs.status.isin(["delivered", "stale"])]
+    assert (arrived.status == "stale").sum() > 100  # reordering does happen
+    for (_src, _dst), grp in arrived.groupby(["src", "dst"]):
+        newest = -np.inf
+        for sent, status in zip(
+            grp.sort_values(["arrives_at", "sent_at"]).sent_at,
+            grp.sort_values(["arrives_at", "sent_at"]).status,
+            strict=True,
+        ):
+            expected = "delivered" if sent > newest else "stale"
+            newest = max(newest, sent)
+            assert status == expected
+
+
+def test_link_removal_policies(make):
+    net = {"delay": {"model": "constant", "value": 0.004}}
+    drop = fd.simulate(make(network={**net, "on_link_removed": "drop"}))
+    deliver = fd.simulate(make(network={**net, "on_link_removed": "deliver"}))
+    # the switch every 0.5 s removes edges while messages are in flight
+    assert drop.metrics["messages_link_down"] > 0
+    assert deliver.metrics["messages_link_down"] == 0
+    assert drop.metrics["messages_sent"] == deliver.metrics["messages_sent"]
+    # a dropped message had been sent within one delay before a switch that removed its edge
+    down = drop.messages[drop.messages.status == "link_down"]
+    phase = np.mod(down.sent_at.to_numpy() + 0.004, 0.5)
+    assert np.all((phase < 0.004 + 1e-9) | (phase > 0.5 - 1e-9))
+
+
+def test_never_heard_neighbour_contributes_no_term(make):
+    """n = 2, one edge, every message 1 → 0 lost: agent 0 never hears s_1, so its fwat input is
+    0 and x_0 stays put; agent 1 hears s_0 and moves."""
+    sc = make(
+        agents={"n": 2, "x0": [0.0, 1.0]},
+        topology={"graphs": {"e": {"edges": [[0, 1]]}}, "schedule": [[0.0, "e"]]},
+        network={"links": [{"src": 1, "dst": 0, "loss": {"model": "bernoulli", "p": 1.0}}]},
+        **{"protocol": {"law": "fwat", "eta": 1.0}, "time": {"tf": 1.0}},
+    )
+    res = fd.simulate(sc)
+    x = res.states.pivot(index="t", columns="agent", values="x")
+    assert (x[0] == 0.0).all()
+    assert x[1].iloc[-1] < 0.9
+    assert res.metrics["messages_lost"] == res.metrics["messages_sent"] / 2
+
+
+def test_max_age_drops_old_messages(make):
+    """A constant delay longer than max_age: every message is too old when it arrives."""
+    sc = make(network={"delay": {"model": "constant", "value": 0.002}, "max_age": 0.001})
+    res = fd.simulate(sc)
+    assert res.states["u"].abs().max() == 0.0
+    sc2 = make(network={"delay": {"model": "constant", "value": 0.002}, "max_age": 0.003})
+    assert fd.simulate(sc2).states["u"].abs().max() > 0.0
+
+
+def test_delay_longer_than_horizon_nothing_arrives(make):
+    sc = make(network={"delay": {"model": "constant", "value": 10.0}, "on_link_removed": "deliver"})
+    res = fd.simulate(sc)
+    assert res.metrics["messages_delivered"] == 0
+    assert res.metrics["messages_in_flight"] == res.metrics["messages_sent"] > 0
+    assert res.metrics["status"] == "ok"
+    assert (res.states["u"] == 0.0).all()
+
+
+def test_single_agent_and_pair(make):
+    one = fd.simulate(
+        make(
+            agents={"n": 1, "x0": [0.3]},
+            topology={"graphs": {"g": {"edges": []}}, "schedule": [[0.0, "g"]]},
+        )
+    )
+    assert (one.states.x == 0.3).all()
+    assert one.metrics["disagreement_at_tf"] == 0.0
+    two = fd.simulate(
+        make(
+            agents={"n": 2, "x0": [0.0, 1.0]},
+            topology={"graphs": {"g": {"generator": "path"}}, "schedule": [[0.0, "g"]]},
+        )
+    )
+    assert two.metrics["disagreement_at_tf"] < 1e-6

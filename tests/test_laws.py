@@ -1,0 +1,119 @@
+"""The law contract, checked for every entry of the law table (sklearn-style)."""
+
+from __future__ import annotations
+
+import math
+
+import networkx as nx
+import numpy as np
+import pytest
+
+from fwat_des.clock import to_ns
+from fwat_des.laws import LAWS, make_law
+from fwat_des.scenario import ProtocolSection
+
+PARAMS = {
+    "fwat": {"eta": 3.0},
+    "pal": {"eta": 2.0},
+    "pt-linear": {"kappa": 2.0},
+    "linear": {"k": 1.5},
+    "finite-time": {"k": 1.0, "alpha": 0.5},
+    "fixed-time": {"a": 1.0, "b": 0.5, "mu": 0.5, "nu": 1.5},
+}
+TF = 4.0
+
+
+def law_of(name, **guard):
+    return make_law(ProtocolSection(law=name, guard=guard, **PARAMS[name]), TF)
+
+
+def per_agent_inputs(law, t, x, adj):
+    """Run the law for every agent the way agents do (local sensing, fresh messages)."""
+    n = len(x)
+    rel = [[x[j] - x[i] for j in adj[i]] for i in range(n)]
+    s = [sum(r) for r in rel]
+    return np.array([law.input(to_ns(t), s[i], rel[i], [s[j] for j in adj[i]]) for i in range(n)])
+
+
+def matrix_form(name, t, x, L, B):
+    """SPEC §1.1 in matrix form, written independently of fwat_des.laws."""
+    p = PARAMS[name]
+    g = (p.get("eta") or p.get("kappa") or 0) / (TF - t)
+
+    def sig(y, a):
+        return np.sign(y) * np.abs(y) ** a
+
+    if name == "fwat":
+        return g * L @ np.exp(-L @ x)
+    if name == "pal":
+        return -g * (1 - np.exp(-L @ x))
+    if name == "pt-linear":
+        return -g * L @ x
+    if name == "linear":
+        return -p["k"] * L @ x
+    if name == "finite-time":
+        return -p["k"] * B.T @ sig(B @ x, p["alpha"])
+    return -B.T @ (p["a"] * sig(B @ x, p["mu"]) + p["b"] * sig(B @ x, p["nu"]))
+
+
+def test_table_covers_spec_laws():
+    assert set(LAWS) == set(PARAMS)
+
+
+@pytest.mark.parametrize("name", sorted(PARAMS))
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_law_agrees_with_matrix_form(name, seed):
+    g = nx.gnp_random_graph(7, 0.5, seed=seed)
+    adj = [sorted(g.neighbors(i)) for i in range(7)]
+    L = nx.laplacian_matrix(g, nodelist=range(7)).toarray().astype(float)
+    B = nx.incidence_matrix(g, nodelist=range(7), oriented=True).toarray().T
+    x = np.random.default_rng(seed).uniform(0, 1, 7)
+    law = law_of(name)
+    for t in (0.0, 1.3, 3.9):
+        u = per_agent_inputs(law, t, x, adj)
+        np.testing.assert_allclose(u, matrix_form(name, t, x, L, B), rtol=1e-12, atol=1e-13)
+
+
+@pytest.mark.parametrize("name", sorted(PARAMS))
+def test_zero_input_at_consensus_and_shape(name):
+    law = law_of(name)
+    adj = [[1, 2], [0, 2], [0, 1]]
+    u = per_agent_inputs(law, 1.0, np.full(3, 0.7), adj)
+    assert u.shape == (3,)
+    assert all(isinstance(v, float) for v in u.tolist())
+    assert np.all(u == 0.0)
+
+
+@pytest.mark.parametrize("name", sorted(PARAMS))
+def test_deterministic(name):
+    adj = [[1], [0, 2], [1]]
+    x = np.array([0.1, 0.5, 0.9])
+    a = per_agent_inputs(law_of(name), 2.0, x, adj)
+    b = per_agent_inputs(law_of(name), 2.0, x, adj)
+    assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("name", ["fwat", "pal", "pt-linear"])
+def test_prescribed_time_laws_stop_at_tf(name):
+    law = law_of(name)
+    adj = [[1], [0]]
+    x = np.array([0.0, 1.0])
+    assert np.all(per_agent_inputs(law, TF, x, adj) == 0.0)
+    assert np.all(per_agent_inputs(law, TF + 1.0, x, adj) == 0.0)
+    assert np.all(per_agent_inputs(law, TF - 1e-9, x, adj) != 0.0)
+
+
+@pytest.mark.parametrize("name", ["fwat", "pal", "pt-linear"])
+def test_gain_cap_bounds_the_time_gain(name):
+    cap = 50.0
+    law = law_of(name, gain_cap=cap)
+    c = PARAMS[name].get("eta") or PARAMS[name]["kappa"]
+    for t in (0.0, TF - c / cap, TF - 1e-3, TF - 1e-9):
+        g = law.gain(to_ns(t))
+        assert g == pytest.approx(min(c / (TF - t), cap), rel=1e-12)
+
+
+def test_fwat_overflow_is_not_an_exception():
+    law = law_of("fwat")
+    u = law.input(0, 800.0, [800.0], [-800.0])
+    assert math.isinf(u) and u > 0

@@ -1,0 +1,87 @@
+"""Statistics of the link models, keyed streams and determinism."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import fwat_des as fd
+from fwat_des.agent import sample_times
+from fwat_des.engine import Simulation
+from fwat_des.initial import initial_states
+from fwat_des.network import Network
+
+LONG = {"time": {"tf": 4.0, "end": 8.0}, "log": {"every": 100}}
+
+
+def test_bernoulli_loss_rate_within_4_sigma(make):
+    p = 0.3
+    res = fd.simulate(make(network={"loss": {"model": "bernoulli", "p": p}}, **LONG))
+    n = res.metrics["messages_sent"]
+    lost = res.metrics["messages_lost"]
+    sigma = math.sqrt(n * p * (1 - p))
+    assert n > 40_000
+    assert abs(lost - n * p) < 4 * sigma
+
+
+def test_gilbert_elliott_stationary_loss_rate(make):
+    p_gb, p_bg = 0.02, 0.08
+    res = fd.simulate(
+        make(network={"loss": {"model": "gilbert_elliott", "p_gb": p_gb, "p_bg": p_bg}}, **LONG)
+    )
+    rate = res.metrics["messages_lost"] / res.metrics["messages_sent"]
+    assert rate == pytest.approx(p_gb / (p_gb + p_bg), abs=0.03)
+    # losses come in bursts: runs of consecutive losses on one link average 1 / p_bg
+    m = res.messages[(res.messages.src == 0) & (res.messages.dst == 3)].sort_values("sent_at")
+    lost = (m.status == "lost").to_numpy()
+    starts = np.flatnonzero(lost[1:] & ~lost[:-1]).size + int(lost[0])
+    assert lost.sum() / starts == pytest.approx(1 / p_bg, rel=0.25)
+
+
+def test_same_seed_identical_frames(make):
+    net = {"delay": {"model": "uniform", "low": 0.0, "high": 0.003}, "loss": {"model": "bernoulli", "p": 0.2}}
+    kw = {"network": net, "sampling": {"period": 1e-3, "offsets": "random", "jitter": 1e-4},
+          "sensing": {"noise": 1e-3}}
+    a = fd.simulate(make(**kw))
+    b = fd.simulate(make(**kw))
+    pd.testing.assert_frame_equal(a.states, b.states, check_exact=True)
+    pd.testing.assert_frame_equal(a.messages, b.messages, check_exact=True)
+    pd.testing.assert_frame_equal(a.events, b.events, check_exact=True)
+    c = fd.simulate(make({"seed": 2}, **kw))
+    assert not a.messages.status.equals(c.messages.status)
+
+
+def test_streams_are_keyed_per_entity(make):
+    """Adding an agent or a link override leaves every other entity's draws unchanged."""
+    sc4 = make(agents={"n": 4, "x0": {"uniform": [0.0, 1.0]}})
+    sc5 = make(
+        agents={"n": 5, "x0": {"uniform": [0.0, 1.0]}},
+        topology={"graphs": {"g": {"edges": [[0, 1], [1, 2], [2, 3], [3, 4]]}}, "schedule": [[0.0, "g"]]},
+    )
+    assert np.array_equal(initial_states(sc4)["x"], initial_states(sc5)["x"][:4])
+    net = {"delay": {"model": "uniform", "low": 0.0, "high": 1.0}}
+    a = Network(make(network=net))
+    b = Network(make(network={**net, "links": [{"src": 2, "dst": 3, "loss": {"model": "bernoulli", "p": 0.5}}]}))
+    da = [a.link(0, 1).delay.draw_ns() for _ in range(5)]
+    db = [b.link(0, 1).delay.draw_ns() for _ in range(5)]
+    assert da == db
+    assert [a.link(1, 0).delay.draw_ns() for _ in range(5)] != da  # each direction its own stream
+
+
+def test_offsets_and_jitter_sample_times(make):
+    sc = make(sampling={"period": 1e-3, "offsets": "random", "jitter": 2e-4})
+    sim = Simulation(sc)
+    times = [np.array(list(sample_times(sim, i))) for i in range(4)]
+    offsets = [t[0] for t in times]
+    assert len(set(offsets)) == 4
+    for t in times:
+        assert np.all(np.diff(t) > 0)
+        k = np.arange(len(t))
+        resid = t - (t[0] + k * 1_000_000)
+        assert np.abs(resid).max() <= 2 * 200_000 + 1  # jitter within its half-width (both ends)
+    fixed = make(sampling={"period": 1e-3, "offsets": [0.0, 1e-4, 2e-4, 9e-4]})
+    sim = Simulation(fixed)
+    assert [next(iter(sample_times(sim, i))) for i in range(4)] == [0, 100_000, 200_000, 900_000]
