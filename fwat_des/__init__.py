@@ -43,9 +43,9 @@ def __getattr__(name: str) -> Any:
 
         return Result
     if name == "reference":
-        from . import reference
+        import importlib
 
-        return reference
+        return importlib.import_module(".reference", __name__)
     if name == "sweep":
         from .sweep import sweep
 

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from .clock import to_ns
-from .scenario import LAW_PARAMETERS, EdgesGraph, Scenario
+from .scenario import LAW_PARAMETERS, EdgesGraph, Scenario, path_key
 
 SINGLE_LAWS = ("fwat", "pal", "pt-linear", "linear", "finite-time", "fixed-time")
 TF_LAWS = ("fwat", "pal", "pt-linear", "fwat-double")
@@ -94,7 +94,7 @@ def semantic_errors(sc: Scenario) -> list[tuple[str, str]]:
     # topology
     topo = sc.topology
     for name, spec in topo.graphs.items():
-        base = f"topology.graphs.{name}"
+        base = f"topology.graphs.{path_key(name)}"
         if isinstance(spec, EdgesGraph):
             seen = set()
             for k, (i, j) in enumerate(spec.edges):
@@ -176,7 +176,7 @@ def semantic_warnings(sc: Scenario) -> list[str]:
     out = []
     for name in topo.used_graphs:
         if not topo.spectra[name].connected:
-            out.append(f"topology.graphs.{name}: graph is disconnected (λ2 = 0)")
+            out.append(f"topology.graphs.{path_key(name)}: graph is disconnected (λ2 = 0)")
     lam2 = topo.lambda2_min()
     law = sc.protocol.law
     if law in ("fwat", "fwat-double") and lam2 > 0 and sc.protocol.eta is not None:

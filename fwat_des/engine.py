@@ -71,7 +71,7 @@ class Simulation:
         guard = sc.protocol.guard
         self.freeze_ns = (
             self.tf_ns - to_ns(guard.freeze_before)
-            if guard.freeze_before is not None and self.law.prescribed_time
+            if guard.freeze_before is not None
             else math.inf
         )
         self.input_limit = guard.input_limit

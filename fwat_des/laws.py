@@ -45,7 +45,8 @@ class Law:
         self.tf_ns = to_ns(tf)
         cap = protocol.guard.gain_cap
         c = self.gain_constant()
-        # (tf − t) is replaced by max(tf − t, c / gain_cap): g = c / (tf − t) ≤ gain_cap
+        self.cap = math.inf if cap is None else cap
+        # (tf − t) is replaced by max(tf − t, c / gain_cap), so that g = min(c / (tf − t), cap)
         self._floor = (c / cap) if (cap is not None and c is not None) else 0.0
 
     def gain_constant(self) -> float | None:
@@ -53,12 +54,12 @@ class Law:
         return self.p.eta
 
     def horizon(self, t_ns: int) -> float:
-        """``tf − t`` in seconds (with the gain_cap floor); only called for t < tf."""
+        """``tf − t`` in seconds, floored at c / gain_cap; only called for t < tf."""
         return max((self.tf_ns - t_ns) / NS_PER_S, self._floor)
 
     def gain(self, t_ns: int) -> float:
-        """g(t) = c / (tf − t)."""
-        return self.gain_constant() / self.horizon(t_ns)  # type: ignore[operator]
+        """g(t) = min(c / (tf − t), gain_cap); only called for t < tf."""
+        return min(self.gain_constant() / ((self.tf_ns - t_ns) / NS_PER_S), self.cap)  # type: ignore[operator]
 
     def input(self, t_ns: int, s: float, rel: list[float], received: list[float]) -> float:
         raise NotImplementedError

@@ -4,21 +4,28 @@ A scenario is validated once, here, into a frozen pydantic model (:class:`Scenar
 problem is reported at once, each as ``(path, message)`` with a dotted path such as
 ``network.loss.p``. Structural problems (types, ranges, unknown keys) are found by pydantic;
 the cross-field checks of SPEC §3 (tf > t0, lists of length n, graphs that exist, ...) run
-afterwards on a structurally valid scenario.
+afterwards on a structurally valid scenario (:func:`fwat_des.checks.semantic_errors`).
+
+Paths are the user's keys and list indices only: pydantic's labels for union branches (a
+delay model's name, ``function-after[...]``, ...) are removed by walking the schema alongside
+each error's location (:func:`_error_path`).
 """
 
 from __future__ import annotations
 
-import copy
+import json
 import math
 import tomllib
+import types
 import warnings
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, Union, get_args, get_origin
 
 from pydantic import (
+    AfterValidator,
     BaseModel,
+    BeforeValidator,
     ConfigDict,
     Discriminator,
     Field,
@@ -30,15 +37,19 @@ from pydantic import (
     ValidationError,
     field_validator,
 )
+from pydantic.fields import FieldInfo
 
 __all__ = [
     "LAW_PARAMETERS",
+    "MAX_AGENTS",
+    "MAX_SECONDS",
     "Scenario",
     "ScenarioError",
     "ScenarioWarning",
     "apply_overrides",
     "load_scenario",
     "parse_override",
+    "path_key",
 ]
 
 
@@ -63,10 +74,24 @@ class ScenarioWarning(UserWarning):
 # --------------------------------------------------------------------------------------
 # building blocks
 
+#: Every time (instant or duration) in seconds must lie within ±MAX_SECONDS, so that it fits
+#: the integer-nanosecond clock (int64 holds ±9.2e9 s) with room for sums like t + delay.
+MAX_SECONDS = 1e9
+#: Largest number of agents accepted (dense spectra and per-agent processes beyond that are
+#: not what this simulator is for; it also keeps absurd values from overflowing).
+MAX_AGENTS = 10_000
+
 Float = StrictFloat
 PosFloat = Annotated[StrictFloat, Field(gt=0)]
 NonNegFloat = Annotated[StrictFloat, Field(ge=0)]
 Pair = Annotated[list[StrictFloat], Field(min_length=2, max_length=2)]
+#: An instant on the simulation clock, in seconds.
+Instant = Annotated[StrictFloat, Field(ge=-MAX_SECONDS, le=MAX_SECONDS)]
+#: A duration in seconds, ≥ 0 (or > 0 for PosDuration).
+Duration = Annotated[StrictFloat, Field(ge=0, le=MAX_SECONDS)]
+PosDuration = Annotated[StrictFloat, Field(gt=0, le=MAX_SECONDS)]
+InstantPair = Annotated[list[Instant], Field(min_length=2, max_length=2)]
+Probability = Annotated[StrictFloat, Field(ge=0, le=1)]
 
 
 class _Model(BaseModel):
@@ -75,6 +100,13 @@ class _Model(BaseModel):
 
 class Uniform(_Model):
     uniform: Pair
+
+    @field_validator("uniform")
+    @classmethod
+    def _ordered(cls, v: list[float]) -> list[float]:
+        if v[0] > v[1]:
+            raise ValueError(f"low = {v[0]:g} must be ≤ high = {v[1]:g}")
+        return v
 
 
 class Normal(_Model):
@@ -88,8 +120,12 @@ class Normal(_Model):
         return v
 
 
+def _is_number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
 def _dist_tag(v: Any) -> str | None:
-    if isinstance(v, list):
+    if isinstance(v, list | tuple):
         return "list"
     if isinstance(v, BaseModel):
         v = v.__dict__
@@ -113,7 +149,7 @@ Distribution = Annotated[
     ),
 ]
 
-#: Like Distribution, but each agent's value is a 2-vector (unicycle positions, offsets).
+#: Like Distribution, but each agent's value is a 2-vector (unicycle positions).
 Distribution2 = Annotated[
     Annotated[list[Pair], Tag("list")]
     | Annotated[Uniform, Tag("uniform")]
@@ -127,14 +163,31 @@ Distribution2 = Annotated[
 ]
 
 
+def _offset_tag(v: Any) -> str | None:
+    if isinstance(v, list | tuple):
+        return "pair"
+    return "number" if _is_number(v) else None
+
+
+#: A formation target of one agent: a number (double) or an [x, y] pair (unicycle).
+Offset = Annotated[
+    Annotated[StrictFloat, Tag("number")] | Annotated[Pair, Tag("pair")],
+    Discriminator(
+        _offset_tag,
+        custom_error_type="offset",
+        custom_error_message="must be a number or an [x, y] pair",
+    ),
+]
+
+
 # --------------------------------------------------------------------------------------
 # sections
 
 
 class TimeSection(_Model):
-    t0: Float = 0.0
-    tf: Float
-    end: Float | None = None
+    t0: Instant = 0.0
+    tf: Instant
+    end: Instant | None = None
 
     @property
     def end_time(self) -> float:
@@ -142,7 +195,7 @@ class TimeSection(_Model):
 
 
 class AgentsSection(_Model):
-    n: Annotated[StrictInt, Field(ge=1)]
+    n: Annotated[StrictInt, Field(ge=1, le=MAX_AGENTS)]
     dynamics: Literal["single", "double", "unicycle"] = "single"
     x0: Distribution | None = None
     v0: Distribution | None = None
@@ -150,12 +203,12 @@ class AgentsSection(_Model):
     heading0: list[StrictFloat] | None = None
     hand_length: PosFloat = 0.1
     omega0: list[StrictFloat] | None = None
-    offsets: list[StrictFloat] | list[Pair] | None = None
+    offsets: list[Offset] | None = None
 
 
 class GuardSection(_Model):
     gain_cap: PosFloat | None = None
-    freeze_before: NonNegFloat | None = None
+    freeze_before: Duration | None = None
     input_limit: PosFloat | None = None
 
 
@@ -177,7 +230,7 @@ class ProtocolSection(_Model):
     law: LawName
     eta: PosFloat | None = None
     eta2: PosFloat | None = None
-    t1: Float | None = None
+    t1: Instant | None = None
     kappa: PosFloat | None = None
     k: PosFloat | None = None
     alpha: Annotated[StrictFloat, Field(gt=0, lt=1)] | None = None
@@ -193,10 +246,25 @@ class ProtocolSection(_Model):
         return float(value)
 
 
+def _sampling_offsets_tag(v: Any) -> str | None:
+    if isinstance(v, str):
+        return "name"
+    if isinstance(v, list | tuple):
+        return "list"
+    return None
+
+
 class SamplingSection(_Model):
-    period: PosFloat
-    offsets: Literal["zero", "random"] | list[NonNegFloat] = "zero"
-    jitter: NonNegFloat = 0.0
+    period: PosDuration
+    offsets: Annotated[
+        Annotated[Literal["zero", "random"], Tag("name")] | Annotated[list[Duration], Tag("list")],
+        Discriminator(
+            _sampling_offsets_tag,
+            custom_error_type="offsets",
+            custom_error_message="must be 'zero', 'random' or a list of n numbers",
+        ),
+    ] = "zero"
+    jitter: Duration = 0.0
 
 
 class SensingSection(_Model):
@@ -212,7 +280,7 @@ class EdgesGraph(_Model):
 
 
 class _Generated(_Model):
-    seed: StrictInt | None = None
+    seed: Annotated[StrictInt, Field(ge=0, le=2**32 - 1)] | None = None
 
 
 class CycleGen(_Generated):
@@ -238,7 +306,7 @@ class RandomRegularGen(_Generated):
 
 class ErdosRenyiGen(_Generated):
     generator: Literal["erdos_renyi"]
-    p: Annotated[StrictFloat, Field(ge=0, le=1)]
+    p: Probability
 
 
 class RandomGeometricGen(_Generated):
@@ -274,77 +342,61 @@ GraphSpec = Annotated[
     Discriminator(
         _graph_tag,
         custom_error_type="graph",
-        custom_error_message="expected {edges = [[i, j], ...]} or {generator = \"...\"}",
+        custom_error_message='expected {edges = [[i, j], ...]} or {generator = "..."}',
     ),
 ]
 
 
 class CycleSchedule(_Model):
-    period: PosFloat
+    period: PosDuration
     order: Annotated[list[StrictStr], Field(min_length=1)]
+
+
+def _two_items(v: Any) -> Any:
+    if isinstance(v, list | tuple) and len(v) != 2:
+        raise ValueError(f'must be [start, "graph name"] (2 items), got {len(v)} item(s)')
+    return v
+
+
+#: One step of a piecewise-constant schedule: ``[start, "graph name"]``.
+ScheduleStep = Annotated[tuple[Instant, StrictStr], BeforeValidator(_two_items)]
 
 
 class TopologySection(_Model):
     graphs: Annotated[dict[str, GraphSpec], Field(min_length=1)]
     cycle: CycleSchedule | None = None
-    schedule: Annotated[list[list[Any]], Field(min_length=1)] | None = None
-    empty_intervals: list[Pair] = []
-
-    @field_validator("schedule")
-    @classmethod
-    def _steps(cls, v: list[list[Any]] | None) -> list[list[Any]] | None:
-        if v is None:
-            return v
-        problems = []
-        for k, step in enumerate(v):
-            ok = (
-                len(step) == 2
-                and isinstance(step[0], int | float)
-                and not isinstance(step[0], bool)
-                and math.isfinite(step[0])
-                and isinstance(step[1], str)
-            )
-            if not ok:
-                problems.append(f"step {k} must be [start, \"graph name\"], got {step!r}")
-        if problems:
-            raise ValueError("; ".join(problems))
-        return [[float(s[0]), s[1]] for s in v]
+    schedule: Annotated[list[ScheduleStep], Field(min_length=1)] | None = None
+    empty_intervals: list[InstantPair] = []
 
 
-class _Delay(_Model):
-    pass
-
-
-class ConstantDelay(_Delay):
+class ConstantDelay(_Model):
     model: Literal["constant"]
-    value: NonNegFloat = 0.0
+    value: Duration = 0.0
 
 
-class UniformDelay(_Delay):
+class UniformDelay(_Model):
     model: Literal["uniform"]
-    low: NonNegFloat
-    high: NonNegFloat
+    low: Duration
+    high: Duration
 
 
-class ExponentialDelay(_Delay):
+class ExponentialDelay(_Model):
     model: Literal["exponential"]
-    mean: PosFloat
-    offset: NonNegFloat = 0.0
+    mean: PosDuration
+    offset: Duration = 0.0
 
 
-class LognormalDelay(_Delay):
+class LognormalDelay(_Model):
     model: Literal["lognormal"]
-    median: PosFloat
+    median: PosDuration
     sigma: NonNegFloat
-    offset: NonNegFloat = 0.0
+    offset: Duration = 0.0
 
 
 DelaySpec = Annotated[
     ConstantDelay | UniformDelay | ExponentialDelay | LognormalDelay,
     Field(discriminator="model"),
 ]
-
-Probability = Annotated[StrictFloat, Field(ge=0, le=1)]
 
 
 class NoLoss(_Model):
@@ -374,20 +426,24 @@ class LinkOverride(_Model):
     loss: LossSpec | None = None
 
 
+def _check_max_age(v: float) -> float:
+    if math.isnan(v):
+        raise ValueError("must be a number > 0 or inf, not nan")
+    if not v > 0:
+        raise ValueError("must be > 0")
+    if math.isfinite(v) and v > MAX_SECONDS:
+        raise ValueError(f"must be ≤ {MAX_SECONDS:g} or inf")
+    return v
+
+
 class NetworkSection(_Model):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=True)
     delay: DelaySpec = ConstantDelay(model="constant", value=0.0)
     loss: LossSpec = NoLoss(model="none")
     on_link_removed: Literal["drop", "deliver"] = "drop"
-    max_age: Annotated[StrictFloat, Field(gt=0)] = math.inf
+    max_age: Annotated[StrictFloat, Field(allow_inf_nan=True), AfterValidator(_check_max_age)] = (
+        math.inf
+    )
     links: list[LinkOverride] = []
-
-    @field_validator("max_age")
-    @classmethod
-    def _max_age(cls, v: float) -> float:
-        if math.isnan(v):
-            raise ValueError("must be a number > 0 or inf")
-        return v
 
 
 class LogSection(_Model):
@@ -413,8 +469,16 @@ class Scenario(_Model):
     provenance: dict[str, StrictStr] | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        """The scenario as a plain dict (defaults filled in), loadable again."""
-        return self.model_dump(mode="python", exclude_none=True)
+        """The scenario as a plain dict of TOML types (defaults filled in), loadable again."""
+        return _plain_lists(self.model_dump(mode="python", exclude_none=True))
+
+
+def _plain_lists(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _plain_lists(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain_lists(v) for v in value]
+    return value
 
 
 # --------------------------------------------------------------------------------------
@@ -423,10 +487,12 @@ class Scenario(_Model):
 
 def parse_override(text: str) -> tuple[str, Any]:
     """Parse ``PATH=VALUE`` (VALUE in TOML syntax; a bare word is a string)."""
-    if "=" not in text:
-        raise ScenarioError([(text, "expected PATH=VALUE")])
+    if not isinstance(text, str) or "=" not in text:
+        raise ScenarioError([(str(text), "expected PATH=VALUE")])
     path, raw = text.split("=", 1)
     path, raw = path.strip(), raw.strip()
+    if not path:
+        raise ScenarioError([(text, "expected PATH=VALUE (the path is empty)")])
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
@@ -441,21 +507,42 @@ def _split_path(path: str) -> list[str | int]:
     return parts
 
 
-def apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
+def _copy_tree(value: Any) -> Any:
+    """A copy of the tables and lists of ``value`` (leaves are shared: they are never mutated,
+    and need not be copyable)."""
+    if isinstance(value, Mapping):
+        return {k: _copy_tree(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_copy_tree(v) for v in value]
+    return value
+
+
+def apply_overrides(data: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
     """Return a copy of ``data`` with each dotted ``path: value`` set.
 
     Integer parts index lists (``topology.empty_intervals.0``); missing tables are created.
+    Every path that cannot be set is reported in one :class:`ScenarioError`.
     """
-    out = copy.deepcopy(data)
+    if not isinstance(data, Mapping):
+        raise ScenarioError([("", f"a scenario must be a table, got {type(data).__name__}")])
+    if not isinstance(overrides, Mapping):
+        raise ScenarioError([("", "overrides must be a mapping of dotted paths to values")])
+    out = _copy_tree(data)
     errors: list[tuple[str, str]] = []
     for path, value in overrides.items():
+        if not isinstance(path, str) or not path:
+            errors.append((str(path), "an override path must be a non-empty dotted string"))
+            continue
         parts = _split_path(path)
         node: Any = out
         for depth, part in enumerate(parts):
             last = depth == len(parts) - 1
             where = ".".join(str(p) for p in parts[: depth + 1])
             if isinstance(node, list):
-                if not isinstance(part, int) or not -len(node) <= part < len(node):
+                if not isinstance(part, int):
+                    errors.append((where, f"'{part}' is not a list index"))
+                    break
+                if not -len(node) <= part < len(node):
                     errors.append((where, f"no item {part} in a list of {len(node)}"))
                     break
             elif isinstance(node, dict):
@@ -467,7 +554,7 @@ def apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any]) -> dict[
                 errors.append((where, "cannot index into a value that is not a table or list"))
                 break
             if last:
-                node[part] = copy.deepcopy(value)
+                node[part] = _copy_tree(value)
             else:
                 node = node[part]
     if errors:
@@ -476,19 +563,26 @@ def apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any]) -> dict[
 
 
 # --------------------------------------------------------------------------------------
-# loading
+# error paths and messages
 
 _MESSAGES = {
     "missing": "required",
     "extra_forbidden": "unknown key",
     "finite_number": "must be a finite number",
     "float_type": "must be a number",
+    "float_parsing": "must be a number",
     "int_type": "must be an integer",
+    "int_from_float": "must be an integer",
+    "int_parsing": "must be an integer",
     "bool_type": "must be true or false",
+    "bool_parsing": "must be true or false",
     "string_type": "must be a string",
     "list_type": "must be a list",
+    "tuple_type": "must be a list",
     "dict_type": "must be a table",
     "model_type": "must be a table",
+    "model_attributes_type": "must be a table",
+    "invalid_key": "keys must be strings",
 }
 
 
@@ -507,50 +601,157 @@ def _message(err: Mapping[str, Any]) -> str:
         return f"must be ≤ {ctx['le']:g}"
     if kind == "literal_error":
         return f"must be one of {ctx['expected']}"
-    if kind == "too_short":
-        return f"must have at least {ctx['min_length']} item(s)"
-    if kind == "too_long":
-        return f"must have at most {ctx['max_length']} item(s)"
+    if kind in ("too_short", "too_long"):
+        if kind == "too_short":
+            want = f"at least {ctx.get('min_length')}"
+        else:
+            want = f"at most {ctx.get('max_length')}"
+        got = ctx.get("actual_length")
+        return f"must have {want} item(s)" + (f", got {got}" if got is not None else "")
     if kind == "union_tag_invalid":
-        return f"unknown {ctx['discriminator']} {ctx['tag']}; expected one of {ctx['expected_tags']}"
+        key = str(ctx.get("discriminator", "")).strip("'")
+        tag = repr(ctx.get("tag"))
+        tag = tag if len(tag) <= 40 else tag[:36] + "...'"
+        return f"unknown {key} {tag}; must be one of {ctx.get('expected_tags')}"
     if kind == "union_tag_not_found":
-        return f"missing key {ctx['discriminator']}"
-    msg = str(err["msg"])
+        return "required"
+    msg = str(err.get("msg", kind))
     return msg.removeprefix("Value error, ")
 
 
-def _path(raw: Any, loc: tuple[Any, ...], kind: str) -> str:
-    """Dotted path of ``loc`` in the raw data, skipping pydantic's union-branch labels."""
-    parts: list[str] = []
-    node = raw
-    for part in loc:
-        if isinstance(node, Mapping) and part in node:
-            node = node[part]
-        elif isinstance(node, list) and isinstance(part, int) and 0 <= part < len(node):
-            node = node[part]
-        elif isinstance(node, Mapping) and kind in ("missing", "extra_forbidden"):
-            node = None  # a key that is absent (missing) or present but unknown
+def _unwrap(tp: Any) -> tuple[Any, bool]:
+    """Strip ``Annotated`` and ``Optional``; return (type, whether it is a labelled union)."""
+    while True:
+        origin = get_origin(tp)
+        if origin is Annotated:
+            base, *meta = get_args(tp)
+            if any(
+                isinstance(m, Discriminator) or (isinstance(m, FieldInfo) and m.discriminator)
+                for m in meta
+            ):
+                return base, True
+            tp = base
+        elif origin is Union or origin is types.UnionType:
+            args = [a for a in get_args(tp) if a is not type(None)]
+            if len(args) == 1:
+                tp = args[0]
+            else:
+                return tp, True  # pydantic labels every branch of a multi-member union
         else:
-            continue  # a union tag such as 'constant' or 'function-after[...]'
-        parts.append(str(part))
-    return ".".join(parts)
+            return tp, False
 
 
-def _structural_errors(raw: Mapping[str, Any], exc: ValidationError) -> list[tuple[str, str]]:
+def _branch(union: Any, tag: Any) -> Any:
+    """The member of ``union`` that pydantic labels ``tag`` (None if unknown)."""
+    for member in get_args(union):
+        if get_origin(member) is Annotated:
+            base, *meta = get_args(member)
+            if any(isinstance(m, Tag) and m.tag == tag for m in meta):
+                return member
+        cls, _ = _unwrap(member)
+        if isinstance(cls, type) and issubclass(cls, BaseModel):
+            for f in cls.model_fields.values():
+                if get_origin(f.annotation) is Literal and tag in get_args(f.annotation):
+                    return cls
+    return None
+
+
+def _error_path(loc: tuple[Any, ...]) -> list[str | int]:
+    """The user's path in pydantic's ``loc``: walk the schema and drop union-branch labels.
+
+    (Keys are strings here: :func:`_read` reports any other key before validation.)
+    """
+    parts: list[str | int] = []
+    tp: Any = Scenario
+    for part in loc:
+        if tp is None:
+            parts.append(part)
+            continue
+        tp, labelled = _unwrap(tp)
+        if labelled:
+            tp = _branch(tp, part)
+            continue
+        parts.append(part)
+        origin = get_origin(tp)
+        if isinstance(tp, type) and issubclass(tp, BaseModel):
+            field = tp.model_fields.get(part) if isinstance(part, str) else None
+            tp = field.annotation if field is not None else None
+        elif origin is list:
+            tp = get_args(tp)[0]
+        elif origin is tuple:
+            args = get_args(tp)
+            if len(args) == 2 and args[1] is Ellipsis:
+                tp = args[0]
+            else:
+                tp = args[part] if isinstance(part, int) and 0 <= part < len(args) else None
+        elif origin is dict:
+            tp = get_args(tp)[1]
+        else:
+            tp = None
+    return parts
+
+
+def path_key(key: str | int) -> str:
+    """One part of a dotted path: a key containing '.' or '"' (or an empty key) is quoted,
+    so that ``topology.graphs."a.b"`` stays unambiguous."""
+    if isinstance(key, str) and (not key or "." in key or '"' in key):
+        return json.dumps(key, ensure_ascii=False)
+    return str(key)
+
+
+def _structural_errors(exc: ValidationError) -> list[tuple[str, str]]:
     out = []
     for err in exc.errors():
-        path = _path(raw, tuple(err["loc"]), err["type"])
+        parts = _error_path(tuple(err["loc"]))
         if err["type"] in ("union_tag_invalid", "union_tag_not_found"):
-            key = (err.get("ctx") or {}).get("discriminator", "").strip("'")
-            if key and "(" not in key and not path.endswith(key):
-                path = f"{path}.{key}" if path else key
-        out.append((path, _message(err)))
-    return out
+            key = str((err.get("ctx") or {}).get("discriminator", "")).strip("'")
+            if key and key.isidentifier():
+                parts.append(key)
+        out.append((".".join(path_key(p) for p in parts), _message(err)))
+    return list(dict.fromkeys(out))
 
 
-def _read(source: str | Path | Mapping[str, Any]) -> dict[str, Any]:
+# --------------------------------------------------------------------------------------
+# loading
+
+
+def _plain(value: Any, path: str, errors: list[tuple[str, str]]) -> Any:
+    """A deep copy of ``value`` as plain dicts, lists and Python scalars (numpy scalars and
+    arrays, tuples and other mappings are converted; non-string keys are reported)."""
+    if isinstance(value, Mapping):
+        out = {}
+        for key, item in value.items():
+            where = f"{path}.{path_key(key)}" if path else path_key(key)
+            if not isinstance(key, str):
+                errors.append((where, "keys must be strings"))
+                continue
+            out[key] = _plain(item, where, errors)
+        return out
+    if isinstance(value, list | tuple):
+        return [_plain(v, f"{path}.{k}" if path else str(k), errors) for k, v in enumerate(value)]
+    if type(value).__module__ == "numpy":
+        tolist = getattr(value, "tolist", None)
+        if tolist is not None:
+            return _plain(tolist(), path, errors)
+    return value  # a scalar (or something pydantic will reject): never mutated
+
+
+def _read(source: Any) -> dict[str, Any]:
+    if isinstance(source, Scenario):
+        return source.to_dict()
     if isinstance(source, Mapping):
-        return copy.deepcopy(dict(source))
+        errors: list[tuple[str, str]] = []
+        try:
+            data = _plain(source, "", errors)
+        except RecursionError:
+            raise ScenarioError([("", "nested too deeply (or refers to itself)")]) from None
+        if errors:
+            raise ScenarioError(errors)
+        return data
+    if not isinstance(source, str | Path):
+        raise ScenarioError(
+            [("", f"a scenario must be a TOML file or a table, got {type(source).__name__}")]
+        )
     path = Path(source)
     try:
         with path.open("rb") as fh:
@@ -559,12 +760,14 @@ def _read(source: str | Path | Mapping[str, Any]) -> dict[str, Any]:
         raise ScenarioError([(str(path), "no such file")]) from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError([(str(path), f"not valid TOML: {exc}")]) from None
+    except UnicodeDecodeError:
+        raise ScenarioError([(str(path), "not valid TOML: not UTF-8 text")]) from None
     except OSError as exc:
-        raise ScenarioError([(str(path), f"cannot read: {exc.strerror}")]) from None
+        raise ScenarioError([(str(path), f"cannot read: {exc.strerror or exc}")]) from None
 
 
 def load_scenario(
-    source: str | Path | Mapping[str, Any],
+    source: str | Path | Mapping[str, Any] | Scenario,
     overrides: Mapping[str, Any] | None = None,
     *,
     warn: bool = True,
@@ -573,8 +776,9 @@ def load_scenario(
 
     Parameters
     ----------
-    source : path or mapping
-        A TOML file, or the same structure as a dict.
+    source : path, mapping or Scenario
+        A TOML file, or the same structure as a dict (or an already loaded scenario, which is
+        validated again, e.g. with overrides).
     overrides : mapping of str to value, optional
         Dotted paths to set before validation, e.g. ``{"network.delay.value": 0.01}``.
     warn : bool
@@ -583,15 +787,19 @@ def load_scenario(
     Raises
     ------
     ScenarioError
-        With every ``(path, message)`` found.
+        With every ``(path, message)`` found: all structural problems (types, ranges, unknown
+        keys) together, or, for a structurally valid scenario, all cross-field problems.
     """
     raw = _read(source)
     if overrides:
         raw = apply_overrides(raw, overrides)
+        raw = _read(raw)  # override values may be numpy scalars, tuples, ...
     try:
         scenario = Scenario.model_validate(raw)
     except ValidationError as exc:
-        raise ScenarioError(_structural_errors(raw, exc)) from None
+        raise ScenarioError(_structural_errors(exc)) from None
+    except (TypeError, ValueError, RecursionError) as exc:  # pragma: no cover - last resort
+        raise ScenarioError([("", f"invalid scenario: {exc}")]) from None
     from .checks import semantic_errors, semantic_warnings
 
     errors = semantic_errors(scenario)
