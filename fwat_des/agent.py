@@ -147,4 +147,3 @@ class Agent:
         if abs(u) > self.max_abs_input:
             self.max_abs_input = abs(u)
         sim.dynamics.commit(i, t, u)
-

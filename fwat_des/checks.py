@@ -193,8 +193,12 @@ def semantic_warnings(sc: Scenario) -> list[str]:
 
 
 def roundoff_amplification(c: float) -> float:
-    """∏_{1 ≤ m ≤ c/2} |1 − c/m|: growth of round-off over the last samples before tf (SPEC §1.4)."""
-    log_sum = sum(math.log(abs(1.0 - c / m)) for m in range(1, int(c / 2) + 1) if m != c)
+    """∏_{1 ≤ m ≤ c/2} |1 − c/m|: the growth of round-off over the last samples before tf.
+
+    Linearised near tf with m samples left, one sample multiplies a mode by 1 − c/m
+    (SPEC §1.4); capped at 1e304 to stay finite.
+    """
+    log_sum = sum(math.log(abs(1.0 - c / m)) for m in range(1, int(c / 2) + 1))
     return math.exp(min(log_sum, 700.0))
 
 

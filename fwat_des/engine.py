@@ -70,9 +70,7 @@ class Simulation:
         self.law = make_law(sc.protocol, sc.time.tf)
         guard = sc.protocol.guard
         self.freeze_ns = (
-            self.tf_ns - to_ns(guard.freeze_before)
-            if guard.freeze_before is not None
-            else math.inf
+            self.tf_ns - to_ns(guard.freeze_before) if guard.freeze_before is not None else math.inf
         )
         self.input_limit = guard.input_limit
         self.blowup = sc.log.blowup
@@ -149,9 +147,7 @@ class Simulation:
         self.network.finish(self.stop_ns)
 
 
-def simulate(
-    scenario: Scenario, *, progress: Callable[[float], None] | None = None
-) -> Result:
+def simulate(scenario: Scenario, *, progress: Callable[[float], None] | None = None) -> Result:
     """Run one scenario through the discrete-event engine.
 
     Parameters

@@ -172,7 +172,9 @@ class MessageLog:
             self.status[msg_id] = new
 
     def frame(self) -> pd.DataFrame:
-        status = np.frombuffer(self.status, dtype=np.int8) if len(self.status) else np.zeros(0, np.int8)
+        status = (
+            np.frombuffer(self.status, dtype=np.int8) if len(self.status) else np.zeros(0, np.int8)
+        )
         arrives = np.frombuffer(self.arrives_at, dtype=np.int64).astype(float) / NS_PER_S
         arrived = (status == DELIVERED) | (status == STALE)
         return pd.DataFrame(
@@ -252,7 +254,9 @@ class Network:
         link = self.links.get((src, dst))
         if link is None:
             over = self.overrides.get((src, dst))
-            dspec = over.delay if over is not None and over.delay is not None else self.default_delay
+            dspec = (
+                over.delay if over is not None and over.delay is not None else self.default_delay
+            )
             lspec = over.loss if over is not None and over.loss is not None else self.default_loss
             delay = DELAYS[dspec.model](dspec, stream(self.seed, "delay", src, dst))
             loss = LOSSES[lspec.model](lspec, stream(self.seed, "loss", src, dst))

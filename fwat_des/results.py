@@ -124,7 +124,9 @@ def build_result(sim: Simulation, extra: dict[str, Any]) -> Result:
         data[c] = arr[:rows].reshape(-1)
     states = pd.DataFrame(data)
     messages = sim.network.log.frame()
-    events = [(t, kind, detail) for t, kind, detail in sim.topology.events() if t <= to_s(sim.stop_ns)]
+    events = [
+        (t, kind, detail) for t, kind, detail in sim.topology.events() if t <= to_s(sim.stop_ns)
+    ]
     status = "ok"
     diverged_at = None
     if sim.diverged_at is not None:
@@ -133,9 +135,7 @@ def build_result(sim: Simulation, extra: dict[str, Any]) -> Result:
         events.append((diverged_at, "diverged", sim.diverged_detail))
     events_df = pd.DataFrame(events, columns=EVENT_COLUMNS)
     x0 = sim.dynamics.initial_consensus_values()
-    metrics = compute_metrics(
-        states, sc, x0.mean(axis=0), status=status, diverged_at=diverged_at
-    )
+    metrics = compute_metrics(states, sc, x0.mean(axis=0), status=status, diverged_at=diverged_at)
     metrics["max_abs_input"] = max((a.max_abs_input for a in sim.agents), default=0.0)
     metrics.update(sim.network.counts())
     lam2 = sim.topology.lambda2_min()

@@ -5,11 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import EXAMPLE1_GRAPHS
 
 import fwat_des as fd
 from fwat_des.graphs import build_graph, laplacian
-
-from conftest import EXAMPLE1_GRAPHS
 
 EX1 = {"graphs": EXAMPLE1_GRAPHS, "cycle": {"period": 0.5, "order": ["G1", "G2", "G3"]}}
 RING5 = {"graphs": {"ring": {"generator": "cycle"}}, "schedule": [[0.0, "ring"]]}
@@ -47,8 +46,12 @@ def test_pt_linear_des_against_closed_modal_solution(make):
     errs = []
     for h in (4e-3, 2e-3, 1e-3):
         sc = make(
-            {"protocol": {"law": "pt-linear", "kappa": kappa}, "agents.n": 5,
-             "sampling.period": h, "time.end": t},
+            {
+                "protocol": {"law": "pt-linear", "kappa": kappa},
+                "agents.n": 5,
+                "sampling.period": h,
+                "time.end": t,
+            },
             topology=RING5,
         )
         res = fd.simulate(sc)

@@ -35,7 +35,9 @@ def test_large_initial_spread_overflows_and_is_reported(make):
 
 
 def test_input_limit_keeps_the_overflow_finite(make):
-    sc = make({"agents.x0": {"uniform": [0.0, 40.0]}, "protocol.guard.input_limit": 10.0}, topology=RING)
+    sc = make(
+        {"agents.x0": {"uniform": [0.0, 40.0]}, "protocol.guard.input_limit": 10.0}, topology=RING
+    )
     res = fd.simulate(sc)
     assert res.metrics["status"] == "ok"
     assert res.metrics["max_abs_input"] <= 10.0

@@ -44,7 +44,10 @@ def test_states_bit_for_bit_constant_during_empty_interval(make):
 @pytest.mark.parametrize(
     "network",
     [
-        {"delay": {"model": "uniform", "low": 0.0, "high": 0.004}, "loss": {"model": "bernoulli", "p": 0.2}},
+        {
+            "delay": {"model": "uniform", "low": 0.0, "high": 0.004},
+            "loss": {"model": "bernoulli", "p": 0.2},
+        },
         {"delay": {"model": "exponential", "mean": 0.002}, "loss": {"model": "none"}},
         {
             "delay": {"model": "lognormal", "median": 0.002, "sigma": 0.8, "offset": 0.0005},
@@ -59,7 +62,9 @@ def test_message_conservation_and_edges(make, network):
     res = fd.simulate(sc)
     m = res.metrics
     counts = res.messages.status.value_counts()
-    total = sum(int(counts.get(s, 0)) for s in ("delivered", "lost", "stale", "link_down", "in_flight"))
+    total = sum(
+        int(counts.get(s, 0)) for s in ("delivered", "lost", "stale", "link_down", "in_flight")
+    )
     assert total == m["messages_sent"] == len(res.messages)
     for s in ("delivered", "lost", "stale", "link_down"):
         assert int(counts.get(s, 0)) == m[f"messages_{s}"]
@@ -86,7 +91,9 @@ def test_message_conservation_and_edges(make, network):
 def test_stale_rule_rederived_from_the_table(make):
     """Per link, in arrival order, a message older (by send time) than one already delivered
     is stale; every other arrival is delivered. Re-derive that from the table."""
-    sc = make(network={"delay": {"model": "uniform", "low": 0.0, "high": 0.01}}, **{"time": {"tf": 1.0}})
+    sc = make(
+        network={"delay": {"model": "uniform", "low": 0.0, "high": 0.01}}, **{"time": {"tf": 1.0}}
+    )
     res = fd.simulate(sc)
     msgs = res.messages
     arrived = msgs[msgs.status.isin(["delivered", "stale"])]

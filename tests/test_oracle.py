@@ -12,11 +12,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import EXAMPLE1_GRAPHS
 
 import fwat_des as fd
 from fwat_des.checks import diagnostics
-
-from conftest import EXAMPLE1_GRAPHS
 
 EX1 = {"graphs": EXAMPLE1_GRAPHS, "cycle": {"period": 0.5, "order": ["G1", "G2", "G3"]}}
 RING6 = {"graphs": {"ring": {"generator": "cycle"}}, "schedule": [[0.0, "ring"]]}
@@ -30,7 +29,10 @@ SWITCHING = {
     "empty_intervals": [[0.6, 0.9], [2.5, 2.75]],
 }
 GEOMETRIC = {
-    "graphs": {"geo": {"generator": "random_geometric", "radius": 0.6}, "path": {"generator": "path"}},
+    "graphs": {
+        "geo": {"generator": "random_geometric", "radius": 0.6},
+        "path": {"generator": "path"},
+    },
     "cycle": {"period": 0.25, "order": ["geo", "path"]},
     "empty_intervals": [[1.0, 1.2]],
 }

@@ -42,9 +42,15 @@ def test_gilbert_elliott_stationary_loss_rate(make):
 
 
 def test_same_seed_identical_frames(make):
-    net = {"delay": {"model": "uniform", "low": 0.0, "high": 0.003}, "loss": {"model": "bernoulli", "p": 0.2}}
-    kw = {"network": net, "sampling": {"period": 1e-3, "offsets": "random", "jitter": 1e-4},
-          "sensing": {"noise": 1e-3}}
+    net = {
+        "delay": {"model": "uniform", "low": 0.0, "high": 0.003},
+        "loss": {"model": "bernoulli", "p": 0.2},
+    }
+    kw = {
+        "network": net,
+        "sampling": {"period": 1e-3, "offsets": "random", "jitter": 1e-4},
+        "sensing": {"noise": 1e-3},
+    }
     a = fd.simulate(make(**kw))
     b = fd.simulate(make(**kw))
     pd.testing.assert_frame_equal(a.states, b.states, check_exact=True)
@@ -59,12 +65,22 @@ def test_streams_are_keyed_per_entity(make):
     sc4 = make(agents={"n": 4, "x0": {"uniform": [0.0, 1.0]}})
     sc5 = make(
         agents={"n": 5, "x0": {"uniform": [0.0, 1.0]}},
-        topology={"graphs": {"g": {"edges": [[0, 1], [1, 2], [2, 3], [3, 4]]}}, "schedule": [[0.0, "g"]]},
+        topology={
+            "graphs": {"g": {"edges": [[0, 1], [1, 2], [2, 3], [3, 4]]}},
+            "schedule": [[0.0, "g"]],
+        },
     )
     assert np.array_equal(initial_states(sc4)["x"], initial_states(sc5)["x"][:4])
     net = {"delay": {"model": "uniform", "low": 0.0, "high": 1.0}}
     a = Network(make(network=net))
-    b = Network(make(network={**net, "links": [{"src": 2, "dst": 3, "loss": {"model": "bernoulli", "p": 0.5}}]}))
+    b = Network(
+        make(
+            network={
+                **net,
+                "links": [{"src": 2, "dst": 3, "loss": {"model": "bernoulli", "p": 0.5}}],
+            }
+        )
+    )
     da = [a.link(0, 1).delay.draw_ns() for _ in range(5)]
     db = [b.link(0, 1).delay.draw_ns() for _ in range(5)]
     assert da == db

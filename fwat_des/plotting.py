@@ -1,0 +1,384 @@
+"""Figures of a run, as functions of its tables (so they work from a ``Result`` and from the
+files ``fwat-des run`` writes).
+
+matplotlib is imported here only, and only inside functions: importing :mod:`fwat_des` (or
+running ``fwat-des --help``) never loads it. Figures are built as plain
+:class:`matplotlib.figure.Figure` objects on an Agg canvas, never through ``pyplot``: nothing
+is shown, no global backend or figure registry is touched, and a caller who passes ``ax=``
+draws into a figure of their own.
+
+Which figures exist depends on the dynamics, and the dynamics is read off the state columns
+of the table (:func:`dynamics_of`). :data:`FIGURES` maps each dynamics to its figures, in the
+order :func:`write_figures` writes them; each figure is a function
+
+    fn(states, events, *, tf, ax=None, title=None, **kw) -> Figure
+
+To add figures for double integrators or formations, write such a function and register it,
+e.g. ``FIGURES["unicycle"]["trajectories"] = plot_trajectories``. Its name is both the PNG's
+stem and a ``kind`` of :func:`plot_result` / ``Result.plot``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    import pandas as pd
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    from .results import Result
+
+__all__ = [
+    "FIGURES",
+    "dynamics_of",
+    "plot_disagreement",
+    "plot_result",
+    "plot_states",
+    "write_figures",
+]
+
+FigureFunction = Callable[..., "Figure"]
+
+#: Figure size (inches) and resolution of the PNGs.
+FIGSIZE = (6.4, 3.8)
+DPI = 120
+#: Above this many agents the lines are coloured by a colormap and there is no legend.
+MAX_LEGEND_AGENTS = 10
+#: Above this many switches the switch instants are not drawn (they would grey the plot out).
+MAX_SWITCH_LINES = 400
+
+_SWITCH_COLOR = "0.55"
+_EMPTY_COLOR = "0.88"
+_TF_COLOR = "0.15"
+_DIVERGED_COLOR = "#c0392b"
+
+
+# --------------------------------------------------------------------------------------
+# dispatch
+
+
+def dynamics_of(states: pd.DataFrame) -> str:
+    """``"single"``, ``"double"`` or ``"unicycle"``, from the state columns present."""
+    cols = set(states.columns)
+    if {"px", "py"} <= cols or {"hx", "hy"} <= cols:
+        return "unicycle"
+    if {"x", "v"} <= cols:
+        return "double"
+    if "x" in cols:
+        return "single"
+    raise ValueError(f"cannot tell the dynamics from the state columns {sorted(cols)}")
+
+
+def plot_result(result: Result, kind: str = "states", **kwargs: Any) -> Figure:
+    """Draw figure ``kind`` of a :class:`~fwat_des.results.Result`.
+
+    ``kind`` is a name in ``FIGURES[dynamics]`` (for single integrators: ``"states"`` or
+    ``"disagreement"``). Keyword arguments (``ax``, ``title``, ...) go to the figure function;
+    ``tf`` and ``title`` default to the scenario's.
+    """
+    dyn = dynamics_of(result.states)
+    figures = FIGURES.get(dyn, {})
+    if kind not in figures:
+        known = ", ".join(repr(k) for k in figures) or "none yet"
+        raise ValueError(f"no figure {kind!r} for dynamics {dyn!r} (known: {known})")
+    kwargs.setdefault("tf", result.scenario.time.tf)
+    kwargs.setdefault("title", result.scenario.name)
+    return figures[kind](result.states, result.events, **kwargs)
+
+
+def write_figures(
+    directory: str | Path,
+    states: pd.DataFrame,
+    events: pd.DataFrame,
+    *,
+    tf: float,
+    dpi: int = DPI,
+    **kwargs: Any,
+) -> list[Path]:
+    """Write every figure of the states' dynamics as ``directory/NAME.png``.
+
+    For single integrators: ``states.png`` and ``disagreement.png``. Extra keyword arguments
+    (e.g. ``title``) go to every figure function. Returns the paths written (none for a
+    dynamics without registered figures).
+    """
+    directory = Path(directory)
+    paths = []
+    for name, fn in FIGURES.get(dynamics_of(states), {}).items():
+        fig = fn(states, events, tf=tf, **kwargs)
+        path = directory / f"{name}.png"
+        fig.savefig(path, dpi=dpi)
+        paths.append(path)
+    return paths
+
+
+# --------------------------------------------------------------------------------------
+# figures
+
+
+def plot_states(
+    states: pd.DataFrame,
+    events: pd.DataFrame,
+    *,
+    tf: float,
+    ax: Axes | None = None,
+    column: str = "x",
+    ylabel: str | None = None,
+    title: str | None = None,
+    reference: pd.DataFrame | None = None,
+) -> Figure:
+    """Each agent's ``column`` (default the state x) against t, as the paper's Fig. 3b.
+
+    Graph switches are thin grey vertical lines, empty-graph intervals are shaded, tf is a
+    dashed line labelled t_f, and a divergence is marked in red. ``reference`` (a table like
+    ``states``, e.g. :func:`fwat_des.reference.continuous`) is drawn over it in thin black
+    dashes, labelled "continuous time".
+    """
+    import numpy as np
+
+    fig, ax = _figure(ax)
+    wide = (
+        states.drop_duplicates(["t", "agent"], keep="last")
+        .pivot(index="t", columns="agent", values=column)
+        .sort_index()
+    )
+    t = wide.index.to_numpy(dtype=float)
+    n = wide.shape[1]
+    if n > MAX_LEGEND_AGENTS:
+        from matplotlib import colormaps
+
+        colors = colormaps["viridis"](np.linspace(0.0, 0.95, n))
+        lines = ax.plot(t, wide.to_numpy(dtype=float), lw=0.9, **_markers(t))
+        for line, color in zip(lines, colors, strict=True):
+            line.set_color(color)
+    else:
+        for agent in wide.columns:
+            y = wide[agent].to_numpy(dtype=float)
+            ax.plot(t, y, lw=1.5, label=f"agent {agent}", **_markers(t))
+    if reference is not None and column in reference.columns and len(reference):
+        ref = reference.pivot(index="t", columns="agent", values=column).sort_index()
+        rt = ref.index.to_numpy(dtype=float)
+        for k, agent in enumerate(ref.columns):
+            ax.plot(
+                rt,
+                ref[agent].to_numpy(dtype=float),
+                color="black",
+                lw=0.8,
+                ls=(0, (3, 3)),
+                label="continuous time" if k == 0 else None,
+            )
+    _time_axis(ax, t, events, tf)
+    ax.set_ylabel(ylabel or rf"${column}_i(t)$")
+    _finish(ax, title, legend=True, note=f"{n} agents" if n > MAX_LEGEND_AGENTS else None)
+    return fig
+
+
+def plot_disagreement(
+    states: pd.DataFrame,
+    events: pd.DataFrame,
+    *,
+    tf: float,
+    ax: Axes | None = None,
+    title: str | None = None,
+    reference: pd.DataFrame | None = None,
+) -> Figure:
+    """The disagreement max_i x_i − min_i x_i against t, on a log axis, with the same markings.
+
+    A log axis cannot show zero: values below 1e-16 of the largest (round-off level) are drawn
+    at that floor, which is then marked; a disagreement that is zero throughout is said so.
+    ``reference`` (a continuous-time table) adds its disagreement in thin black dashes.
+    """
+    import numpy as np
+
+    from .results import disagreement
+
+    fig, ax = _figure(ax)
+    spread = disagreement(states)
+    t = spread.index.to_numpy(dtype=float)
+    d = spread.to_numpy(dtype=float)
+    finite = np.isfinite(d)
+    t, d = t[finite], d[finite]
+    ax.set_yscale("log")
+    top = float(d.max()) if len(d) else 0.0
+    if top > 0:
+        floor = max(top * 1e-16, float(np.finfo(float).tiny))
+        clipped = d < floor
+        ax.plot(t, np.maximum(d, floor), color="C0", lw=1.6, label="simulated", **_markers(t))
+        if reference is not None and len(reference):
+            ref = disagreement(reference)
+            ax.plot(
+                ref.index.to_numpy(dtype=float),
+                np.maximum(ref.to_numpy(dtype=float), floor),
+                color="black",
+                lw=0.8,
+                ls=(0, (3, 3)),
+                label="continuous time",
+            )
+        if clipped.any():
+            ax.axhline(floor, color="0.4", lw=0.8, ls=":", label="below round-off (drawn here)")
+    else:
+        ax.set_ylim(1e-16, 1.0)
+        ax.text(
+            0.5,
+            0.5,
+            "disagreement is 0 throughout",
+            transform=ax.transAxes,
+            ha="center",
+            va="center",
+            color="0.3",
+        )
+    _time_axis(ax, t, events, tf)
+    ax.set_ylabel(r"disagreement  max$_i\,x_i$ − min$_i\,x_i$")
+    _finish(ax, title, legend=True)
+    return fig
+
+
+FIGURES: dict[str, dict[str, FigureFunction]] = {
+    "single": {"states": plot_states, "disagreement": plot_disagreement},
+    # x (and the disagreement of x) exist for double integrators too; add v(t), e(t) here.
+    "double": {"states": plot_states, "disagreement": plot_disagreement},
+}
+
+
+# --------------------------------------------------------------------------------------
+# shared pieces
+
+
+def _figure(ax: Axes | None) -> tuple[Figure, Axes]:
+    if ax is not None:
+        return ax.figure, ax  # type: ignore[return-value]
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=FIGSIZE, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig, fig.add_subplot()
+
+
+def _time_axis(ax: Axes, t: Any, events: pd.DataFrame, tf: float) -> None:
+    """x limits, switches, empty intervals, tf and divergence on a time axis."""
+    lo = float(t.min()) if len(t) else 0.0
+    hi = float(t.max()) if len(t) else tf
+    hi = max(hi, lo)
+    xt = ax.get_xaxis_transform()  # x in data, y in axes fraction
+    ev = _events(events)
+
+    switches = [s for s, kind, _ in ev if kind == "switch" and lo <= s <= hi]
+    if 0 < len(switches) <= MAX_SWITCH_LINES:
+        ax.vlines(
+            switches,
+            0,
+            1,
+            transform=xt,
+            colors=_SWITCH_COLOR,
+            lw=0.6,
+            alpha=0.7,
+            zorder=1.0,
+            label="graph switch",
+        )
+
+    label = "no edges"
+    for a, b in _empty_spans(ev, lo, hi):
+        ax.axvspan(a, b, color=_EMPTY_COLOR, lw=0, zorder=0, label=label)
+        label = None
+
+    ax.axvline(tf, color=_TF_COLOR, ls="--", lw=1.0, zorder=1.5)
+    ax.annotate(
+        r"$t_f$",
+        xy=(tf, 1.0),
+        xycoords=xt,
+        xytext=(0, 2),
+        textcoords="offset points",
+        ha="center",
+        va="bottom",
+        fontsize=11,
+    )
+
+    right = max(hi, tf)  # a run that stopped early (diverged) still shows where tf is
+    if not right > lo:
+        right = lo + 1.0
+    for s, kind, _ in ev:
+        if kind == "diverged":
+            ax.axvline(s, color=_DIVERGED_COLOR, ls=":", lw=1.4, zorder=2, label="diverged")
+            left_half = s < lo + 0.5 * (right - lo)
+            ax.annotate(
+                f"diverged at t = {s:.4g} s",
+                xy=(s, 0.5),
+                xycoords=xt,
+                xytext=(5 if left_half else -5, 0),
+                textcoords="offset points",
+                ha="left" if left_half else "right",
+                va="center",
+                color=_DIVERGED_COLOR,
+                fontsize=9,
+            )
+
+    ax.set_xlim(lo, right)
+    ax.set_xlabel(r"time $t$ (s)")
+    if len(switches) > MAX_SWITCH_LINES:
+        ax.text(
+            0.99,
+            0.01,
+            f"{len(switches)} graph switches (not drawn)",
+            transform=ax.transAxes,
+            ha="right",
+            va="bottom",
+            fontsize=7,
+            color="0.4",
+        )
+
+
+def _markers(t: Any) -> dict[str, Any]:
+    """Dots on a line with few points (a run that diverged early), else nothing."""
+    return {"marker": "o", "ms": 3.5} if len(t) < 30 else {}
+
+
+def _events(events: pd.DataFrame | None) -> list[tuple[float, str, str]]:
+    if events is None or len(events) == 0:
+        return []
+    rows = zip(events["t"], events["kind"], events["detail"], strict=True)
+    return sorted((float(t), str(k), "" if d is None else str(d)) for t, k, d in rows)
+
+
+def _empty_spans(
+    ev: list[tuple[float, str, str]], lo: float, hi: float
+) -> list[tuple[float, float]]:
+    """Empty-graph intervals from paired ``empty_start``/``empty_end`` events, clipped to the
+    plotted range (an interval that starts before the table or outlasts it is still shaded)."""
+    spans = []
+    start: float | None = None
+    for s, kind, _ in ev:
+        if kind == "empty_start":
+            if start is None:
+                start = s
+        elif kind == "empty_end":
+            spans.append((lo if start is None else start, s))
+            start = None
+    if start is not None:
+        spans.append((start, hi))
+    return [(max(a, lo), min(b, hi)) for a, b in spans if min(b, hi) > max(a, lo)]
+
+
+def _finish(ax: Axes, title: str | None, *, legend: bool, note: str | None = None) -> None:
+    for side in ("top", "right"):
+        ax.spines[side].set_visible(False)
+    ax.grid(True, which="major", color="0.92", lw=0.6)
+    ax.set_axisbelow(True)
+    if title:
+        ax.set_title(title, fontsize=10, loc="left", pad=12)
+    if legend:
+        handles, labels = ax.get_legend_handles_labels()
+        if handles:
+            ax.legend(
+                handles,
+                labels,
+                loc="upper left",
+                bbox_to_anchor=(1.01, 1.0),
+                frameon=False,
+                fontsize=8.5,
+                handlelength=1.8,
+            )
+    if note:
+        ax.text(0.99, 0.98, note, transform=ax.transAxes, ha="right", va="top", fontsize=8)

@@ -1,0 +1,208 @@
+"""Figures (fwat_des.plotting): functions of the tables, dispatch on the state columns."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import fwat_des
+from fwat_des import plotting
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def result():
+    """Example-1 graphs on a short horizon, with an empty interval: switches, shading, tf."""
+    sc = fwat_des.load_scenario(
+        {
+            "name": "plot-test",
+            "seed": 5,
+            "time": {"tf": 1.0, "end": 1.2},
+            "agents": {"n": 4, "x0": {"uniform": [0.0, 1.0]}},
+            "protocol": {"law": "fwat", "eta": 3.0},
+            "sampling": {"period": 2e-3},
+            "topology": {
+                "graphs": {
+                    "G1": {"edges": [[0, 1], [0, 3], [2, 1]]},
+                    "G2": {"edges": [[0, 3], [2, 1], [2, 3]]},
+                    "G3": {"edges": [[1, 0], [0, 3], [3, 2]]},
+                },
+                "cycle": {"period": 0.25, "order": ["G1", "G2", "G3"]},
+                "empty_intervals": [[0.5, 0.6]],
+            },
+        },
+        warn=False,
+    )
+    res = fwat_des.simulate(sc)
+    assert res.metrics["status"] == "ok"
+    return res
+
+
+def _states(values: np.ndarray, times: np.ndarray) -> pd.DataFrame:
+    """A long states table from an array (times × agents)."""
+    n = values.shape[1]
+    return pd.DataFrame(
+        {
+            "t": np.repeat(times, n),
+            "agent": np.tile(np.arange(n), len(times)),
+            "x": values.reshape(-1),
+            "u": 0.0,
+        }
+    )
+
+
+NO_EVENTS = pd.DataFrame({"t": [], "kind": [], "detail": []})
+
+
+def test_plot_states_draws_each_agent_and_the_markings(result):
+    fig = plotting.plot_states(result.states, result.events, tf=1.0)
+    ax = fig.axes[0]
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert labels[:4] == ["agent 0", "agent 1", "agent 2", "agent 3"]
+    assert "graph switch" in labels and "no edges" in labels
+    # one line per agent, each spanning the whole log
+    agent_lines = [ln for ln in ax.get_lines() if ln.get_label().startswith("agent")]
+    assert len(agent_lines) == 4
+    assert agent_lines[0].get_xdata()[-1] == pytest.approx(1.2)
+    # tf: a dashed vertical line at 1.0, labelled t_f
+    dashed = [ln for ln in ax.get_lines() if ln.get_linestyle() == "--"]
+    assert any(np.allclose(ln.get_xdata(), 1.0) for ln in dashed)
+    assert any(t.get_text() == "$t_f$" for t in ax.texts)
+    # the empty interval [0.5, 0.6) is shaded
+    spans = [p for p in ax.patches if p.get_label() == "no edges"]
+    assert len(spans) == 1
+    assert spans[0].get_x() == pytest.approx(0.5) and spans[0].get_width() == pytest.approx(0.1)
+    # switches at 0.25, 0.5, ...: one collection of vertical lines
+    switches = [c for c in ax.collections if c.get_label() == "graph switch"]
+    assert len(switches) == 1 and len(switches[0].get_segments()) >= 4
+
+
+def test_plot_disagreement_is_on_a_log_axis(result):
+    fig = plotting.plot_disagreement(result.states, result.events, tf=1.0)
+    ax = fig.axes[0]
+    assert ax.get_yscale() == "log"
+    line = ax.get_lines()[0]
+    spread = fwat_des.results.disagreement(result.states)
+    np.testing.assert_allclose(line.get_ydata(), spread.to_numpy())
+
+
+def test_plot_disagreement_handles_zeros_without_warnings():
+    times = np.linspace(0.0, 1.0, 11)
+    values = np.zeros((11, 3))
+    values[:5] = np.linspace(1.0, 0.1, 5)[:, None] * np.array([0.0, 0.5, 1.0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fig = plotting.plot_disagreement(_states(values, times), NO_EVENTS, tf=1.0)
+        fig.canvas.draw()
+        ax = fig.axes[0]
+        y = ax.get_lines()[0].get_ydata()
+        assert np.all(y > 0)  # zeros drawn at the round-off floor
+        assert "below round-off (drawn here)" in [t.get_text() for t in ax.get_legend().get_texts()]
+        # zero throughout: said so, no line
+        flat = _states(np.full((11, 3), 0.25), times)
+        fig = plotting.plot_disagreement(flat, NO_EVENTS, tf=1.0)
+        fig.canvas.draw()
+        assert any("0 throughout" in t.get_text() for t in fig.axes[0].texts)
+
+
+def test_plot_into_a_given_axes(result):
+    from matplotlib.figure import Figure
+
+    fig = Figure()
+    left, right = fig.subplots(1, 2)
+    assert plotting.plot_states(result.states, result.events, tf=1.0, ax=left) is fig
+    assert plotting.plot_disagreement(result.states, result.events, tf=1.0, ax=right) is fig
+    assert left.get_lines() and right.get_lines()
+
+
+def test_result_plot_dispatches_on_kind(result):
+    fig = result.plot()
+    assert fig.axes[0].get_ylabel() == "$x_i(t)$"
+    assert fig.axes[0].get_yscale() == "linear"
+    assert result.plot("disagreement").axes[0].get_yscale() == "log"
+    with pytest.raises(ValueError, match="no figure 'phase'"):
+        result.plot("phase")
+
+
+def test_write_figures_writes_pngs(result, tmp_path):
+    paths = plotting.write_figures(tmp_path, result.states, result.events, tf=1.0, title="t")
+    assert [p.name for p in paths] == ["states.png", "disagreement.png"]
+    for p in paths:
+        data = p.read_bytes()
+        assert data.startswith(PNG_SIGNATURE) and len(data) > 5_000
+
+
+def test_dynamics_of_reads_the_state_columns():
+    assert plotting.dynamics_of(pd.DataFrame(columns=["t", "agent", "x", "u"])) == "single"
+    assert plotting.dynamics_of(pd.DataFrame(columns=["t", "agent", "x", "v", "u"])) == "double"
+    uni = ["t", "agent", "px", "py", "theta", "hx", "hy", "speed", "omega", "ux", "uy"]
+    assert plotting.dynamics_of(pd.DataFrame(columns=uni)) == "unicycle"
+    with pytest.raises(ValueError):
+        plotting.dynamics_of(pd.DataFrame(columns=["t", "agent"]))
+
+
+def test_dynamics_without_figures_write_none(tmp_path):
+    uni = pd.DataFrame(columns=["t", "agent", "px", "py", "hx", "hy"])
+    assert plotting.write_figures(tmp_path, uni, NO_EVENTS, tf=1.0) == []
+
+
+def test_many_agents_use_a_colormap_and_no_legend():
+    times = np.linspace(0.0, 1.0, 50)
+    values = np.outer(1.0 - times, np.linspace(0.0, 1.0, 25))
+    fig = plotting.plot_states(_states(values, times), NO_EVENTS, tf=1.0)
+    ax = fig.axes[0]
+    assert len(ax.get_lines()) == 25 + 1  # agents + tf
+    assert ax.get_legend() is None
+    assert any(t.get_text() == "25 agents" for t in ax.texts)
+
+
+def test_diverged_run_is_marked():
+    times = np.array([0.0, 0.01])
+    values = np.array([[0.0, 1.0], [0.5, 0.6]])
+    events = pd.DataFrame({"t": [0.02], "kind": ["diverged"], "detail": ["agent 0: u = inf"]})
+    fig = plotting.plot_states(_states(values, times), events, tf=1.0)
+    ax = fig.axes[0]
+    assert "diverged" in [t.get_text() for t in ax.get_legend().get_texts()]
+    assert any(t.get_text().startswith("diverged at t = 0.02") for t in ax.texts)
+    assert ax.get_xlim()[1] == pytest.approx(1.0)  # tf still shown
+
+
+def test_empty_spans_pairs_and_clips():
+    ev = [(0.2, "empty_start", ""), (0.4, "empty_end", ""), (0.9, "empty_start", "")]
+    assert plotting._empty_spans(ev, 0.0, 1.0) == [(0.2, 0.4), (0.9, 1.0)]
+    assert plotting._empty_spans([(0.3, "empty_end", "")], 0.0, 1.0) == [(0.0, 0.3)]
+
+
+def test_matplotlib_is_loaded_only_when_plotting(tmp_path):
+    root = str(Path(fwat_des.__file__).resolve().parents[1])
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
+    code = (
+        "import sys, numpy as np, pandas as pd\n"
+        "import fwat_des, fwat_des.plotting as p, fwat_des.results, fwat_des.engine\n"
+        "assert 'matplotlib' not in sys.modules\n"
+        "s = pd.DataFrame({'t': [0.0, 0.0, 1.0, 1.0], 'agent': [0, 1, 0, 1],\n"
+        "                  'x': [0.0, 1.0, 0.5, 0.5], 'u': 0.0})\n"
+        "e = pd.DataFrame({'t': [], 'kind': [], 'detail': []})\n"
+        f"p.write_figures({str(tmp_path)!r}, s, e, tf=1.0)\n"
+        "assert 'matplotlib' in sys.modules and 'matplotlib.pyplot' not in sys.modules\n"
+        "print('ok')\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=60,
+        check=False,
+    )
+    assert proc.stdout.strip() == "ok", proc.stderr
+    assert (tmp_path / "states.png").is_file()
