@@ -343,11 +343,17 @@ def write_run_files(
             res.states,
             res.events,
             tf=res.scenario.time.tf,
-            title=res.scenario.name,
+            title=figure_title(res.scenario.name, res.scenario.protocol.law),
             reference=reference,
         )
         names += [p.name for p in paths]
     return names
+
+
+def figure_title(name: Any, law: Any) -> str | None:
+    """``name — law`` for the figures (either part may be missing)."""
+    parts = [str(p) for p in (name, law) if isinstance(p, str)]
+    return " — ".join(parts) or None
 
 
 #: the continuous-time overlay is computed for runs up to this many agents, at most at
@@ -662,7 +668,8 @@ def cmd_plot(args: argparse.Namespace) -> int:
     events = pd.read_parquet(directory / "events.parquet")
     ref_path = directory / "reference.parquet"
     reference = pd.read_parquet(ref_path) if ref_path.is_file() else None
-    title = data.get("name") if isinstance(data.get("name"), str) else None
+    protocol = data.get("protocol") if isinstance(data.get("protocol"), dict) else {}
+    title = figure_title(data.get("name"), protocol.get("law"))
     paths = write_figures(directory, states, events, tf=float(tf), title=title, reference=reference)
     if paths:
         _out("wrote " + " ".join(str(p) for p in paths))
