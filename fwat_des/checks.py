@@ -17,8 +17,6 @@ TF_LAWS = ("fwat", "pal", "pt-linear", "fwat-double")
 #: Largest number of switches a periodic cycle may make over [t0, end] (each is a segment the
 #: topology keeps in memory).
 MAX_CYCLE_STEPS = 1_000_000
-#: Spectral warnings use dense eigenvalues; above this many agents they are skipped.
-MAX_SPECTRAL_N = 2000
 
 
 def _per_agent(errors, path: str, value: Any, n: int) -> None:
@@ -166,10 +164,6 @@ def semantic_warnings(sc: Scenario) -> list[str]:
 
     Runs on a scenario that passed :func:`semantic_errors`.
     """
-    if sc.agents.n > MAX_SPECTRAL_N:
-        return [
-            f"agents.n: spectral checks (connectedness, η bound) skipped for n > {MAX_SPECTRAL_N}"
-        ]
     from .graphs import Topology
 
     topo = Topology(sc)

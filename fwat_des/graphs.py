@@ -10,7 +10,7 @@ import networkx as nx
 import numpy as np
 
 from .clock import to_ns, to_s
-from .scenario import EdgesGraph, Scenario
+from .schema import EdgesGraph, Scenario
 from .streams import name_id, stream
 
 Edge = tuple[int, int]
@@ -65,15 +65,40 @@ class Spectrum:
     connected: bool
 
 
+#: above this many agents spectra are computed with sparse Lanczos iterations, not densely
+DENSE_SPECTRUM_MAX_N = 1000
+
+
 def spectrum(edges: frozenset[Edge], n: int) -> Spectrum:
-    """λ2, λmax and connectedness of a graph on ``n`` agents."""
+    """λ2, λmax and connectedness of a graph on ``n`` agents.
+
+    Dense ``eigvalsh`` up to :data:`DENSE_SPECTRUM_MAX_N` agents; beyond, ``eigsh`` on the
+    sparse Laplacian (λmax directly, λ2 on the operator deflated of the consensus direction).
+    """
     if n == 1:
         return Spectrum(0.0, 0.0, True)
-    ev = np.linalg.eigvalsh(laplacian(edges, n))
     g = nx.Graph()
     g.add_nodes_from(range(n))
     g.add_edges_from(edges)
-    return Spectrum(float(max(ev[1], 0.0)), float(ev[-1]), nx.is_connected(g))
+    connected = nx.is_connected(g)
+    if n <= DENSE_SPECTRUM_MAX_N:
+        ev = np.linalg.eigvalsh(laplacian(edges, n))
+        return Spectrum(float(max(ev[1], 0.0)), float(ev[-1]), connected)
+    if not edges:
+        return Spectrum(0.0, 0.0, connected)
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import LinearOperator, eigsh
+
+    L = sp.csr_matrix(nx.laplacian_matrix(g, nodelist=range(n)), dtype=float)
+    lmax = float(eigsh(L, k=1, which="LA", tol=1e-10, return_eigenvectors=False)[0])
+    if not connected:
+        return Spectrum(0.0, lmax, connected)
+    # λ2 = c − (largest eigenvalue of c·I − L on 1⊥): Lanczos on the deflated operator (LU
+    # factors of expander Laplacians fill in, so shift-invert is far slower)
+    c = 1.01 * lmax
+    shifted = LinearOperator((n, n), matvec=lambda v: c * v - L @ v - c * v.mean(), dtype=float)
+    top = eigsh(shifted, k=1, which="LA", tol=1e-12, maxiter=100 * n, return_eigenvectors=False)
+    return Spectrum(float(max(c - top[0], 0.0)), lmax, connected)
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .scenario import Normal, Scenario, Uniform
+from .schema import Normal, Scenario, Uniform
 from .streams import stream
 
 

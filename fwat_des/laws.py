@@ -25,7 +25,7 @@ import math
 from typing import ClassVar
 
 from .clock import NS_PER_S, to_ns
-from .scenario import ProtocolSection
+from .schema import ProtocolSection
 
 
 def exp(y: float) -> float:

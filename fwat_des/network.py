@@ -33,7 +33,7 @@ import numpy as np
 import pandas as pd
 
 from .clock import NS_PER_S, to_ns, to_s
-from .scenario import Scenario
+from .schema import Scenario
 from .streams import BufferedDraws, stream
 
 STATUSES = ("delivered", "lost", "stale", "link_down", "in_flight")

@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 
 from .clock import to_s
-from .scenario import Scenario
+from .schema import Scenario
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure

@@ -14,6 +14,7 @@ import pytest
 
 import fwat_des
 from fwat_des import cli
+from fwat_des import rundir
 from fwat_des.cli import main
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -304,7 +305,7 @@ def test_failure_while_writing_leaves_nothing(small, tmp_path, capsys, monkeypat
     def broken(*args, **kwargs):
         raise OSError("disk full")
 
-    monkeypatch.setattr(cli, "write_run_files", broken)
+    monkeypatch.setattr(rundir, "write_run_files", broken)
     assert main(["run", str(small), "--out", str(tmp_path / "out")]) == 1
     assert "error: OSError: disk full" in capsys.readouterr().err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["small.toml"]
@@ -321,8 +322,8 @@ def test_json_safe_makes_strict_json():
     import numpy as np
 
     value = {"a": float("nan"), "b": [np.float64(np.inf), np.int64(3)], "c": np.bool_(True)}
-    assert cli.json_safe(value) == {"a": None, "b": [None, 3], "c": True}
-    json.dumps(cli.json_safe(value), allow_nan=False)
+    assert rundir.json_safe(value) == {"a": None, "b": [None, 3], "c": True}
+    json.dumps(rundir.json_safe(value), allow_nan=False)
 
 
 def test_progress_bar_only_on_a_terminal(small, monkeypatch, capsys):

@@ -174,3 +174,20 @@ def test_single_agent_and_pair(make):
         )
     )
     assert two.metrics["disagreement_at_tf"] < 1e-6
+
+
+def test_sparse_spectrum_matches_dense(monkeypatch):
+    """Beyond DENSE_SPECTRUM_MAX_N agents, λ2 and λmax come from Lanczos iterations: they
+    agree with the dense eigenvalues."""
+    import networkx as nx
+
+    from fwat_des import graphs
+
+    g = nx.random_regular_graph(4, 300, seed=2)
+    edges = frozenset((min(a, b), max(a, b)) for a, b in g.edges())
+    dense = graphs.spectrum(edges, 300)
+    monkeypatch.setattr(graphs, "DENSE_SPECTRUM_MAX_N", 10)
+    sparse = graphs.spectrum(edges, 300)
+    assert sparse.connected and dense.connected
+    assert sparse.lambda2 == pytest.approx(dense.lambda2, rel=1e-8)
+    assert sparse.lambda_max == pytest.approx(dense.lambda_max, rel=1e-8)
