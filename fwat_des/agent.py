@@ -93,6 +93,21 @@ class Agent:
             yield sim.phase2(t)
             self.compute_and_hold(t)
 
+    def guarded(self, t: int, u: float) -> float:
+        """The guards after the law (SPEC §2): ``freeze_before``, then ``input_limit``."""
+        sim = self.sim
+        if t >= sim.freeze_ns:
+            return 0.0
+        limit = sim.input_limit
+        if limit is not None and not math.isnan(u):
+            return min(max(u, -limit), limit)
+        return u
+
+    def noisy(self, measurements: list[float]) -> list[float]:
+        if self.noise_draws is None:
+            return measurements
+        return [m + self.noise * self.noise_draws.next() for m in measurements]
+
     # phase 1 ---------------------------------------------------------------------------
     def sense_and_send(self, t: int) -> None:
         sim, i = self.sim, self.i
@@ -108,8 +123,7 @@ class Agent:
                     rel.append(msg[1] - xi)
         else:
             rel = [value(j, t) - xi for j in nbrs]
-        if self.noise_draws is not None:
-            rel = [r + self.noise * self.noise_draws.next() for r in rel]
+        rel = self.noisy(rel)
         s = 0.0
         for r in rel:
             s += r
@@ -135,11 +149,7 @@ class Agent:
             u = sim.law.input(t, self._s, self._rel, received)
         except (OverflowError, ZeroDivisionError):
             u = math.nan
-        if t >= sim.freeze_ns:
-            u = 0.0
-        limit = sim.input_limit
-        if limit is not None and not math.isnan(u):
-            u = min(max(u, -limit), limit)
+        u = self.guarded(t, u)
         x = sim.dynamics.value(i, t)
         if not (math.isfinite(u) and math.isfinite(x) and abs(x) <= sim.blowup):
             sim.diverge(t, f"agent {i}: u = {u:.6g}, x = {x:.6g}")
@@ -147,3 +157,70 @@ class Agent:
         if abs(u) > self.max_abs_input:
             self.max_abs_input = abs(u)
         sim.dynamics.commit(i, t, u)
+
+
+class SecondOrderAgent(Agent):
+    """Agent i with double-integrator (or unicycle-hand) dynamics and ``fwat-double``.
+
+    Per coordinate c it senses ``s_i = Σ_j (x_j − x_i)`` and ``r_i = Σ_j (v_j − v_i)`` on the
+    consensus variable x − x*, broadcasts ``(s_i, r_i)`` (and, for ``sensing.mode =
+    "messages"``, its own x and v), and in phase 2 computes ``(u, e)`` per coordinate from the
+    ``(s_j, r_j)`` it holds. The coordinates are decoupled (SPEC §1.3: L ⊗ I2).
+    """
+
+    def __init__(self, sim: Simulation, i: int):
+        super().__init__(sim, i)
+        self.dims = sim.dynamics.dims
+        self._r: tuple[float, ...] = ()
+
+    def sense_and_send(self, t: int) -> None:
+        sim, i, dims = self.sim, self.i, self.dims
+        nbrs = sim.topology.neighbours(t)[i]
+        dyn = sim.dynamics
+        xi, vi = dyn.value(i, t), dyn.velocity(i, t)
+        if self.sense_by_messages:
+            pairs = []
+            for j in nbrs:
+                msg = sim.network.held(i, j, t, inclusive=False)
+                if msg is not None:
+                    pairs.append((msg[2], msg[3]))
+        else:
+            pairs = [(dyn.value(j, t), dyn.velocity(j, t)) for j in nbrs]
+        s, r = [], []
+        for c in range(dims):
+            s.append(sum(self.noisy([xj[c] - xi[c] for xj, _ in pairs])))
+            r.append(sum(self.noisy([vj[c] - vi[c] for _, vj in pairs])))
+        self._s, self._r = tuple(s), tuple(r)
+        if self.sends and nbrs:
+            payload = (self._s, self._r, xi, vi)
+            for j in nbrs:
+                sim.network.send(i, j, self.seq, t, payload)
+        self.seq += 1
+
+    def compute_and_hold(self, t: int) -> None:
+        sim, i = self.sim, self.i
+        msgs = []
+        for j in sim.topology.neighbours(t)[i]:
+            msg = sim.network.held(i, j, t)
+            if msg is not None:
+                msgs.append(msg)
+        dyn = sim.dynamics
+        vi = dyn.velocity(i, t)
+        us, es = [], []
+        for c in range(self.dims):
+            received = [(m[0][c], m[1][c]) for m in msgs]
+            try:
+                u, e = sim.law.input2(t, self._s[c], self._r[c], vi[c], received)
+            except (OverflowError, ZeroDivisionError):
+                u, e = math.nan, math.nan
+            us.append(self.guarded(t, u))
+            es.append(e)
+        pos = dyn.position(i, t)
+        values = [*us, *pos, *vi]
+        if not all(math.isfinite(v) for v in values) or max(map(abs, pos + vi)) > sim.blowup:
+            sim.diverge(t, f"agent {i}: u = {us}, position = {pos}, velocity = {vi}")
+            return
+        size = max(map(abs, us))
+        if size > self.max_abs_input:
+            self.max_abs_input = size
+        dyn.commit(i, t, tuple(us), tuple(es))

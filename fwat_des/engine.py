@@ -27,15 +27,15 @@ import numpy as np
 import simpy
 from simpy.events import Event
 
-from .agent import Agent
+from .agent import Agent, SecondOrderAgent
 from .clock import log_times_ns, to_ns, to_s
-from .dynamics import DYNAMICS
+from .dynamics import make_dynamics
 from .graphs import Topology
 from .initial import initial_states
 from .laws import make_law
 from .network import Network
 from .results import Result, build_result
-from .scenario import Scenario, ScenarioError
+from .scenario import Scenario
 
 TOPOLOGY, SAMPLE, PHASE2, LOG, END = 0, 1, 2, 3, 4
 
@@ -55,10 +55,6 @@ class Simulation:
 
     def __init__(self, scenario: Scenario, progress: Callable[[float], None] | None = None):
         sc = scenario
-        if sc.agents.dynamics not in DYNAMICS:
-            raise ScenarioError(
-                [("agents.dynamics", f"'{sc.agents.dynamics}' is not supported by this version")]
-            )
         self.scenario = sc
         self.progress = progress
         self.t0_ns = to_ns(sc.time.t0)
@@ -74,8 +70,9 @@ class Simulation:
         )
         self.input_limit = guard.input_limit
         self.blowup = sc.log.blowup
-        self.dynamics = DYNAMICS[sc.agents.dynamics](initial_states(sc), self.t0_ns)
-        self.agents = [Agent(self, i) for i in range(sc.agents.n)]
+        self.dynamics = make_dynamics(sc, initial_states(sc), self.t0_ns)
+        agent_class = Agent if self.law.order == 1 else SecondOrderAgent
+        self.agents = [agent_class(self, i) for i in range(sc.agents.n)]
         self._phase2: dict[int, Event] = {}
         self.done = self.env.event()
         self.stop_ns = self.end_ns
@@ -84,7 +81,8 @@ class Simulation:
         self.log_times = log_times_ns(
             sc.time.t0, sc.time.tf, sc.time.end_time, sc.sampling.period, sc.log.every
         )
-        cols = self.dynamics.state_columns + self.dynamics.input_columns
+        dyn = self.dynamics
+        cols = dyn.state_columns + dyn.input_columns + dyn.extra_columns
         self.rows = {c: np.empty((len(self.log_times), sc.agents.n)) for c in cols}
         self.rows_logged = 0
 
@@ -125,8 +123,7 @@ class Simulation:
             yield _At(env, t - env.now, LOG)
             snap = dyn.snapshot(t)
             bad = [c for c, v in snap.items() if not np.all(np.isfinite(v))]
-            if not bad and np.max(np.abs(snap[dyn.state_columns[0]])) > self.blowup:
-                bad = [dyn.state_columns[0]]
+            bad = bad or [c for c in dyn.state_columns if np.max(np.abs(snap[c])) > self.blowup]
             if bad:
                 self.diverge(t, f"non-finite or blown-up {', '.join(bad)} at a log row")
                 return

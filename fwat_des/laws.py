@@ -37,6 +37,7 @@ class Law:
     """Base class: stores the parameters and the time gain of SPEC §1.1 and §2 (guards)."""
 
     name: ClassVar[str]
+    order: ClassVar[int] = 1  # 1: single integrators (input), 2: double/unicycle (input2)
     sends: ClassVar[bool] = False
     prescribed_time: ClassVar[bool] = True  # u = 0 for t ≥ tf
 
@@ -152,9 +153,61 @@ class FixedTime(Law):
         return sum(a * _sig(r, mu) + b * _sig(r, nu) for r in rel)
 
 
+class FwATDouble(Law):
+    """The double-integrator law, paper eq. (control_2nd), per agent and per coordinate (SPEC §1.2).
+
+    ``input2(t_ns, s, r, v, received) -> (u, e)`` with ``s``, ``r`` agent i's relative-state and
+    relative-velocity sums, ``v`` its own velocity and ``received`` the ``(s_j, r_j)`` of each
+    neighbour heard from::
+
+        S1 = Σ_j (e^{s_i} − e^{s_j}),   S2 = Σ_j (e^{s_i}·r_i − e^{s_j}·r_j)
+        φ1 = −g·S1,   e = v + φ1
+        u  = g·S2 + (g/(tf − t))·S1 − [t < t1]·(η2/(t1 − t))·(1 − e^{−e})     (t < tf)
+
+    With ``gain_cap`` every (tf − t) is max(tf − t, η/cap) and (t1 − t) is max(t1 − t, η2/cap).
+    Without neighbours the coupling vanishes and the tracking term drives v to 0.
+    """
+
+    name = "fwat-double"
+    order = 2
+    sends = True
+
+    def __init__(self, protocol: ProtocolSection, tf: float):
+        super().__init__(protocol, tf)
+        self.eta2 = protocol.param("eta2")
+        self.t1_ns = to_ns(protocol.param("t1"))
+        cap = protocol.guard.gain_cap
+        self._floor1 = self.eta2 / cap if cap is not None else 0.0
+
+    def input(self, t_ns, s, rel, received):  # pragma: no cover - second order only
+        raise TypeError("fwat-double is a second-order law: use input2")
+
+    def input2(
+        self, t_ns: int, s: float, r: float, v: float, received: list[tuple[float, float]]
+    ) -> tuple[float, float]:
+        if t_ns >= self.tf_ns:
+            return 0.0, v
+        es = exp(s)
+        s1 = 0.0
+        s2 = 0.0
+        for sj, rj in received:
+            esj = exp(sj)
+            s1 += es - esj
+            s2 += es * r - esj * rj
+        H = self.horizon(t_ns)
+        g = self.p.param("eta") / H
+        e = v - g * s1
+        u = g * s2 + (g / H) * s1
+        if t_ns < self.t1_ns:
+            H1 = max((self.t1_ns - t_ns) / NS_PER_S, self._floor1)
+            u -= (self.eta2 / H1) * (1.0 - exp(-e))
+        return u, e
+
+
 #: law name → class; adding a law is one class plus one line here.
 LAWS: dict[str, type[Law]] = {
-    cls.name: cls for cls in (FwAT, Pal, PrescribedTimeLinear, Linear, FiniteTime, FixedTime)
+    cls.name: cls
+    for cls in (FwAT, Pal, PrescribedTimeLinear, Linear, FiniteTime, FixedTime, FwATDouble)
 }
 
 

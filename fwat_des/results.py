@@ -53,12 +53,37 @@ class Result:
         return plotting.plot_result(self, kind, **kwargs)
 
 
-def disagreement(states: pd.DataFrame) -> pd.Series:
-    """max_i x_i(t) − min_i x_i(t) on each logged row (max over coordinates)."""
-    cols = [c for c in ("x", "ex", "ey") if c in states.columns]
+def consensus_values(states: pd.DataFrame, scenario: Scenario | None = None) -> pd.DataFrame:
+    """The quantity that must agree, long format ``t, agent, c0[, c1]``.
+
+    Single integrators: x. Double integrators: x − x* (``agents.offsets``). Unicycles: the hand
+    minus its formation offset, h − h*, one column per coordinate.
+    """
+    offsets = None
+    if scenario is not None and scenario.agents.offsets is not None:
+        offsets = np.asarray(scenario.agents.offsets, dtype=float)
+    out = states[["t", "agent"]].copy()
+    if "hx" in states.columns:
+        cols = ["hx", "hy"]
+    else:
+        cols = ["x"]
+    for k, col in enumerate(cols):
+        values = states[col].to_numpy(dtype=float)
+        if offsets is not None:
+            off = offsets.reshape(len(offsets), -1)[:, k]
+            values = values - off[states["agent"].to_numpy()]
+        out[f"c{k}"] = values
+    return out
+
+
+def disagreement(states: pd.DataFrame, scenario: Scenario | None = None) -> pd.Series:
+    """max_i x_i(t) − min_i x_i(t) on each logged row (max over coordinates; x = h − h* for
+    formations when the scenario is given)."""
     if states.empty:
         return pd.Series(dtype=float, name="disagreement")
-    g = states.groupby("t", sort=True)[cols]
+    values = consensus_values(states, scenario)
+    cols = [c for c in values.columns if c.startswith("c")]
+    g = values.groupby("t", sort=True)[cols]
     spread = (g.max() - g.min()).max(axis=1)
     spread.name = "disagreement"
     return spread
@@ -92,8 +117,9 @@ def compute_metrics(
 ) -> dict[str, Any]:
     """The table-derived metrics: disagreement, consensus error and drift at tf, settling."""
     tf = scenario.time.tf
-    cols = [c for c in ("x", "ex", "ey") if c in states.columns]
-    at_tf = states[states["t"] == tf]
+    values = consensus_values(states, scenario)
+    cols = [c for c in values.columns if c.startswith("c")]
+    at_tf = values[values["t"] == tf]
     out: dict[str, Any] = {"status": status, "diverged_at": diverged_at}
     if len(at_tf) and status == "ok":
         vals = at_tf[cols].to_numpy()
@@ -104,7 +130,7 @@ def compute_metrics(
         out["disagreement_at_tf"] = None
         out["consensus_error_at_tf"] = None
         out["average_drift"] = None
-    spread = disagreement(states)
+    spread = disagreement(states, scenario)
     out["settling_time"] = (
         settling_time(spread, scenario.log.settle_tol) if status == "ok" else None
     )

@@ -57,7 +57,52 @@ def matrix_form(name, t, x, L, B):
 
 
 def test_table_covers_spec_laws():
-    assert set(LAWS) == set(PARAMS)
+    assert {name for name, cls in LAWS.items() if cls.order == 1} == set(PARAMS)
+    assert {name for name, cls in LAWS.items() if cls.order == 2} == {"fwat-double"}
+
+
+DOUBLE = {"eta": 2.0, "eta2": 2.0, "t1": 3.0}
+
+
+def double_matrix_form(t, x, v, L, *, tf=TF, eta=2.0, eta2=2.0, t1=3.0):
+    """Paper eq. (control_2nd) in matrix form, written independently of fwat_des.laws."""
+    g = eta / (tf - t)
+    w = np.exp(-L @ x)
+    phi1 = -g * L @ w
+    z = v + phi1
+    dphi_dx = g * L @ np.diag(w) @ L
+    dphi_dt = -(g / (tf - t)) * L @ w
+    u = -dphi_dx @ v - dphi_dt
+    if t < t1:
+        u = u - eta2 / (t1 - t) * (1 - np.exp(-z))
+    return u, z
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("t", [0.0, 2.5, 3.0, 5.9])
+def test_fwat_double_agrees_with_the_papers_matrix_form(seed, t):
+    g = nx.gnp_random_graph(6, 0.6, seed=seed)
+    adj = [sorted(g.neighbors(i)) for i in range(6)]
+    L = nx.laplacian_matrix(g, nodelist=range(6)).toarray().astype(float)
+    rng = np.random.default_rng(seed)
+    x, v = rng.uniform(0, 1, 6), rng.uniform(-0.5, 0.5, 6)
+    law = make_law(ProtocolSection(law="fwat-double", **DOUBLE), 6.0)
+    s = [sum(x[j] - x[i] for j in adj[i]) for i in range(6)]
+    r = [sum(v[j] - v[i] for j in adj[i]) for i in range(6)]
+    out = [law.input2(to_ns(t), s[i], r[i], v[i], [(s[j], r[j]) for j in adj[i]]) for i in range(6)]
+    u_ref, z_ref = double_matrix_form(t, x, v, L, tf=6.0)
+    np.testing.assert_allclose([o[0] for o in out], u_ref, rtol=1e-12, atol=1e-13)
+    np.testing.assert_allclose([o[1] for o in out], z_ref, rtol=1e-12, atol=1e-13)
+
+
+def test_fwat_double_without_neighbours_only_tracks():
+    law = make_law(ProtocolSection(law="fwat-double", **DOUBLE), 6.0)
+    for v in (-0.7, 0.0, 0.4):
+        u, e = law.input2(to_ns(1.0), 0.0, 0.0, v, [])
+        assert e == v
+        assert u == pytest.approx(-2.0 / (3.0 - 1.0) * (1 - math.exp(-v)), rel=1e-15)
+    assert law.input2(to_ns(3.5), 0.0, 0.0, 0.4, []) == (0.0, 0.4)  # after t1: nothing left
+    assert law.input2(to_ns(6.0), 1.0, 1.0, 0.4, [(0.0, 0.0)])[0] == 0.0  # at tf
 
 
 @pytest.mark.parametrize("name", sorted(PARAMS))
