@@ -30,6 +30,7 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
     from .results import Result
+    from .schema import Scenario
 
 __all__ = [
     "FIGURES",
@@ -96,20 +97,29 @@ def write_figures(
     *,
     tf: float,
     dpi: int = DPI,
+    animation: bool = True,
     **kwargs: Any,
 ) -> list[Path]:
     """Write every figure of the states' dynamics as ``directory/NAME.png``.
 
-    For single integrators: ``states.png`` and ``disagreement.png``. Extra keyword arguments
-    (e.g. ``title``) go to every figure function. Returns the paths written (none for a
+    For single integrators: ``states.png`` and ``disagreement.png``; double integrators add
+    ``velocity.png`` and ``tracking.png`` (the paper's Fig. 4); formations write
+    ``trajectories.png``, ``displacement_error.png``, ``tracking.png`` (Fig. 6) and, with
+    ``animation``, ``formation.gif``. Extra keyword arguments (``title``, ``reference``,
+    ``scenario``) go to every figure function. Returns the paths written (none for a
     dynamics without registered figures).
     """
     directory = Path(directory)
     paths = []
-    for name, fn in FIGURES.get(dynamics_of(states), {}).items():
+    dynamics = dynamics_of(states)
+    for name, fn in FIGURES.get(dynamics, {}).items():
         fig = fn(states, events, tf=tf, **kwargs)
         path = directory / f"{name}.png"
         fig.savefig(path, dpi=dpi)
+        paths.append(path)
+    if dynamics == "unicycle" and animation and len(states):
+        path = directory / "formation.gif"
+        write_animation(path, states, scenario=kwargs.get("scenario"))
         paths.append(path)
     return paths
 
@@ -128,6 +138,7 @@ def plot_states(
     ylabel: str | None = None,
     title: str | None = None,
     reference: pd.DataFrame | None = None,
+    scenario: Scenario | None = None,
 ) -> Figure:
     """Each agent's ``column`` (default the state x) against t, as the paper's Fig. 3b.
 
@@ -169,7 +180,7 @@ def plot_states(
                 ls=(0, (3, 3)),
                 label="continuous time" if k == 0 else None,
             )
-    _time_axis(ax, t, events, tf)
+    _time_axis(ax, t, events, tf, t1=_t1(scenario))
     ax.set_ylabel(ylabel or rf"${column}_i(t)$")
     _finish(ax, title, legend=True, note=f"{n} agents" if n > MAX_LEGEND_AGENTS else None)
     return fig
@@ -183,6 +194,7 @@ def plot_disagreement(
     ax: Axes | None = None,
     title: str | None = None,
     reference: pd.DataFrame | None = None,
+    scenario: Scenario | None = None,
 ) -> Figure:
     """The disagreement max_i x_i − min_i x_i against t, on a log axis, with the same markings.
 
@@ -195,7 +207,7 @@ def plot_disagreement(
     from .results import disagreement
 
     fig, ax = _figure(ax)
-    spread = disagreement(states)
+    spread = disagreement(states, scenario)
     t = spread.index.to_numpy(dtype=float)
     d = spread.to_numpy(dtype=float)
     finite = np.isfinite(d)
@@ -207,7 +219,7 @@ def plot_disagreement(
         clipped = d < floor
         ax.plot(t, np.maximum(d, floor), color="C0", lw=1.6, label="simulated", **_markers(t))
         if reference is not None and len(reference):
-            ref = disagreement(reference)
+            ref = disagreement(reference, scenario)
             ax.plot(
                 ref.index.to_numpy(dtype=float),
                 np.maximum(ref.to_numpy(dtype=float), floor),
@@ -229,16 +241,241 @@ def plot_disagreement(
             va="center",
             color="0.3",
         )
-    _time_axis(ax, t, events, tf)
+    _time_axis(ax, t, events, tf, t1=_t1(scenario))
     ax.set_ylabel(r"disagreement  max$_i\,x_i$ − min$_i\,x_i$")
     _finish(ax, title, legend=True)
     return fig
 
 
+def plot_velocity(states: pd.DataFrame, events: pd.DataFrame, **kw: Any) -> Figure:
+    """v_i(t) for double integrators (paper Fig. 4b)."""
+    kw.pop("reference", None)
+    return plot_states(states, events, column="v", ylabel=r"$v_i(t)$", **kw)
+
+
+def plot_tracking(states: pd.DataFrame, events: pd.DataFrame, **kw: Any) -> Figure:
+    """The tracking error e = v + φ1 of each agent (paper Fig. 4a, "z"); for formations the
+    norm of the 2-vector. Held between samples like the input."""
+    kw.pop("reference", None)
+    if "ex" in states.columns:
+        import numpy as np
+
+        states = states.assign(e=np.hypot(states["ex"], states["ey"]))
+        return plot_states(states, events, column="e", ylabel=r"$\|e_i(t)\|$", **kw)
+    return plot_states(states, events, column="e", ylabel=r"$e_i(t) = v_i + \phi_{1,i}$", **kw)
+
+
+def _offsets(scenario: Scenario | None, n: int) -> Any:
+    import numpy as np
+
+    if scenario is None or scenario.agents.offsets is None:
+        return np.zeros((n, 2))
+    return np.asarray(scenario.agents.offsets, dtype=float).reshape(n, 2)
+
+
+def _robot(ax: Axes, x: float, y: float, theta: float, size: float, color: Any, *, alpha=1.0):
+    """A robot as a triangle pointing along its heading."""
+    import numpy as np
+    from matplotlib.patches import Polygon
+
+    c, s = np.cos(theta), np.sin(theta)
+    shape = np.array([[1.0, 0.0], [-0.6, 0.55], [-0.6, -0.55]]) * size
+    pts = shape @ np.array([[c, s], [-s, c]]) + [x, y]
+    ax.add_patch(Polygon(pts, closed=True, fc=color, ec="black", lw=0.6, alpha=alpha, zorder=4))
+
+
+def plot_trajectories(
+    states: pd.DataFrame,
+    events: pd.DataFrame,
+    *,
+    tf: float,
+    ax: Axes | None = None,
+    title: str | None = None,
+    reference: pd.DataFrame | None = None,
+    scenario: Scenario | None = None,
+) -> Figure:
+    """Formation in the plane (paper Fig. 6, upper): each hand's path, the robots drawn at the
+    start (faded) and at the end, and the desired shape h* placed on the final formation."""
+    import numpy as np
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure as _Figure
+
+    if ax is None:
+        fig = _Figure(figsize=(5.2, 5.0), layout="constrained")
+        FigureCanvasAgg(fig)
+        ax = fig.add_subplot()
+    else:
+        fig = ax.figure  # type: ignore[assignment]
+    agents = sorted(states["agent"].unique())
+    n = len(agents)
+    extent = float(max(np.ptp(states["hx"].to_numpy()), np.ptp(states["hy"].to_numpy()), 1e-9))
+    size = 0.04 * extent
+    for k, i in enumerate(agents):
+        rows = states[states["agent"] == i].sort_values("t")
+        color = f"C{k % 10}"
+        ax.plot(rows["hx"], rows["hy"], color=color, lw=1.4, label=f"robot {i}")
+        ax.plot(rows["px"], rows["py"], color=color, lw=0.6, ls=":", alpha=0.8)
+        first, last = rows.iloc[0], rows.iloc[-1]
+        _robot(ax, first.px, first.py, first.theta, size, color, alpha=0.35)
+        _robot(ax, last.px, last.py, last.theta, size, color)
+        ax.plot([first.hx], [first.hy], "o", ms=3, color=color, alpha=0.5)
+    if reference is not None and {"hx", "hy"} <= set(reference.columns):
+        for k, i in enumerate(agents):
+            r = reference[reference["agent"] == i].sort_values("t")
+            ax.plot(
+                r["hx"],
+                r["hy"],
+                color="black",
+                lw=0.7,
+                ls=(0, (3, 3)),
+                label="continuous time" if k == 0 else None,
+            )
+    final = states[states["t"] == states["t"].max()].sort_values("agent")
+    offsets = _offsets(scenario, n)
+    centre = final[["hx", "hy"]].to_numpy().mean(axis=0) - offsets.mean(axis=0)
+    target = offsets + centre
+    ring = np.vstack([target, target[:1]])
+    ax.plot(ring[:, 0], ring[:, 1], color="0.3", lw=0.8, ls="--", label="desired shape h*")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.plot([], [], color="0.3", lw=0.6, ls=":", label="body centre")
+    _finish(ax, title, legend=True)
+    return fig
+
+
+def formation_error(states: pd.DataFrame, scenario: Scenario | None = None) -> pd.Series:
+    """Total displacement error Σ_{i<j} ‖(h_j − h_i) − (h*_j − h*_i)‖ on each logged row."""
+    import numpy as np
+    import pandas as pd
+
+    n = int(states["agent"].max()) + 1
+    offsets = _offsets(scenario, n)
+    wide_x = states.pivot(index="t", columns="agent", values="hx").sort_index()
+    wide_y = states.pivot(index="t", columns="agent", values="hy").sort_index()
+    ex = wide_x.to_numpy() - offsets[:, 0]
+    ey = wide_y.to_numpy() - offsets[:, 1]
+    total = np.zeros(len(wide_x))
+    for i in range(n):
+        for j in range(i + 1, n):
+            total += np.hypot(ex[:, j] - ex[:, i], ey[:, j] - ey[:, i])
+    return pd.Series(total, index=wide_x.index, name="displacement_error")
+
+
+def plot_displacement_error(
+    states: pd.DataFrame,
+    events: pd.DataFrame,
+    *,
+    tf: float,
+    ax: Axes | None = None,
+    title: str | None = None,
+    reference: pd.DataFrame | None = None,
+    scenario: Scenario | None = None,
+) -> Figure:
+    """Total displacement error against t (paper Fig. 6, lower), on a log axis."""
+    import numpy as np
+
+    fig, ax = _figure(ax)
+    err = formation_error(states, scenario)
+    t = err.index.to_numpy(dtype=float)
+    d = err.to_numpy(dtype=float)
+    floor = max(float(np.nanmax(d)) * 1e-16, 1e-300) if len(d) else 1e-16
+    ax.set_yscale("log")
+    ax.plot(t, np.maximum(d, floor), color="C0", lw=1.6, label="simulated", **_markers(t))
+    if reference is not None and {"hx", "hy"} <= set(reference.columns):
+        ref = formation_error(reference, scenario)
+        ax.plot(
+            ref.index,
+            np.maximum(ref.to_numpy(), floor),
+            color="black",
+            lw=0.8,
+            ls=(0, (3, 3)),
+            label="continuous time",
+        )
+    _time_axis(ax, t, events, tf, t1=_t1(scenario))
+    ax.set_ylabel(r"$\sum_{i<j}\|(h_j - h_i) - (h^*_j - h^*_i)\|$ (m)")
+    _finish(ax, title, legend=True)
+    return fig
+
+
+def write_animation(
+    path: str | Path,
+    states: pd.DataFrame,
+    *,
+    scenario: Scenario | None = None,
+    frames: int = 60,
+    fps: int = 12,
+) -> Path:
+    """An animated GIF of a formation run: robots (triangles along their headings), the hand
+    paths so far, the desired shape at the end, and the time (matplotlib animation, Pillow
+    writer). Artists are made once and updated per frame."""
+    import numpy as np
+    from matplotlib.animation import FuncAnimation, PillowWriter
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure as _Figure
+    from matplotlib.patches import Polygon
+
+    fig = _Figure(figsize=(4.4, 4.2))  # a fixed layout: constrained layout per frame is slow
+    fig.subplots_adjust(left=0.16, right=0.96, bottom=0.12, top=0.92)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    wide = {
+        c: states.pivot(index="t", columns="agent", values=c).sort_index()
+        for c in ("hx", "hy", "px", "py", "theta")
+    }
+    times = wide["hx"].index.to_numpy()
+    picks = np.unique(np.linspace(0, len(times) - 1, frames).round().astype(int))
+    hx, hy = wide["hx"].to_numpy(), wide["hy"].to_numpy()
+    n = hx.shape[1]
+    offsets = _offsets(scenario, n)
+    target = offsets + (np.array([hx[-1].mean(), hy[-1].mean()]) - offsets.mean(axis=0))
+    xs, ys = np.concatenate([hx.ravel(), target[:, 0]]), np.concatenate([hy.ravel(), target[:, 1]])
+    extent = max(np.ptp(xs), np.ptp(ys), 1e-9)
+    pad = 0.1 * extent
+    ax.set_xlim(xs.min() - pad, xs.max() + pad)
+    ax.set_ylim(ys.min() - pad, ys.max() + pad)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ring = np.vstack([target, target[:1]])
+    ax.plot(ring[:, 0], ring[:, 1], color="0.6", lw=0.8, ls="--")
+    paths = [ax.plot([], [], color=f"C{k % 10}", lw=1.0)[0] for k in range(n)]
+    robots = [
+        ax.add_patch(Polygon(np.zeros((3, 2)), closed=True, fc=f"C{k % 10}", ec="black", lw=0.6))
+        for k in range(n)
+    ]
+    clock = ax.set_title("", fontsize=10, loc="left")
+    shape = np.array([[1.0, 0.0], [-0.6, 0.55], [-0.6, -0.55]]) * 0.045 * extent
+
+    def draw(row: int) -> list:
+        for k in range(n):
+            paths[k].set_data(hx[: row + 1, k], hy[: row + 1, k])
+            th = wide["theta"].to_numpy()[row, k]
+            c, s = np.cos(th), np.sin(th)
+            centre = [wide["px"].to_numpy()[row, k], wide["py"].to_numpy()[row, k]]
+            robots[k].set_xy(shape @ np.array([[c, s], [-s, c]]) + centre)
+        clock.set_text(f"t = {times[row]:5.2f} s")
+        return [*paths, *robots, clock]
+
+    anim = FuncAnimation(fig, draw, frames=list(picks), blit=False)
+    path = Path(path)
+    anim.save(str(path), writer=PillowWriter(fps=fps), dpi=80)
+    return path
+
+
 FIGURES: dict[str, dict[str, FigureFunction]] = {
     "single": {"states": plot_states, "disagreement": plot_disagreement},
-    # x (and the disagreement of x) exist for double integrators too; add v(t), e(t) here.
-    "double": {"states": plot_states, "disagreement": plot_disagreement},
+    "double": {
+        "tracking": plot_tracking,
+        "velocity": plot_velocity,
+        "states": plot_states,
+        "disagreement": plot_disagreement,
+    },
+    "unicycle": {
+        "trajectories": plot_trajectories,
+        "displacement_error": plot_displacement_error,
+        "tracking": plot_tracking,
+    },
 }
 
 
@@ -257,8 +494,16 @@ def _figure(ax: Axes | None) -> tuple[Figure, Axes]:
     return fig, fig.add_subplot()
 
 
-def _time_axis(ax: Axes, t: Any, events: pd.DataFrame, tf: float) -> None:
-    """x limits, switches, empty intervals, tf and divergence on a time axis."""
+def _t1(scenario: Scenario | None) -> float | None:
+    if scenario is None or scenario.protocol.law != "fwat-double":
+        return None
+    return scenario.protocol.t1
+
+
+def _time_axis(
+    ax: Axes, t: Any, events: pd.DataFrame, tf: float, *, t1: float | None = None
+) -> None:
+    """x limits, switches, empty intervals, t1 (end of tracking), tf and divergence."""
     lo = float(t.min()) if len(t) else 0.0
     hi = float(t.max()) if len(t) else tf
     hi = max(hi, lo)
@@ -284,17 +529,19 @@ def _time_axis(ax: Axes, t: Any, events: pd.DataFrame, tf: float) -> None:
         ax.axvspan(a, b, color=_EMPTY_COLOR, lw=0, zorder=0, label=label)
         label = None
 
-    ax.axvline(tf, color=_TF_COLOR, ls="--", lw=1.0, zorder=1.5)
-    ax.annotate(
-        r"$t_f$",
-        xy=(tf, 1.0),
-        xycoords=xt,
-        xytext=(0, 2),
-        textcoords="offset points",
-        ha="center",
-        va="bottom",
-        fontsize=11,
-    )
+    marks = [(tf, r"$t_f$", "--")] + ([(t1, r"$t_1$", ":")] if t1 is not None else [])
+    for when, text, style in marks:
+        ax.axvline(when, color=_TF_COLOR, ls=style, lw=1.0, zorder=1.5)
+        ax.annotate(
+            text,
+            xy=(when, 1.0),
+            xycoords=xt,
+            xytext=(0, 2),
+            textcoords="offset points",
+            ha="center",
+            va="bottom",
+            fontsize=11,
+        )
 
     right = max(hi, tf)  # a run that stopped early (diverged) still shows where tf is
     if not right > lo:
@@ -367,7 +614,7 @@ def _finish(ax: Axes, title: str | None, *, legend: bool, note: str | None = Non
     ax.grid(True, which="major", color="0.92", lw=0.6)
     ax.set_axisbelow(True)
     if title:
-        ax.set_title(title, fontsize=10, loc="left", pad=12)
+        ax.set_title(title, fontsize=10, loc="left", pad=16)
     if legend:
         handles, labels = ax.get_legend_handles_labels()
         if handles:

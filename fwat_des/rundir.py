@@ -117,6 +117,7 @@ def write_run_files(
             tf=res.scenario.time.tf,
             title=figure_title(res.scenario.name, res.scenario.protocol.law),
             reference=reference,
+            scenario=res.scenario,
         )
         names += [p.name for p in paths]
     return names

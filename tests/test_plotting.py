@@ -149,9 +149,65 @@ def test_dynamics_of_reads_the_state_columns():
         plotting.dynamics_of(pd.DataFrame(columns=["t", "agent"]))
 
 
-def test_dynamics_without_figures_write_none(tmp_path):
-    uni = pd.DataFrame(columns=["t", "agent", "px", "py", "hx", "hy"])
-    assert plotting.write_figures(tmp_path, uni, NO_EVENTS, tf=1.0) == []
+def test_second_order_figures_are_written(tmp_path):
+    """Double integrators: the paper's Fig. 4 panels; formations: Fig. 6 and the GIF."""
+    from pathlib import Path
+
+    import fwat_des as fd
+
+    root = Path(__file__).resolve().parents[1] / "scenarios"
+    short = {"time.end": 1.0, "sampling.period": 1e-2, "log.every": 1}
+    for name, expected in (
+        ("paper_example2.toml", ["tracking", "velocity", "states", "disagreement"]),
+        ("paper_formation.toml", ["trajectories", "displacement_error", "tracking"]),
+    ):
+        sc = fd.load_scenario(root / name, short)
+        res = fd.simulate(sc)
+        out = tmp_path / name
+        out.mkdir()
+        paths = plotting.write_figures(out, res.states, res.events, tf=sc.time.tf, scenario=sc)
+        stems = [p.stem for p in paths if p.suffix == ".png"]
+        assert stems == expected
+        for p in paths:
+            assert p.stat().st_size > 5000
+        if sc.agents.dynamics == "unicycle":
+            from PIL import Image
+
+            gif = out / "formation.gif"
+            assert gif in paths
+            assert Image.open(gif).n_frames > 10
+
+
+def test_formation_error_is_zero_on_the_target_shape():
+    offsets = [[0.0, 0.0], [1.0, 0.0], [1.0, -1.0], [0.0, -1.0]]
+    shift = np.array([2.0, 3.0])
+    rows = [
+        {"t": t, "agent": i, "hx": o[0] + shift[0] + (1 - t) * i, "hy": o[1] + shift[1]}
+        for t in (0.0, 1.0)
+        for i, o in enumerate(offsets)
+    ]
+    import fwat_des as fd
+
+    sc = fd.load_scenario(
+        {
+            "time": {"tf": 1.0},
+            "agents": {
+                "n": 4,
+                "dynamics": "unicycle",
+                "position0": [[0, 0]] * 4,
+                "heading0": [0.0] * 4,
+                "offsets": offsets,
+            },
+            "protocol": {"law": "fwat-double", "eta": 2.0, "eta2": 2.0, "t1": 0.5},
+            "sampling": {"period": 0.1},
+            "topology": {"graphs": {"r": {"generator": "cycle"}}, "schedule": [[0.0, "r"]]},
+        },
+        warn=False,
+    )
+    err = plotting.formation_error(pd.DataFrame(rows), sc)
+    assert err.loc[1.0] == pytest.approx(0.0, abs=1e-15)
+    # at t = 0 agent i is displaced by i along x: Σ_{i<j} |j − i| = 1+2+3+1+2+1 = 10
+    assert err.loc[0.0] == pytest.approx(10.0)
 
 
 def test_many_agents_use_a_colormap_and_no_legend():
