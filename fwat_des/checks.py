@@ -236,6 +236,8 @@ def diagnostics(sc: Scenario) -> dict[str, Any]:
         out["roundoff_amplification"] = roundoff_amplification(c)
         if pr.guard.gain_cap is not None:
             out["gain_cap_stable"] = pr.guard.gain_cap * h * lam <= 2
+    if pr.law == "fwat-double":
+        out["first_sample"] = _first_sample_tracking(sc, topo)
     if sc.agents.dynamics == "single" and pr.law in ("fwat", "pal"):
         x0 = initial_states(sc)["x"]
         edges = topo.edges_at(to_ns(sc.time.t0))
@@ -262,4 +264,52 @@ def _first_sample(x0: np.ndarray, edges, n: int, law: str, eta: float, sc: Scena
         "disagreement_t0": d0,
         "disagreement_after_first_sample": d1,
         "overshoots": bool(d1 > d0),
+    }
+
+
+def _first_sample_tracking(sc: Scenario, topo) -> dict:
+    """fwat-double at t0: the initial tracking error e0 = v0 + φ1(t0, x0) per agent and
+    coordinate, and whether the tracking term's first step overshoots it.
+
+    The term −η2/(t1 − t0)·(1 − e^{−e}) is ~e^{|e|} for negative e: one sample of it changes e
+    by about h·η2/(t1 − t0)·(e^{−e0} − 1), which "overshoots" when that exceeds |e0| (the
+    sampled law then oscillates or overflows; SPEC §1.4)."""
+    from .graphs import laplacian
+    from .initial import initial_states
+
+    pr, ag = sc.protocol, sc.agents
+    n = ag.n
+    init = initial_states(sc)
+    if ag.dynamics == "unicycle":
+        ell = ag.hand_length
+        th = init["heading"]
+        c, s = np.cos(th), np.sin(th)
+        x = init["position"] + ell * np.column_stack([c, s])
+        v = np.column_stack(
+            [
+                c * init["speed"] - ell * s * init["omega"],
+                s * init["speed"] + ell * c * init["omega"],
+            ]
+        )
+    else:
+        x, v = init["x"].reshape(n, 1), init["v"].reshape(n, 1)
+    if ag.offsets is not None:
+        x = x - np.asarray(ag.offsets, dtype=float).reshape(x.shape)
+    L = laplacian(topo.edges_at(to_ns(sc.time.t0)), n)
+    g = pr.param("eta") / (sc.time.tf - sc.time.t0)
+    gain1 = pr.param("eta2") / (pr.param("t1") - sc.time.t0)
+    with np.errstate(over="ignore", invalid="ignore"):
+        e0 = v - g * (L @ np.exp(-(L @ x)))
+        term = gain1 * np.abs(-np.expm1(-e0))
+    finite = bool(np.all(np.isfinite(term)))
+    limit = pr.guard.input_limit
+    applied = np.minimum(term, limit) if limit is not None else term
+    with np.errstate(over="ignore", invalid="ignore"):
+        step = sc.sampling.period * applied
+    return {
+        "min_e0": float(np.min(e0)),
+        "max_abs_e0": float(np.max(np.abs(e0))),
+        "max_tracking_input": float(np.max(term)) if finite else math.inf,
+        "limited_by_input_limit": limit is not None and bool(np.any(term > limit)),
+        "overshoots": bool(np.any(~np.isfinite(step) | (step > np.abs(e0)))),
     }

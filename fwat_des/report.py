@@ -173,7 +173,20 @@ def check_report(sc: Scenario, diag: Mapping[str, Any]) -> list[str]:
         lines.append(f"end window: law {pr.law} has no prescribed time, no end-window instability")
 
     first = diag.get("first_sample")
-    if first is not None:
+    if first is not None and "min_e0" in first:
+        head = "OVERSHOOTS" if first["overshoots"] else "no overshoot"
+        lines.append(
+            f"first sample: {head} (initial tracking error e0 down to {fmt(first['min_e0'])}; "
+            f"the tracking term asks for up to {fmt(first['max_tracking_input'])}"
+            + (
+                " — lower h, smaller initial errors or protocol.guard.input_limit)"
+                if first["overshoots"]
+                else ", clipped by protocol.guard.input_limit)"
+                if first["limited_by_input_limit"]
+                else ")"
+            )
+        )
+    elif first is not None:
         d0, d1 = first["disagreement_t0"], first["disagreement_after_first_sample"]
         head = "OVERSHOOTS" if first["overshoots"] else "no overshoot"
         lines.append(

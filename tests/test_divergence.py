@@ -73,3 +73,26 @@ def test_blowup_threshold(make):
     assert res.metrics["status"] == "diverged"
     assert np.abs(res.states.x).max() <= 1e6
     assert_finite_tables(res)
+
+
+def test_formation_from_the_papers_start_overflows_as_check_predicts():
+    """SPEC §1.4: from p0 ~ U[0, 3]² the initial tracking error is large (e0 = −23 for seed 0)
+    and the sampled law at h = 1 ms overflows within 10 ms; `check` flags the first sample. The
+    faithful start ([0, 1.5]²) is not flagged, and an actuator limit keeps the paper's start
+    finite."""
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / "scenarios"
+    paper_start = {"seed": 0, "agents.position0": {"uniform": [0.0, 3.0]}, "time.end": 0.05}
+    sc = fd.load_scenario(root / "paper_formation.toml", paper_start)
+    first = diagnostics(sc)["first_sample"]
+    assert first["overshoots"] and first["min_e0"] < -15
+    res = fd.simulate(sc)
+    assert res.metrics["status"] == "diverged"
+    assert res.metrics["diverged_at"] <= 0.01
+    for col in ("hx", "hy", "px", "py", "theta", "ux", "uy"):
+        assert np.all(np.isfinite(res.states[col].to_numpy()))
+    faithful = fd.load_scenario(root / "paper_formation.toml")
+    assert not diagnostics(faithful)["first_sample"]["overshoots"]
+    limited = fd.load_scenario(root / "paper_formation_realistic.toml", {"time.end": 0.05})
+    assert fd.simulate(limited).metrics["status"] == "ok"

@@ -47,3 +47,51 @@ def test_pal_vs_fwat_claims():
     assert pal.metrics["average_drift"] > 0.05
     mean = pal.states.groupby("t").x.mean()
     assert mean.iloc[-1] > mean.iloc[0]
+
+
+def _deviation_from_continuous(sc, res, cols):
+    times = np.unique(res.states.t.to_numpy())
+    times = times[times <= sc.time.tf]
+    cont = fd.reference.continuous(sc, times)
+    sub = res.states[res.states.t <= sc.time.tf]
+    return max(float(np.abs(sub[c].to_numpy() - cont[c].to_numpy()).max()) for c in cols)
+
+
+def test_example2_claims():
+    """README: e reaches 0 by t1, agreement by tf, near the continuous solution (x 1e-4, v 2.4e-4)."""
+    sc = fd.load_scenario(SCENARIOS / "paper_example2.toml")
+    res = fd.simulate(sc)
+    st = res.states
+    assert st[st.t == sc.protocol.t1].e.abs().max() < 1e-6
+    assert res.metrics["disagreement_at_tf"] < 1e-8
+    assert _deviation_from_continuous(sc, res, ["x"]) < 2e-4
+    assert _deviation_from_continuous(sc, res, ["v"]) < 5e-4
+    real = fd.simulate(fd.load_scenario(SCENARIOS / "paper_example2_realistic.toml"))
+    assert real.metrics["messages_lost"] > 0 and real.metrics["messages_stale"] > 0
+    assert real.metrics["disagreement_at_tf"] < 1e-5
+
+
+def test_formation_claims():
+    """README: the square is formed by tf (faithful and realistic); the realistic one late,
+    with the tracking unfinished at t1, and arriving at speed."""
+    from fwat_des.plotting import formation_error
+
+    sc = fd.load_scenario(SCENARIOS / "paper_formation.toml")
+    res = fd.simulate(sc)
+    err = formation_error(res.states, sc)
+    assert err.iloc[0] > 5.0 and err.loc[sc.time.tf] < 1e-6
+    assert _deviation_from_continuous(sc, res, ["hx", "hy"]) < 1e-3
+    real_sc = fd.load_scenario(SCENARIOS / "paper_formation_realistic.toml")
+    real = fd.simulate(real_sc)
+    st = real.states
+    assert real.metrics["status"] == "ok"
+    assert real.metrics["max_abs_input"] <= 10.0
+    assert formation_error(st, real_sc).loc[real_sc.time.tf] < 1e-5
+    e_t1 = np.hypot(st.ex, st.ey)[st.t == real_sc.protocol.t1].max()
+    assert e_t1 > 1.0
+    from fwat_des.results import disagreement
+
+    spread = disagreement(st, real_sc)
+    first_below = spread[spread < 1e-3 * spread.iloc[0]].index.min()
+    assert 7.0 < first_below <= real_sc.time.tf
+    assert st[st.t == real_sc.time.tf].speed.abs().min() > 1.0
