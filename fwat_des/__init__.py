@@ -11,6 +11,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 from .scenario import Scenario, ScenarioError, ScenarioWarning, load_scenario
+from .sweep import sweep  # light: the module fwat_des.sweep and this function share a name
 
 __version__ = "0.1.0"
 
@@ -46,8 +47,4 @@ def __getattr__(name: str) -> Any:
         import importlib
 
         return importlib.import_module(".reference", __name__)
-    if name == "sweep":
-        from .sweep import sweep
-
-        return sweep
     raise AttributeError(f"module 'fwat_des' has no attribute {name!r}")

@@ -1,4 +1,4 @@
-"""The command line (SPEC §5): ``fwat-des run | check | plot``.
+"""The command line (SPEC §5): ``fwat-des run | check | sweep | plot``.
 
 Exit codes **(contract)**: 0 done (a diverged run is a result, reported in the summary);
 2 bad input (one line per problem on stderr, ``path: message``, nothing written); 1 anything
@@ -97,12 +97,51 @@ def build_parser() -> argparse.ArgumentParser:
     scenario_args(check)
     check.set_defaults(func=cmd_check)
 
+    sweep = verbs.add_parser(
+        "sweep",
+        help="run a study: a grid of scenario variants with repeats, in parallel",
+        description="Run every grid point of a study (SPEC §6) with its repeats, in parallel. "
+        "Each finished run's row is appended to DIR/runs.parquet at once; a run that fails, "
+        "times out or kills its worker is recorded and the others go on; --resume runs only "
+        "what is missing. Then draws the study's figures and writes DIR/summary.md. Exit "
+        "code 0 when the sweep completes, even if some runs failed.",
+    )
+    sweep.add_argument("study", metavar="STUDY.toml", help="study file (TOML, a [sweep] table)")
+    sweep.add_argument("--out", required=True, metavar="DIR", help="sweep directory")
+    sweep.add_argument(
+        "--workers", type=int, metavar="N", help="worker processes (default: the CPUs available)"
+    )
+    sweep.add_argument(
+        "--resume", action="store_true", help="keep the runs already in DIR, run the missing ones"
+    )
+    sweep.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run on a Dask cluster (needs the [cluster] extra), e.g. tcp://host:8786",
+    )
+    sweep.add_argument(
+        "--timeout", type=float, metavar="SECONDS", help="per-run time limit (run → 'timeout')"
+    )
+    sweep.add_argument(
+        "--full", action="store_true", help="the study's full size ([sweep.full]), not the default"
+    )
+    sweep.add_argument(
+        "--overwrite", action="store_true", help="replace DIR if it exists and is not empty"
+    )
+    sweep.add_argument(
+        "--no-figures", action="store_true", help="do not draw the figures nor write summary.md"
+    )
+    sweep.set_defaults(func=cmd_sweep)
+
     plot = verbs.add_parser(
         "plot",
-        help="redraw the figures of a run directory",
-        description="Redraw the PNG figures of a run directory from its parquet tables.",
+        help="redraw the figures of a run or sweep directory",
+        description="Redraw the PNG figures of a run directory from its parquet tables, or "
+        "of a sweep directory (runs.parquet) with its summary.md.",
     )
-    plot.add_argument("dir", metavar="DIR", help="a directory written by 'fwat-des run'")
+    plot.add_argument(
+        "dir", metavar="DIR", help="a directory written by 'fwat-des run' or 'fwat-des sweep'"
+    )
     plot.set_defaults(func=cmd_plot)
     return parser
 
@@ -116,7 +155,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
     if args.verb is None:
         parser.print_usage(sys.stderr)
-        _err("fwat-des: error: a VERB is required (run, check, plot)")
+        _err("fwat-des: error: a VERB is required (run, check, sweep, plot)")
         return EXIT_BAD_INPUT
 
     from .scenario import ScenarioError
@@ -283,6 +322,8 @@ def cmd_plot(args: argparse.Namespace) -> int:
     directory = Path(args.dir)
     if not directory.is_dir():
         raise BadInput([(args.dir, "no such directory")])
+    if (directory / "runs.parquet").is_file():
+        return _plot_sweep(directory)
     errors = []
     for name in ("states.parquet", "events.parquet", "scenario.toml"):
         if not (directory / name).is_file():
@@ -309,11 +350,120 @@ def cmd_plot(args: argparse.Namespace) -> int:
     reference = pd.read_parquet(ref_path) if ref_path.is_file() else None
     protocol = data.get("protocol") if isinstance(data.get("protocol"), dict) else {}
     title = figure_title(data.get("name"), protocol.get("law"))
-    paths = write_figures(directory, states, events, tf=float(tf), title=title, reference=reference)
+    from .scenario import ScenarioError, load_scenario
+
+    try:
+        scenario = load_scenario(data, warn=False)
+    except ScenarioError:
+        scenario = None  # figures that need offsets or t1 then do without them
+    paths = write_figures(
+        directory, states, events, tf=float(tf), title=title, reference=reference, scenario=scenario
+    )
     if paths:
         _out("wrote " + " ".join(str(p) for p in paths))
     else:
         _out("no figures for these dynamics yet")
+    return EXIT_OK
+
+
+# --------------------------------------------------------------------------------------
+# sweep
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    import time
+
+    from .scenario import ScenarioError
+    from .study import load_study
+
+    errors: list[tuple[str, str]] = []
+    if args.workers is not None and args.workers < 1:
+        errors.append(("--workers", "must be ≥ 1"))
+    if args.timeout is not None and not args.timeout > 0:
+        errors.append(("--timeout", "must be > 0 seconds"))
+    out = Path(os.path.abspath(args.out))
+    if not args.resume:
+        errors += _out_problems(out, args.overwrite, shown=args.out)
+    elif out.exists() and not out.is_dir():
+        errors.append(("--out", f"{args.out} exists and is not a directory"))
+    study = None
+    try:
+        study = load_study(args.study, full=args.full)
+    except ScenarioError as exc:
+        errors.extend(exc.errors)
+    if errors:
+        raise BadInput(errors)
+    assert study is not None
+
+    executor, workers, client = None, args.workers, None
+    if args.scheduler:
+        try:
+            from distributed import Client
+        except ImportError:
+            raise BadInput(
+                [("--scheduler", "needs dask.distributed: pip install 'fwat_des[cluster]'")]
+            ) from None
+        client = Client(args.scheduler, timeout="20s")
+        executor = client.get_executor()
+        workers = max(1, sum(client.nthreads().values()))
+
+    from .sweep import run_study
+
+    if not args.resume and args.overwrite and out.is_dir() and any(out.iterdir()):
+        import shutil
+
+        shutil.rmtree(out)
+    start = time.perf_counter()
+    try:
+        runs = run_study(
+            study,
+            out,
+            executor=executor,
+            workers=workers,
+            resume=args.resume,
+            timeout=args.timeout,
+        )
+    finally:
+        if client is not None:
+            client.close()
+    elapsed = time.perf_counter() - start
+    written = ["runs.parquet", "sweep.json"]
+    if not args.no_figures:
+        written += [p.name for p in _write_sweep_outputs(out, runs)]
+    counts = runs["status"].value_counts()
+    status = ", ".join(
+        f"{int(counts[s])} {s}"
+        for s in ("ok", "diverged", "failed", "crashed", "timeout")
+        if s in counts
+    )
+    _out(f"study      {study.name or args.study}")
+    _out(f"runs       {len(runs)}: {status}")
+    failed = runs[runs["status"].isin(["failed", "crashed", "timeout"])]
+    for _, row in failed.head(5).iterrows():
+        _out(f"  {row['status']:<8} run {row['run_id']}: {row['error']}")
+    if len(failed) > 5:
+        _out(f"  ... and {len(failed) - 5} more (see the error column of runs.parquet)")
+    _out(f"wall time  {elapsed:.1f} s")
+    _out(f"wrote      {out}{os.sep}")
+    _out("           " + " ".join(written))
+    return EXIT_OK
+
+
+def _write_sweep_outputs(directory: Path, runs: Any) -> list[Path]:
+    from .sweep_figures import write_sweep_outputs
+    from .sweep_store import read_meta
+
+    return write_sweep_outputs(directory, runs, read_meta(directory))
+
+
+def _plot_sweep(directory: Path) -> int:
+    import pandas as pd
+
+    if not (directory / "sweep.json").is_file():
+        raise BadInput([(str(directory / "sweep.json"), "missing (not a sweep directory?)")])
+    runs = pd.read_parquet(directory / "runs.parquet")
+    paths = _write_sweep_outputs(directory, runs)
+    _out("wrote " + " ".join(str(p) for p in paths))
     return EXIT_OK
 
 

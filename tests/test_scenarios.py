@@ -58,7 +58,7 @@ def _deviation_from_continuous(sc, res, cols):
 
 
 def test_example2_claims():
-    """README: e reaches 0 by t1, agreement by tf, near the continuous solution (x 1e-4, v 2.4e-4)."""
+    """README: e reaches 0 by t1, agreement by tf, near the continuous solution."""
     sc = fd.load_scenario(SCENARIOS / "paper_example2.toml")
     res = fd.simulate(sc)
     st = res.states

@@ -94,7 +94,9 @@ def test_double_integrator_states_are_exact_between_samples(make):
     tk_row = st.loc[st.index[np.argmin(np.abs(st.index - tk))]]
     x = tk_row["x"] + tk_row["v"] * tau + tk_row["u"] * tau**2 / 2
     np.testing.assert_allclose(st.loc[6.0]["x"], x, rtol=1e-12)
-    np.testing.assert_allclose(st.loc[6.0]["v"], tk_row["v"] + tk_row["u"] * tau, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(
+        st.loc[6.0]["v"], tk_row["v"] + tk_row["u"] * tau, rtol=1e-12, atol=1e-15
+    )
 
 
 @pytest.mark.parametrize("noise", [0.0, 1e-4])
