@@ -23,6 +23,9 @@ The laws in matrix form, with ``g = c/(tf − t)`` (``c = eta`` or ``kappa``) fo
 with ``sig(y)^a = sign(y)|y|^a`` element-wise. Since ``s = −Lx`` these are SPEC §1.1's
 per-agent forms, e.g. ``(L e^{s})_i = Σ_j (e^{s_i} − e^{s_j})``.
 
+Scenarios whose dynamics is not ``"single"`` (law fwat-double: double integrators and
+unicycle hands) are passed on to :mod:`fwat_des.reference_second`.
+
 Guards (``[protocol.guard]``, SPEC §2): ``gain_cap`` makes ``g = min(c/(tf − t), gain_cap)``
 (laws with tf only); ``freeze_before = ε`` makes ``u = 0`` for ``t ≥ tf − ε`` (every law);
 ``input_limit`` clips ``u`` element-wise to ``[−limit, limit]`` after the law.
@@ -45,10 +48,13 @@ from .graphs import Topology
 from .initial import initial_states
 from .scenario import LAW_PARAMETERS, Scenario
 
-__all__ = ["LAWS", "SPARSE_ABOVE", "TF_LAWS", "continuous", "sampled"]
+__all__ = ["LAWS", "SINGLE_LAWS", "SPARSE_ABOVE", "TF_LAWS", "continuous", "sampled"]
 
-#: The single-integrator laws this module solves.
-LAWS = ("fwat", "pal", "pt-linear", "linear", "finite-time", "fixed-time")
+#: The single-integrator laws this module solves itself.
+SINGLE_LAWS = ("fwat", "pal", "pt-linear", "linear", "finite-time", "fixed-time")
+#: Every law with a reference (fwat-double: double integrators and unicycle hands, solved by
+#: :mod:`fwat_des.reference_second`).
+LAWS = (*SINGLE_LAWS, "fwat-double")
 #: The laws with a terminal time tf (gain c/(tf − t), u = 0 from tf on).
 TF_LAWS = ("fwat", "pal", "pt-linear")
 #: Graphs on more than this many agents use scipy.sparse CSR matrices, smaller ones dense.
@@ -137,9 +143,9 @@ class _Law:
 def _law(sc: Scenario) -> _Law:
     """The scenario's law and guards; ValueError for a law this module does not solve."""
     pr = sc.protocol
-    if sc.agents.dynamics != "single" or pr.law not in LAWS:
+    if sc.agents.dynamics != "single" or pr.law not in SINGLE_LAWS:
         raise ValueError(
-            f"reference solves single-integrator laws {LAWS}, got law '{pr.law}' with "
+            f"reference solves single-integrator laws {SINGLE_LAWS}, got law '{pr.law}' with "
             f"dynamics '{sc.agents.dynamics}'"
         )
     p = {name: pr.param(name) for name in LAW_PARAMETERS[pr.law]}
@@ -219,6 +225,10 @@ def sampled(scenario: Scenario) -> pd.DataFrame:
     and ``diverged_at = t_k``. Overflow inside the law is expected there and not warned of.
     """
     sc = scenario
+    if sc.agents.dynamics != "single":
+        from . import reference_second
+
+        return reference_second.sampled(sc)
     law = _law(sc)
     topo = Topology(sc)
     n = sc.agents.n
@@ -542,6 +552,10 @@ def continuous(scenario: Scenario, times: ArrayLike) -> pd.DataFrame:
     input_limit): the error is of the order of that threshold.
     """
     sc = scenario
+    if sc.agents.dynamics != "single":
+        from . import reference_second
+
+        return reference_second.continuous(sc, times)
     law = _law(sc)
     t = np.unique(np.asarray(times, dtype=float).ravel())
     t0, end = sc.time.t0, sc.time.end_time

@@ -290,7 +290,7 @@ def test_continuous_input_limit_bounds_u_and_matches_fine_sampling():
     np.testing.assert_allclose(samp.x.to_numpy(), cont.x.to_numpy(), rtol=0, atol=2e-4)
 
 
-def test_continuous_rejects_times_outside_and_other_dynamics():
+def test_continuous_rejects_times_outside_and_dispatches_second_order():
     sc = make()
     with pytest.raises(ValueError, match="t0, end"):
         ref.continuous(sc, [4.5])
@@ -298,8 +298,8 @@ def test_continuous_rejects_times_outside_and_other_dynamics():
         agents={"n": 4, "dynamics": "double", "x0": [0.0, 1.0, 2.0, 3.0]},
         protocol={"law": "fwat-double", "eta": 2.0, "eta2": 2.0, "t1": 3.0},
     )
-    with pytest.raises(ValueError, match="single-integrator"):
-        ref.sampled(double)
+    # second-order scenarios go to fwat_des.reference_second (its own tests check it)
+    assert list(ref.sampled(double).columns) == ["t", "agent", "x", "v", "u"]
 
 
 # --------------------------------------------------------------------------------------
