@@ -6,7 +6,7 @@ The life of one sample of agent i at instant t (integer ns), all in :meth:`Agent
    relative states of its current neighbours — exactly, with Gaussian noise, or, with
    ``sensing.mode = "messages"``, from the states in the freshest messages that arrived before
    t — and, if the law needs messages, broadcasts ``s_i`` to its current neighbours
-   (:meth:`fwat_des.network.Network.send`).
+   (:meth:`fwat_des.network.Network.broadcast`).
 2. i waits on the instant's shared *phase-2* event, scheduled behind every sample timeout of
    the same instant, so that every message due at t — zero-delay messages sent in phase 1 by
    agents sampling at t included — has been delivered before anyone computes.
@@ -115,38 +115,31 @@ class Agent:
         value = sim.dynamics.value
         xi = value(i, t)
         if self.sense_by_messages:
-            held = sim.network.held
-            rel = []
-            for j in nbrs:
-                msg = held(i, j, t, inclusive=False)
-                if msg is not None:
-                    rel.append(msg[1] - xi)
+            held = sim.network.held_all(i, nbrs, t, inclusive=False)
+            rel = [msg[1] - xi for msg in held]
         else:
             rel = [value(j, t) - xi for j in nbrs]
-        rel = self.noisy(rel)
+        if self.noise_draws is not None:
+            rel = self.noisy(rel)
         s = 0.0
         for r in rel:
             s += r
         self._s, self._rel = s, rel
         if self.sends and nbrs:
-            payload = (s, xi)
-            send = sim.network.send
-            for j in nbrs:
-                send(i, j, self.seq, t, payload)
+            sim.network.broadcast(i, nbrs, self.seq, t, (s, xi))
         self.seq += 1
 
     # phase 2 ---------------------------------------------------------------------------
     def compute_and_hold(self, t: int) -> None:
         sim, i = self.sim, self.i
-        received: list[float] = []
-        if sim.law.sends:
-            held = sim.network.held
-            for j in sim.topology.neighbours(t)[i]:
-                msg = held(i, j, t)
-                if msg is not None:
-                    received.append(msg[0])
+        law = sim.law
+        if law.sends:
+            held = sim.network.held_all(i, sim.topology.neighbours(t)[i], t)
+            received = [msg[0] for msg in held]
+        else:
+            received = []
         try:
-            u = sim.law.input(t, self._s, self._rel, received)
+            u = law.input(t, self._s, self._rel, received)
         except (OverflowError, ZeroDivisionError):
             u = math.nan
         u = self.guarded(t, u)
@@ -179,11 +172,8 @@ class SecondOrderAgent(Agent):
         dyn = sim.dynamics
         xi, vi = dyn.value(i, t), dyn.velocity(i, t)
         if self.sense_by_messages:
-            pairs = []
-            for j in nbrs:
-                msg = sim.network.held(i, j, t, inclusive=False)
-                if msg is not None:
-                    pairs.append((msg[2], msg[3]))
+            held = sim.network.held_all(i, nbrs, t, inclusive=False)
+            pairs = [(msg[2], msg[3]) for msg in held]
         else:
             pairs = [(dyn.value(j, t), dyn.velocity(j, t)) for j in nbrs]
         s, r = [], []
@@ -192,18 +182,12 @@ class SecondOrderAgent(Agent):
             r.append(sum(self.noisy([vj[c] - vi[c] for _, vj in pairs])))
         self._s, self._r = tuple(s), tuple(r)
         if self.sends and nbrs:
-            payload = (self._s, self._r, xi, vi)
-            for j in nbrs:
-                sim.network.send(i, j, self.seq, t, payload)
+            sim.network.broadcast(i, nbrs, self.seq, t, (self._s, self._r, xi, vi))
         self.seq += 1
 
     def compute_and_hold(self, t: int) -> None:
         sim, i = self.sim, self.i
-        msgs = []
-        for j in sim.topology.neighbours(t)[i]:
-            msg = sim.network.held(i, j, t)
-            if msg is not None:
-                msgs.append(msg)
+        msgs = sim.network.held_all(i, sim.topology.neighbours(t)[i], t)
         dyn = sim.dynamics
         vi = dyn.velocity(i, t)
         us, es = [], []

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import bisect
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import networkx as nx
 import numpy as np
@@ -101,6 +101,13 @@ def spectrum(edges: frozenset[Edge], n: int) -> Spectrum:
     return Spectrum(float(max(c - top[0], 0.0)), lmax, connected)
 
 
+@lru_cache(maxsize=16)
+def _spectrum_cached(edges: frozenset[Edge], n: int, dense_max_n: int) -> Spectrum:
+    """:func:`spectrum`, remembered: a scenario's graphs are rebuilt by its checks and again by
+    each run (of a sweep, too), and a dense spectrum is cubic in n."""
+    return spectrum(edges, n)
+
+
 @dataclass(frozen=True)
 class Segment:
     """A half-open interval ``[start_ns, stop_ns)`` with one graph in force."""
@@ -146,6 +153,7 @@ class Topology:
         self._adj = {name: _adjacency(edges, n) for name, edges in self.graphs.items()}
         self._no_edges: list[list[int]] = [[] for _ in range(n)]
         self.empty_intervals_ns = empties
+        self._last: tuple[int, int, list[list[int]]] = (0, 0, self._no_edges)
 
     def segment_index(self, t_ns: int) -> int:
         return max(bisect.bisect_right(self.starts, t_ns) - 1, 0)
@@ -158,7 +166,16 @@ class Topology:
         return self._no_edges if seg.empty or seg.graph is None else self._adj[seg.graph]
 
     def neighbours(self, t_ns: int) -> list[list[int]]:
-        return self.neighbours_of_segment(self.segment_index(t_ns))
+        # every agent asks at every sample: remember the segment of the last answer
+        lo, hi, adj = self._last
+        if lo <= t_ns < hi:
+            return adj
+        k = self.segment_index(t_ns)
+        seg = self.segments[k]
+        adj = self.neighbours_of_segment(k)
+        if seg.start_ns <= t_ns < seg.stop_ns:
+            self._last = (seg.start_ns, seg.stop_ns, adj)
+        return adj
 
     def edges_of_segment(self, k: int) -> frozenset[Edge]:
         seg = self.segments[k]
@@ -169,7 +186,10 @@ class Topology:
 
     @cached_property
     def spectra(self) -> dict[str, Spectrum]:
-        return {name: spectrum(edges, self.n) for name, edges in self.graphs.items()}
+        return {
+            name: _spectrum_cached(edges, self.n, DENSE_SPECTRUM_MAX_N)
+            for name, edges in self.graphs.items()
+        }
 
     def lambda2_min(self) -> float:
         """λ̄2: the smallest λ2 over the schedule's non-empty graphs (0 if none)."""

@@ -46,6 +46,7 @@ class Law:
         self.tf_ns = to_ns(tf)
         cap = protocol.guard.gain_cap
         c = self.gain_constant()
+        self._c = c
         self.cap = math.inf if cap is None else cap
         # (tf − t) is replaced by max(tf − t, c / gain_cap), so that g = min(c / (tf − t), cap)
         self._floor = (c / cap) if (cap is not None and c is not None) else 0.0
@@ -60,7 +61,7 @@ class Law:
 
     def gain(self, t_ns: int) -> float:
         """g(t) = min(c / (tf − t), gain_cap); only called for t < tf."""
-        return min(self.gain_constant() / ((self.tf_ns - t_ns) / NS_PER_S), self.cap)  # type: ignore[operator]
+        return min(self._c / ((self.tf_ns - t_ns) / NS_PER_S), self.cap)  # type: ignore[operator]
 
     def input(self, t_ns: int, s: float, rel: list[float], received: list[float]) -> float:
         raise NotImplementedError

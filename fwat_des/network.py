@@ -2,7 +2,7 @@
 
 The life of one message, all in this file:
 
-1. **send** (:meth:`Network.send`, called by the sender at its sample instant, only to a
+1. **send** (:meth:`Network.broadcast`, called by the sender at its sample instant, to each
    current neighbour): the link draws a delay (always, so the delay stream never depends on
    losses) and a loss decision (Gilbert–Elliott advances once per message). A lost message is
    logged ``lost``; otherwise it goes into the link's ``pending`` list stamped with
@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 from array import array
+from bisect import insort
 from typing import Any
 
 import numpy as np
@@ -41,10 +42,13 @@ DELIVERED, LOST, STALE, LINK_DOWN, IN_FLIGHT = range(5)
 
 
 # ---------------------------------------------------------------------------------------------
-# delay and loss models: "given a message and an RNG, return a delay or a loss"
+# delay and loss models: "given a message and an RNG, return a delay or a loss"; a model that
+# never draws says so (``uses_rng = False``) and its link creates no stream for it
 
 
 class ConstantDelay:
+    uses_rng = False
+
     def __init__(self, spec, rng):
         self.value_ns = to_ns(spec.value)
         self.max_ns = self.value_ns
@@ -56,10 +60,13 @@ class ConstantDelay:
 class _RandomDelay:
     """A delay ``offset + draw`` with draws buffered from the link's own stream."""
 
+    uses_rng = True
+
     def __init__(self, spec, rng):
         self.spec = spec
         self.draws = BufferedDraws(rng, self.sample)
-        self.offset_ns = to_ns(getattr(spec, "offset", 0.0))
+        # (read from the model's fields: a missing attribute is slow on a pydantic model)
+        self.offset_ns = to_ns(vars(spec).get("offset", 0.0))
         self.max_ns = math.inf
 
     def draw_ns(self) -> int:
@@ -94,6 +101,8 @@ DELAYS = {
 
 
 class NoLoss:
+    uses_rng = False
+
     def __init__(self, spec, rng):
         pass
 
@@ -102,6 +111,8 @@ class NoLoss:
 
 
 class BernoulliLoss:
+    uses_rng = True
+
     def __init__(self, spec, rng):
         self.p = spec.p
         self.u = BufferedDraws(rng, lambda r, size: r.random(size))
@@ -114,6 +125,8 @@ class GilbertElliottLoss:
     """Two-state Markov loss: lose with ``loss_good``/``loss_bad`` in the current state, then
     move good → bad with ``p_gb`` or bad → good with ``p_bg``. The first state is drawn from the
     stationary distribution, P(bad) = p_gb / (p_gb + p_bg)."""
+
+    uses_rng = True
 
     def __init__(self, spec, rng):
         self.spec = spec
@@ -193,6 +206,10 @@ class MessageLog:
 # links
 
 
+def _arrival_order(m: tuple) -> tuple[int, int]:
+    return m[0], m[1]
+
+
 class Link:
     """One directed link src → dst: its models, its messages in flight, the held message."""
 
@@ -209,30 +226,39 @@ class Link:
         self.newest_sent = -(2**62)  # send time of the newest message ever delivered
 
     def deliver_until(self, t_ns: int, log: MessageLog, *, inclusive: bool = True) -> None:
-        """Process, in arrival order, the messages arriving before (or at) ``t_ns``."""
+        """Process, in arrival order, the messages arriving before (or at) ``t_ns``.
+
+        ``pending`` is kept sorted by (arrival, send time), so the due messages are a prefix.
+        """
         pending = self.pending
         if not pending:
             return
+        k = 0
         if inclusive:
-            due = [m for m in pending if m[0] <= t_ns]
-            if not due:
-                return
-            self.pending = [m for m in pending if m[0] > t_ns]
+            for m in pending:
+                if m[0] > t_ns:
+                    break
+                k += 1
         else:
-            due = [m for m in pending if m[0] < t_ns]
-            if not due:
-                return
-            self.pending = [m for m in pending if m[0] >= t_ns]
-        if len(due) > 1:
-            due.sort(key=lambda m: (m[0], m[1]))
+            for m in pending:
+                if m[0] >= t_ns:
+                    break
+                k += 1
+        if k == 0:
+            return
+        if k == len(pending):
+            due, self.pending = pending, []
+        else:
+            due, self.pending = pending[:k], pending[k:]
+        set_status = log.set_status
         for _arrives, sent, payload, msg_id in due:
             if sent > self.newest_sent:
                 self.newest_sent = sent
                 self.held_sent = sent
                 self.held = payload
-                log.set_status(msg_id, IN_FLIGHT, DELIVERED)
+                set_status(msg_id, IN_FLIGHT, DELIVERED)
             else:
-                log.set_status(msg_id, IN_FLIGHT, STALE)
+                set_status(msg_id, IN_FLIGHT, STALE)
 
 
 class Network:
@@ -249,6 +275,8 @@ class Network:
         self.links: dict[tuple[int, int], Link] = {}
         # inbox[i][j] is the link j → i
         self.inbox: list[dict[int, Link]] = [{} for _ in range(sc.agents.n)]
+        # _out[i]: (the neighbour list i last broadcast to, its links i → j in that order)
+        self._out: list[tuple[list[int], list[Link]] | None] = [None] * sc.agents.n
 
     def link(self, src: int, dst: int) -> Link:
         link = self.links.get((src, dst))
@@ -258,8 +286,9 @@ class Network:
                 over.delay if over is not None and over.delay is not None else self.default_delay
             )
             lspec = over.loss if over is not None and over.loss is not None else self.default_loss
-            delay = DELAYS[dspec.model](dspec, stream(self.seed, "delay", src, dst))
-            loss = LOSSES[lspec.model](lspec, stream(self.seed, "loss", src, dst))
+            dcls, lcls = DELAYS[dspec.model], LOSSES[lspec.model]
+            delay = dcls(dspec, stream(self.seed, "delay", src, dst) if dcls.uses_rng else None)
+            loss = lcls(lspec, stream(self.seed, "loss", src, dst) if lcls.uses_rng else None)
             link = Link(src, dst, delay, loss)
             self.links[(src, dst)] = link
             self.inbox[dst][src] = link
@@ -270,23 +299,61 @@ class Network:
 
     def send(self, src: int, dst: int, seq: int, t_ns: int, payload: Any) -> None:
         """Agent ``src`` sends ``payload`` to its current neighbour ``dst`` at ``t_ns``."""
-        link = self.links.get((src, dst)) or self.link(src, dst)
-        arrives = t_ns + link.delay.draw_ns()
-        if link.loss.lost():
-            self.log.new(src, dst, seq, t_ns, arrives, LOST)
-            return
-        msg_id = self.log.new(src, dst, seq, t_ns, arrives, IN_FLIGHT)
-        link.pending.append((arrives, t_ns, payload, msg_id))
+        self._send_on([self.links.get((src, dst)) or self.link(src, dst)], seq, t_ns, payload)
+
+    def broadcast(self, src: int, dsts: list[int], seq: int, t_ns: int, payload: Any) -> None:
+        """Agent ``src`` sends ``payload`` to each of its current neighbours ``dsts``, in order."""
+        # the links of one neighbour list, found once: topology keeps one list per graph
+        out = self._out[src]
+        if out is None or out[0] is not dsts:
+            out = (dsts, [self.links.get((src, d)) or self.link(src, d) for d in dsts])
+            self._out[src] = out
+        self._send_on(out[1], seq, t_ns, payload)
+
+    def _send_on(self, links: list[Link], seq: int, t_ns: int, payload: Any) -> None:
+        log = self.log
+        for link in links:
+            arrives = t_ns + link.delay.draw_ns()
+            if link.loss.lost():
+                log.new(link.src, link.dst, seq, t_ns, arrives, LOST)
+                continue
+            msg_id = log.new(link.src, link.dst, seq, t_ns, arrives, IN_FLIGHT)
+            msg = (arrives, t_ns, payload, msg_id)
+            pending = link.pending
+            # keep pending sorted by (arrival, send time): sends on a link are strictly
+            # increasing in time, so a message arriving no earlier than the last goes last
+            if not pending or pending[-1][0] <= arrives:
+                pending.append(msg)
+            else:
+                insort(pending, msg, key=_arrival_order)
 
     def held(self, dst: int, src: int, t_ns: int, *, inclusive: bool = True) -> Any:
         """The payload ``dst`` holds from ``src`` at ``t_ns`` (None if none or too old)."""
         link = self.inbox[dst].get(src)
         if link is None:
             return None
-        link.deliver_until(t_ns, self.log, inclusive=inclusive)
-        if link.held is None or t_ns - link.held_sent > self.max_age_ns:
+        if link.pending:
+            link.deliver_until(t_ns, self.log, inclusive=inclusive)
+        held = link.held
+        if held is None or t_ns - link.held_sent > self.max_age_ns:
             return None
-        return link.held
+        return held
+
+    def held_all(self, dst: int, srcs, t_ns: int, *, inclusive: bool = True) -> list[Any]:
+        """The payloads ``dst`` holds from each of ``srcs`` at ``t_ns``, in order, skipping
+        those it holds none (or too old a one) from: :meth:`held` for many sources."""
+        inbox, log, max_age = self.inbox[dst], self.log, self.max_age_ns
+        out = []
+        for src in srcs:
+            link = inbox.get(src)
+            if link is None:
+                continue
+            if link.pending:
+                link.deliver_until(t_ns, log, inclusive=inclusive)
+            held = link.held
+            if held is not None and t_ns - link.held_sent <= max_age:
+                out.append(held)
+        return out
 
     def remove_edge(self, i: int, j: int, t_ns: int) -> None:
         """The undirected edge {i, j} disappears at ``t_ns``."""

@@ -10,6 +10,7 @@ The ``kind`` codes are part of the reproducibility contract; never renumber them
 from __future__ import annotations
 
 import zlib
+from array import array
 
 import numpy as np
 
@@ -42,7 +43,8 @@ class BufferedDraws:
     """Draws from one stream in blocks, handed out one at a time.
 
     The values handed out depend only on the stream (the block size is fixed), never on when
-    they are asked for, so buffering changes speed only.
+    they are asked for, so buffering changes speed only. A block is kept as a C array of
+    doubles (8 bytes a value, not a list of float objects): a run holds two blocks per link.
     """
 
     __slots__ = ("_rng", "_draw", "_block", "_buf", "_pos")
@@ -51,12 +53,13 @@ class BufferedDraws:
         self._rng = rng
         self._draw = draw
         self._block = block
-        self._buf: list[float] = []
+        self._buf: array | list[float] = []
         self._pos = 0
 
     def next(self) -> float:
         if self._pos >= len(self._buf):
-            self._buf = self._draw(self._rng, self._block).tolist()
+            block = self._draw(self._rng, self._block)
+            self._buf = array("d", np.ascontiguousarray(block, dtype=np.float64).tobytes())
             self._pos = 0
         value = self._buf[self._pos]
         self._pos += 1

@@ -13,8 +13,7 @@ import pandas as pd
 import pytest
 
 import fwat_des
-from fwat_des import cli
-from fwat_des import rundir
+from fwat_des import cli, rundir
 from fwat_des.cli import main
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"

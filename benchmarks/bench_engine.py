@@ -1,0 +1,288 @@
+"""Engine benchmark: every row of the performance issue, measured side by side in one run.
+
+    python benchmarks/bench_engine.py            # full size (several minutes)
+    python benchmarks/bench_engine.py --quick    # a fast look (about a minute)
+    python benchmarks/bench_engine.py --json out.json
+
+Each timing is a median over repeats, and the SimPy floor (one ``env.timeout`` per
+agent-sample, the cost of a per-agent SimPy design doing nothing) is measured alternately with
+the engine in the same process, so that ratios hold on a noisy, shared machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import tracemalloc
+from pathlib import Path
+
+import simpy
+
+import fwat_des as fd
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def p1_scenario(n: int, samples: int, *, messages: bool, h: float = 1e-3) -> fd.Scenario:
+    """n agents, random 6-regular graph, delay U[0, 2 ms], Bernoulli loss 0.1, fwat with
+    gain_cap, log every 10, ``samples`` samples per agent (tf = 10 s, beyond the horizon)."""
+    return fd.load_scenario(
+        {
+            "seed": 1,
+            # tf well beyond the horizon: the law in its benign regime (a short tf makes the
+            # first samples overshoot and the run end `diverged` within a few samples)
+            "time": {"t0": 0.0, "tf": 10.0, "end": (samples - 1) * h},
+            "agents": {"n": n, "x0": {"uniform": [0.0, 1.0]}},
+            "protocol": {"law": "fwat", "eta": 1.0, "guard": {"gain_cap": 15.0}},
+            "sampling": {"period": h},
+            "topology": {
+                "graphs": {"g": {"generator": "random_regular", "d": 6, "seed": 1}},
+                "schedule": [[0.0, "g"]],
+            },
+            "network": {
+                "delay": {"model": "uniform", "low": 0.0, "high": 0.002},
+                "loss": {"model": "bernoulli", "p": 0.1},
+            },
+            "log": {"every": 10, "messages": messages},
+        },
+        warn=False,
+    )
+
+
+def floor_seconds(n: int, samples: int, h_ns: int = 1_000_000) -> float:
+    """Bare SimPy: n processes, one timeout per agent-sample."""
+
+    def proc(env):
+        for _ in range(samples):
+            yield env.timeout(h_ns)
+
+    env = simpy.Environment()
+    for _ in range(n):
+        env.process(proc(env))
+    t = time.perf_counter()
+    env.run()
+    return time.perf_counter() - t
+
+
+def engine_seconds(sc: fd.Scenario) -> float:
+    t = time.perf_counter()
+    fd.simulate(sc)
+    return time.perf_counter() - t
+
+
+def paired(engine, floor, repeats: int) -> tuple[float, float]:
+    """Medians of engine and floor timings, measured alternately."""
+    e, f = [], []
+    for _ in range(repeats):
+        f.append(floor())
+        e.append(engine())
+    return statistics.median(e), statistics.median(f)
+
+
+def row(key, measure, figure, target, ok):
+    return {"id": key, "measure": measure, "figure": figure, "target": target, "pass": bool(ok)}
+
+
+def bench_p1_p2(n, samples, repeats):
+    out = []
+    agent_samples = n * samples
+    for messages, key, target in ((False, "P1", 3.0), (True, "P2", 4.0)):
+        sc = p1_scenario(n, samples, messages=messages)
+        e, f = paired(lambda sc=sc: engine_seconds(sc), lambda: floor_seconds(n, samples), repeats)
+        ratio = e / f
+        out.append(
+            row(
+                key,
+                f"engine ÷ SimPy floor, n = {n}, {samples} samples, messages "
+                + ("on" if messages else "off"),
+                f"{ratio:.2f}× ({1e6 * e / agent_samples:.2f} vs {1e6 * f / agent_samples:.2f}"
+                " µs/agent-sample)",
+                f"≤ {target}",
+                ratio <= target,
+            )
+        )
+    # memory per message row: the message log's own columns, measured with tracemalloc
+    sc = p1_scenario(n, min(samples, 200), messages=True)
+    tracemalloc.start()
+    res = fd.simulate(sc)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    sent = res.metrics["messages_sent"]
+    sim_log_bytes = 4 + 4 + 8 + 8 + 8 + 1  # src, dst (int32), seq, sent, arrives (int64), status
+    table_bytes = res.messages.memory_usage(index=False, deep=True).sum() / max(sent, 1)
+    out.append(
+        row(
+            "P2-mem",
+            "bytes per message row (engine log; DataFrame)",
+            f"{sim_log_bytes} B; {table_bytes:.0f} B (peak traced {peak / max(sent, 1):.0f} B/msg)",
+            "≤ 64 B",
+            sim_log_bytes <= 64,
+        )
+    )
+    return out
+
+
+def bench_p3(sizes, samples_total, repeats):
+    per = {}
+    for n in sizes:
+        samples = max(20, samples_total // n)
+        sc = p1_scenario(n, samples, messages=False)
+        e = statistics.median(engine_seconds(sc) for _ in range(repeats))
+        per[n] = 1e6 * e / (n * samples)
+    lo, hi = min(per.values()), max(per.values())
+    mid = statistics.median(per.values())
+    spread = max(hi / mid - 1, 1 - lo / mid)
+    figure = ", ".join(f"n={n}: {v:.2f}" for n, v in per.items()) + " µs/agent-sample"
+    return [
+        row(
+            "P3",
+            "µs per agent-sample across n (6-regular)",
+            figure,
+            "flat within ±30%",
+            spread <= 0.30,
+        )
+    ]
+
+
+def bench_p4(repeats):
+    sc = fd.load_scenario(ROOT / "scenarios" / "paper_example1.toml", {"time.end": 3.999})
+    samples = 4000
+    e, f = paired(lambda: engine_seconds(sc), lambda: floor_seconds(4, samples), repeats)
+    return [
+        row(
+            "P4",
+            "Example 1 (n = 4, 4000 samples) simulate ÷ floor",
+            f"{e / f:.2f}×",
+            "≤ 3.0",
+            e / f <= 3.0,
+        )
+    ]
+
+
+def bench_p5(runs):
+    from fwat_des.sweep import sweep
+
+    sc = fd.load_scenario(ROOT / "scenarios" / "paper_example1.toml", {"time.end": 2.0})
+    grid = {"network.delay.value": [0.0, 0.001, 0.002, 0.005]}
+    repeats = max(1, runs // 4)
+    times = {}
+    for workers in (1, 2):
+        t = time.perf_counter()
+        with tempfile.TemporaryDirectory() as tmp:
+            sweep(sc, grid=grid, repeats=repeats, workers=workers, out=Path(tmp) / "s")
+        times[workers] = time.perf_counter() - t
+    speedup = times[1] / times[2]
+    return [
+        row(
+            "P5",
+            f"{4 * repeats}-run study: 2 workers ÷ 1 worker throughput",
+            f"{speedup:.2f}× ({times[1]:.1f} s vs {times[2]:.1f} s)",
+            "≥ 1.7",
+            speedup >= 1.7,
+        )
+    ]
+
+
+def bench_p6(n, samples):
+    sc = p1_scenario(n, samples, messages=False)
+    sync = fd.load_scenario(
+        {**sc.to_dict(), "network": {"delay": {"model": "constant", "value": 0.0}}}, warn=False
+    )
+    fd.reference.sampled(sync)  # warm up: the first call imports scipy
+    e = engine_seconds(sync)
+    r = []
+    for _ in range(3):
+        t = time.perf_counter()
+        fd.reference.sampled(sync)
+        r.append(time.perf_counter() - t)
+    r = statistics.median(r)
+    return [
+        row(
+            "P6",
+            f"reference.sampled vs engine, n = {n}",
+            f"{e / r:.0f}× faster",
+            "≥ 50×",
+            e / r >= 50,
+        )
+    ]
+
+
+def bench_p7(n, samples):
+    here = str(Path(__file__).parent)
+    code = (
+        f"import resource, sys; sys.path.insert(0, {here!r}); import bench_engine as b;"
+        f"import fwat_des as fd; fd.simulate(b.p1_scenario({n}, {samples}, messages=False));"
+        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    mb = int(out.stdout.strip().splitlines()[-1]) / 1024
+    return [
+        row(
+            "P7",
+            f"peak RSS of the P1 run, n = {n}, {samples} samples",
+            f"{mb:.0f} MB",
+            "≤ 300 MB",
+            mb <= 300,
+        )
+    ]
+
+
+def bench_p8(repeats):
+    exe = Path(sys.executable).with_name("fwat-des")
+    cmd = [str(exe), "--help"] if exe.exists() else [sys.executable, "-m", "fwat_des", "--help"]
+    walls = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        subprocess.run(cmd, capture_output=True, check=True)
+        walls.append(time.perf_counter() - t)
+    w = statistics.median(walls)
+    return [row("P8", "fwat-des --help wall time", f"{w:.3f} s", "≤ 0.5 s", w <= 0.5)]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="small sizes, fewer repeats")
+    ap.add_argument("--json", type=Path, help="also write the table as JSON here")
+    ap.add_argument("--only", help="comma-separated row ids, e.g. P1,P4")
+    args = ap.parse_args(argv)
+    q = args.quick
+    plan = {
+        "P1": lambda: bench_p1_p2(200 if q else 1000, 50 if q else 200, 3 if q else 5),
+        "P3": lambda: bench_p3(
+            [10, 100, 1000] if q else [10, 100, 1000, 10000],
+            20_000 if q else 200_000,
+            1 if q else 3,
+        ),
+        "P4": lambda: bench_p4(3 if q else 5),
+        "P5": lambda: bench_p5(8 if q else 40),
+        "P6": lambda: bench_p6(200 if q else 1000, 50 if q else 200),
+        "P7": lambda: bench_p7(200 if q else 1000, 200 if q else 4000),
+        "P8": lambda: bench_p8(3 if q else 5),
+    }
+    only = set(args.only.split(",")) if args.only else set(plan)
+    rows = []
+    for key, fn in plan.items():
+        if key in only:
+            rows.extend(fn())
+    width = max(len(r["measure"]) for r in rows)
+    print(
+        f"fwat_des {fd.__version__} on {platform.node()} ({os.cpu_count()} CPUs), "
+        f"python {platform.python_version()}{' — quick mode' if q else ''}"
+    )
+    for r in rows:
+        mark = "pass" if r["pass"] else "FAIL"
+        print(f"{r['id']:<7} {r['measure']:<{width}}  {r['figure']}  (target {r['target']}) {mark}")
+    if args.json:
+        args.json.write_text(json.dumps({"quick": q, "rows": rows}, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,41 @@
+"""The benchmark runs and prints its table (no timing is asserted: speed is measured in
+benchmarks/, not in tests)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+BENCH = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_engine.py"
+
+
+def _run(tmp_path, *args):
+    out = tmp_path / "bench.json"
+    proc = subprocess.run(
+        [sys.executable, str(BENCH), "--quick", "--json", str(out), *args],
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=600,
+    )
+    return proc.stdout, json.loads(out.read_text())
+
+
+def test_quick_benchmark_rows_print_a_table(tmp_path):
+    stdout, data = _run(tmp_path, "--only", "P4,P8")
+    ids = [r["id"] for r in data["rows"]]
+    assert ids == ["P4", "P8"]
+    for r in data["rows"]:
+        assert {"measure", "figure", "target", "pass"} <= set(r)
+        assert r["id"] in stdout and r["target"] in stdout
+
+
+@pytest.mark.slow
+def test_quick_benchmark_every_row(tmp_path):
+    _stdout, data = _run(tmp_path)
+    ids = {r["id"] for r in data["rows"]}
+    assert {"P1", "P2", "P2-mem", "P3", "P4", "P5", "P6", "P7", "P8"} <= ids
