@@ -201,7 +201,8 @@ class SecondOrderAgent(Agent):
             es.append(e)
         pos = dyn.position(i, t)
         values = [*us, *pos, *vi]
-        if not all(math.isfinite(v) for v in values) or max(map(abs, pos + vi)) > sim.blowup:
+        # blowup is judged on positions (the hand for unicycles), as in reference_second
+        if not all(math.isfinite(v) for v in values) or max(map(abs, pos)) > sim.blowup:
             sim.diverge(t, f"agent {i}: u = {us}, position = {pos}, velocity = {vi}")
             return
         size = max(map(abs, us))

@@ -26,6 +26,7 @@ class SingleIntegrator:
     """ẋ_i = u_i with u held: ``x(t) = x_k + u_k (t − t_k)``."""
 
     state_columns = ("x",)
+    position_columns: tuple[str, ...] = ("x",)  # judged against log.blowup
     input_columns = ("u",)
     extra_columns: tuple[str, ...] = ()
 
@@ -69,6 +70,7 @@ class DoubleIntegrator:
 
     dims = 1
     state_columns: tuple[str, ...] = ("x", "v")
+    position_columns: tuple[str, ...] = ("x",)
     input_columns: tuple[str, ...] = ("u",)
     extra_columns: tuple[str, ...] = ("e",)
 
@@ -146,6 +148,7 @@ class Unicycle(DoubleIntegrator):
 
     dims = 2
     state_columns = ("px", "py", "theta", "hx", "hy", "speed", "omega")
+    position_columns = ("hx", "hy")
     input_columns = ("ux", "uy")
     extra_columns = ("ex", "ey")
     MAX_TURN_PER_SUBSTEP = 0.01

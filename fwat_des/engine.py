@@ -123,7 +123,7 @@ class Simulation:
             yield _At(env, t - env.now, LOG)
             snap = dyn.snapshot(t)
             bad = [c for c, v in snap.items() if not np.all(np.isfinite(v))]
-            bad = bad or [c for c in dyn.state_columns if np.max(np.abs(snap[c])) > self.blowup]
+            bad = bad or [c for c in dyn.position_columns if np.max(np.abs(snap[c])) > self.blowup]
             if bad:
                 self.diverge(t, f"non-finite or blown-up {', '.join(bad)} at a log row")
                 return
