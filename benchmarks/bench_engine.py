@@ -173,6 +173,8 @@ def bench_p5(runs):
     grid = {"network.delay.value": [0.0, 0.001, 0.002, 0.005]}
     repeats = max(1, runs // 4)
     times = {}
+    with tempfile.TemporaryDirectory() as tmp:  # warm up: imports, the page cache
+        sweep(sc, grid={"network.delay.value": [0.0]}, repeats=2, workers=2, out=Path(tmp) / "w")
     for workers in (1, 2):
         t = time.perf_counter()
         with tempfile.TemporaryDirectory() as tmp:
