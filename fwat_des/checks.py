@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 from typing import Any
 
 import numpy as np
@@ -149,7 +150,41 @@ def semantic_errors(sc: Scenario) -> list[tuple[str, str]]:
     for path, model in _delay_models(sc):
         if model.model == "uniform" and model.low > model.high:
             e.append((f"{path}.low", f"must be ≤ high = {model.high:g}"))
+    if not e:
+        e.extend(_table_size_errors(sc))
     return e
+
+
+def _memory_bytes() -> int:
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - not POSIX
+        return 16 * 2**30
+
+
+#: the states table may take at most this share of the machine's memory
+TABLE_MEMORY_SHARE = 0.5
+
+
+def _table_size_errors(sc: Scenario) -> list[tuple[str, str]]:
+    """Refuse a run whose states table (agents × log rows) would not fit in memory."""
+    t0, end = sc.time.t0, sc.time.end_time
+    step = sc.sampling.period * sc.log.every
+    rows = (int((end - t0) / step) + 3) * sc.agents.n
+    columns = {"single": 4, "double": 6, "unicycle": 13}[sc.agents.dynamics]
+    need = rows * columns * 8 * 2  # float64 columns, built once from preallocated arrays
+    limit = TABLE_MEMORY_SHARE * _memory_bytes()
+    if need <= limit:
+        return []
+    every = math.ceil(sc.log.every * need / limit)
+    return [
+        (
+            "log.every",
+            f"the states table would hold {rows:.3g} rows ({need / 2**30:.1f} GiB), more than "
+            f"this machine can keep ({limit / 2**30:.1f} GiB); log every ≥ {every} samples "
+            f"(log.every = {every}) or shorten time.end",
+        )
+    ]
 
 
 def _delay_models(sc: Scenario):

@@ -6,6 +6,7 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
+import pytest
 
 import fwat_des as fd
 from fwat_des.checks import diagnostics
@@ -96,3 +97,22 @@ def test_formation_from_the_papers_start_overflows_as_check_predicts():
     assert not diagnostics(faithful)["first_sample"]["overshoots"]
     limited = fd.load_scenario(root / "paper_formation_realistic.toml", {"time.end": 0.05})
     assert fd.simulate(limited).metrics["status"] == "ok"
+
+
+def test_a_table_too_large_for_memory_is_refused_with_advice(make):
+    """rows = agents × log rows: 10 000 agents logged every sample for 1e6 samples would need
+    ~1.5 TB; the scenario is refused, naming log.every and a value that fits."""
+    from fwat_des import ScenarioError
+
+    with pytest.raises(ScenarioError) as info:
+        make(
+            {"agents.n": 10_000, "time.end": 1000.0, "time.tf": 1000.0, "log.every": 1},
+            topology={"graphs": {"r": {"generator": "cycle"}}, "schedule": [[0.0, "r"]]},
+        )
+    ((path, message),) = info.value.errors
+    assert path == "log.every" and "log.every =" in message
+    every = int(message.split("log.every = ")[1].split(")")[0])
+    make(
+        {"agents.n": 10_000, "time.end": 1000.0, "time.tf": 1000.0, "log.every": every},
+        topology={"graphs": {"r": {"generator": "cycle"}}, "schedule": [[0.0, "r"]]},
+    )
