@@ -191,3 +191,37 @@ def test_sparse_spectrum_matches_dense(monkeypatch):
     assert sparse.connected and dense.connected
     assert sparse.lambda2 == pytest.approx(dense.lambda2, rel=1e-8)
     assert sparse.lambda_max == pytest.approx(dense.lambda_max, rel=1e-8)
+
+
+@pytest.mark.parametrize("policy", ["drop", "deliver"])
+def test_links_removed_and_re_added_never_deliver_an_old_message(make, policy):
+    """Example 1's graphs switch every 0.5 s, so links disappear and come back while messages
+    with delays up to 0.3 s are in flight. Per directed link, in arrival order, the delivered
+    messages' send times strictly increase — across removals and re-additions — and anything
+    older than a delivered message is stale, never delivered again."""
+    sc = make(
+        network={"delay": {"model": "uniform", "low": 0.0, "high": 0.3}, "on_link_removed": policy},
+        **{"time": {"tf": 2.0}, "log": {"every": 50}},
+    )
+    res = fd.simulate(sc)
+    msgs = res.messages
+    if policy == "drop":
+        assert res.metrics["messages_link_down"] > 0
+    arrived = msgs[msgs.status.isin(["delivered", "stale"])]
+    assert (arrived.status == "stale").sum() > 0
+    for _link, grp in arrived.groupby(["src", "dst"]):
+        grp = grp.sort_values(["arrives_at", "sent_at"])
+        newest = -np.inf
+        for sent, status in zip(grp.sent_at, grp.status, strict=True):
+            assert status == ("delivered" if sent > newest else "stale")
+            newest = max(newest, sent)
+        delivered = grp[grp.status == "delivered"].sent_at.to_numpy()
+        assert np.all(np.diff(delivered) > 0)
+    if policy == "deliver":
+        # some messages did cross a removal and arrive while (or after) their link was down
+        topo = Topology(sc)
+        crossed = [
+            (min(s, d), max(s, d)) not in topo.edges_at(to_ns(a))
+            for s, d, a in zip(arrived.src, arrived.dst, arrived.arrives_at, strict=True)
+        ]
+        assert any(crossed)
