@@ -15,27 +15,14 @@ from typing import Any
 
 import numpy as np
 import pytest
+from conftest import BASE
+from conftest import EXAMPLE1_GRAPHS as EXAMPLE1
 from scipy.linalg import expm
 
 import fwat_des.reference as ref
 from fwat_des.clock import log_times_ns
 from fwat_des.initial import initial_states
 from fwat_des.scenario import apply_overrides, load_scenario
-
-EXAMPLE1 = {
-    "G1": {"edges": [[0, 1], [0, 3], [2, 1]]},
-    "G2": {"edges": [[0, 3], [2, 1], [2, 3]]},
-    "G3": {"edges": [[1, 0], [0, 3], [3, 2]]},
-}
-
-BASE: dict[str, Any] = {
-    "seed": 1,
-    "time": {"t0": 0.0, "tf": 4.0},
-    "agents": {"n": 4, "x0": {"uniform": [0.0, 1.0]}},
-    "protocol": {"law": "fwat", "eta": 3.0},
-    "sampling": {"period": 1e-3},
-    "topology": {"graphs": EXAMPLE1, "cycle": {"period": 0.5, "order": ["G1", "G2", "G3"]}},
-}
 
 LAW_PARAMS = {
     "fwat": {"eta": 3.0},
