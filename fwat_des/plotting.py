@@ -172,14 +172,7 @@ def plot_states(
         ref = reference.pivot(index="t", columns="agent", values=column).sort_index()
         rt = ref.index.to_numpy(dtype=float)
         for k, agent in enumerate(ref.columns):
-            ax.plot(
-                rt,
-                ref[agent].to_numpy(dtype=float),
-                color="black",
-                lw=0.8,
-                ls=(0, (3, 3)),
-                label="continuous time" if k == 0 else None,
-            )
+            _reference_line(ax, rt, ref[agent].to_numpy(dtype=float), labelled=k == 0)
     _time_axis(ax, t, events, tf, t1=_t1(scenario))
     ax.set_ylabel(ylabel or rf"${column}_i(t)$")
     _finish(ax, title, legend=True, note=f"{n} agents" if n > MAX_LEGEND_AGENTS else None)
@@ -220,13 +213,8 @@ def plot_disagreement(
         ax.plot(t, np.maximum(d, floor), color="C0", lw=1.6, label="simulated", **_markers(t))
         if reference is not None and len(reference):
             ref = disagreement(reference, scenario)
-            ax.plot(
-                ref.index.to_numpy(dtype=float),
-                np.maximum(ref.to_numpy(dtype=float), floor),
-                color="black",
-                lw=0.8,
-                ls=(0, (3, 3)),
-                label="continuous time",
+            _reference_line(
+                ax, ref.index.to_numpy(dtype=float), np.maximum(ref.to_numpy(dtype=float), floor)
             )
         if clipped.any():
             ax.axhline(floor, color="0.4", lw=0.8, ls=":", label="below round-off (drawn here)")
@@ -322,14 +310,7 @@ def plot_trajectories(
     if reference is not None and {"hx", "hy"} <= set(reference.columns):
         for k, i in enumerate(agents):
             r = reference[reference["agent"] == i].sort_values("t")
-            ax.plot(
-                r["hx"],
-                r["hy"],
-                color="black",
-                lw=0.7,
-                ls=(0, (3, 3)),
-                label="continuous time" if k == 0 else None,
-            )
+            _reference_line(ax, r["hx"], r["hy"], labelled=k == 0, lw=0.7)
     final = states[states["t"] == states["t"].max()].sort_values("agent")
     offsets = _offsets(scenario, n)
     centre = final[["hx", "hy"]].to_numpy().mean(axis=0) - offsets.mean(axis=0)
@@ -384,14 +365,7 @@ def plot_displacement_error(
     ax.plot(t, np.maximum(d, floor), color="C0", lw=1.6, label="simulated", **_markers(t))
     if reference is not None and {"hx", "hy"} <= set(reference.columns):
         ref = formation_error(reference, scenario)
-        ax.plot(
-            ref.index,
-            np.maximum(ref.to_numpy(), floor),
-            color="black",
-            lw=0.8,
-            ls=(0, (3, 3)),
-            label="continuous time",
-        )
+        _reference_line(ax, ref.index, np.maximum(ref.to_numpy(), floor))
     _time_axis(ax, t, events, tf, t1=_t1(scenario))
     ax.set_ylabel(r"$\sum_{i<j}\|(h_j - h_i) - (h^*_j - h^*_i)\|$ (m)")
     _finish(ax, title, legend=True)
@@ -481,6 +455,13 @@ FIGURES: dict[str, dict[str, FigureFunction]] = {
 
 # --------------------------------------------------------------------------------------
 # shared pieces
+
+
+def _reference_line(ax: Axes, x: Any, y: Any, *, labelled: bool = True, lw: float = 0.8) -> None:
+    """The continuous-time solution drawn over a run: thin black dashes."""
+    ax.plot(
+        x, y, color="black", lw=lw, ls=(0, (3, 3)), label="continuous time" if labelled else None
+    )
 
 
 def _figure(ax: Axes | None) -> tuple[Figure, Axes]:
