@@ -158,9 +158,6 @@ class Topology:
     def segment_index(self, t_ns: int) -> int:
         return max(bisect.bisect_right(self.starts, t_ns) - 1, 0)
 
-    def segment_at(self, t_ns: int) -> Segment:
-        return self.segments[self.segment_index(t_ns)]
-
     def neighbours_of_segment(self, k: int) -> list[list[int]]:
         seg = self.segments[k]
         return self._no_edges if seg.empty or seg.graph is None else self._adj[seg.graph]

@@ -51,7 +51,6 @@ class ConstantDelay:
 
     def __init__(self, spec, rng):
         self.value_ns = to_ns(spec.value)
-        self.max_ns = self.value_ns
 
     def draw_ns(self) -> int:
         return self.value_ns
@@ -67,17 +66,12 @@ class _RandomDelay:
         self.draws = BufferedDraws(rng, self.sample)
         # (read from the model's fields: a missing attribute is slow on a pydantic model)
         self.offset_ns = to_ns(vars(spec).get("offset", 0.0))
-        self.max_ns = math.inf
 
     def draw_ns(self) -> int:
         return self.offset_ns + round(self.draws.next() * NS_PER_S)
 
 
 class UniformDelay(_RandomDelay):
-    def __init__(self, spec, rng):
-        super().__init__(spec, rng)
-        self.max_ns = to_ns(spec.high)
-
     def sample(self, rng, size):
         return rng.uniform(self.spec.low, self.spec.high, size)
 
@@ -294,13 +288,6 @@ class Network:
             self.inbox[dst][src] = link
         return link
 
-    def max_delay_ns(self, src: int, dst: int) -> float:
-        return self.link(src, dst).delay.max_ns
-
-    def send(self, src: int, dst: int, seq: int, t_ns: int, payload: Any) -> None:
-        """Agent ``src`` sends ``payload`` to its current neighbour ``dst`` at ``t_ns``."""
-        self._send_on([self.links.get((src, dst)) or self.link(src, dst)], seq, t_ns, payload)
-
     def broadcast(self, src: int, dsts: list[int], seq: int, t_ns: int, payload: Any) -> None:
         """Agent ``src`` sends ``payload`` to each of its current neighbours ``dsts``, in order."""
         # the links of one neighbour list, found once: topology keeps one list per graph
@@ -327,21 +314,9 @@ class Network:
             else:
                 insort(pending, msg, key=_arrival_order)
 
-    def held(self, dst: int, src: int, t_ns: int, *, inclusive: bool = True) -> Any:
-        """The payload ``dst`` holds from ``src`` at ``t_ns`` (None if none or too old)."""
-        link = self.inbox[dst].get(src)
-        if link is None:
-            return None
-        if link.pending:
-            link.deliver_until(t_ns, self.log, inclusive=inclusive)
-        held = link.held
-        if held is None or t_ns - link.held_sent > self.max_age_ns:
-            return None
-        return held
-
     def held_all(self, dst: int, srcs, t_ns: int, *, inclusive: bool = True) -> list[Any]:
         """The payloads ``dst`` holds from each of ``srcs`` at ``t_ns``, in order, skipping
-        those it holds none (or too old a one) from: :meth:`held` for many sources."""
+        those it holds none from (never heard, or heard longer ago than ``max_age``)."""
         inbox, log, max_age = self.inbox[dst], self.log, self.max_age_ns
         out = []
         for src in srcs:
