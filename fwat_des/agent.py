@@ -43,20 +43,20 @@ def sample_times(sim: Simulation, i: int) -> Iterator[int]:
         o = min(int(stream(sc.seed, "offset", i).integers(0, h)), h - 1)
     else:
         o = to_ns(offsets[i])
-    jitter = sc.sampling.jitter
-    draws = None
-    if jitter > 0:
-        draws = BufferedDraws(stream(sc.seed, "jitter", i), lambda r, size: r.uniform(-1, 1, size))
-    jitter_ns = to_ns(jitter)
     base = sim.t0_ns + o
-    prev = sim.t0_ns - 1
+    if sc.sampling.jitter == 0:
+        return iter(range(base, sim.end_ns + 1, h))
+    draws = BufferedDraws(stream(sc.seed, "jitter", i), lambda r, size: r.uniform(-1, 1, size))
+    return _jittered(base, h, to_ns(sc.sampling.jitter), draws, sim.t0_ns, sim.end_ns)
+
+
+def _jittered(base: int, h: int, jitter_ns: int, draws: BufferedDraws, t0: int, end: int):
+    """``base + k·h`` each moved by its jitter draw, kept in ``[t0, end]`` and increasing."""
+    prev = t0 - 1
     k = 0
     while True:
-        t = base + k * h
-        if draws is not None:
-            t += round(draws.next() * jitter_ns)
-        t = max(t, sim.t0_ns, prev + 1)
-        if t > sim.end_ns:
+        t = max(base + k * h + round(draws.next() * jitter_ns), t0, prev + 1)
+        if t > end:
             return
         yield t
         prev = t
@@ -87,8 +87,10 @@ class Agent:
     def run(self):
         sim = self.sim
         env = sim.env
+        now = env.now
         for t in sample_times(sim, self.i):
-            yield env.timeout(t - env.now)
+            yield env.timeout(t - now)
+            now = t
             self.sense_and_send(t)
             yield sim.phase2(t)
             self.compute_and_hold(t)

@@ -60,6 +60,31 @@ class SingleIntegrator:
         return {"x": x + u * dt, "u": u}
 
 
+class SingleIntegratorArrays(SingleIntegrator):
+    """:class:`SingleIntegrator` kept in numpy arrays, for the vector engine
+    (:mod:`fwat_des.cohort`): ``values(t)`` is every agent's state at ``t`` and
+    ``commit_many`` re-anchors several agents at once — the same closed form, element-wise,
+    so the same numbers as the per-agent methods."""
+
+    def __init__(self, initial: dict[str, np.ndarray], t0_ns: int):
+        super().__init__(initial, t0_ns)
+        self.x = np.array(self.x, dtype=float)
+        self.u = np.zeros(self.n)
+        self.t = np.full(self.n, t0_ns, dtype=np.int64)
+
+    def values(self, t_ns: int) -> np.ndarray:
+        return self.x + self.u * ((t_ns - self.t) / NS_PER_S)
+
+    def commit_many(self, agents: np.ndarray, t_ns: int, x: np.ndarray, u: np.ndarray) -> None:
+        """Agents ``agents`` are at ``x`` at ``t_ns`` (from :meth:`values`) and hold ``u``."""
+        self.x[agents] = x
+        self.t[agents] = t_ns
+        self.u[agents] = u
+
+    def snapshot(self, t_ns: int) -> dict[str, np.ndarray]:
+        return {"x": self.values(t_ns), "u": self.u.copy()}
+
+
 class DoubleIntegrator:
     """ẍ_i = u_i per coordinate with u held: ``x = x_k + v_k τ + u τ²/2``, ``v = v_k + u τ``.
 

@@ -14,6 +14,17 @@ end of run            4         last of all at ``end``
 ====================  ========  ======================================================
 
 Everything else is order-free: states are closed forms evaluated lazily, messages are data.
+
+Two engines live the same life of a sample (SPEC §2) and give the same numbers, bit for bit:
+
+* ``"agents"`` — each agent's process does its own sample's work (:mod:`fwat_des.agent`,
+  :mod:`fwat_des.network`): any dynamics, any law;
+* ``"vector"`` — each agent's process keeps its clock and joins its instant's cohort, whose
+  samples are computed together in numpy (:mod:`fwat_des.cohort`, :mod:`fwat_des.network_vec`):
+  single integrators with the fwat, pal, pt-linear and linear laws.
+
+``engine="auto"`` (the default) takes the vector engine where it applies and pays: synchronous
+sampling (no offsets, no jitter) of at least :data:`VECTOR_MIN_AGENTS` agents.
 """
 
 from __future__ import annotations
@@ -27,6 +38,7 @@ import numpy as np
 import simpy
 from simpy.events import Event
 
+from . import cohort
 from .agent import Agent, SecondOrderAgent
 from .clock import log_times_ns, to_ns, to_s
 from .dynamics import make_dynamics
@@ -38,6 +50,9 @@ from .results import Result, build_result
 from .scenario import Scenario
 
 TOPOLOGY, SAMPLE, PHASE2, LOG, END = 0, 1, 2, 3, 4
+ENGINES = ("auto", "agents", "vector")
+#: below this many agents the per-agent engine is faster than numpy's per-call overhead
+VECTOR_MIN_AGENTS = 16
 
 
 class _At(Event):
@@ -53,25 +68,38 @@ class _At(Event):
 class Simulation:
     """One run: the shared pieces every agent process reads."""
 
-    def __init__(self, scenario: Scenario, progress: Callable[[float], None] | None = None):
+    def __init__(
+        self,
+        scenario: Scenario,
+        progress: Callable[[float], None] | None = None,
+        engine: str = "auto",
+    ):
         sc = scenario
         self.scenario = sc
         self.progress = progress
         self.t0_ns = to_ns(sc.time.t0)
         self.tf_ns = to_ns(sc.time.tf)
         self.end_ns = to_ns(sc.time.end_time)
+        self.h_ns = to_ns(sc.sampling.period)
         self.env = simpy.Environment(initial_time=self.t0_ns)
         self.topology = Topology(sc)
-        self.network = Network(sc)
         self.law = make_law(sc.protocol, sc.time.tf)
+        self.engine = choose_engine(sc, self.law, engine)
         guard = sc.protocol.guard
         self.freeze_ns = (
             self.tf_ns - to_ns(guard.freeze_before) if guard.freeze_before is not None else math.inf
         )
         self.input_limit = guard.input_limit
         self.blowup = sc.log.blowup
-        self.dynamics = make_dynamics(sc, initial_states(sc), self.t0_ns)
-        agent_class = Agent if self.law.order == 1 else SecondOrderAgent
+        if self.engine == "vector":
+            self.cohorts = cohort.Cohorts(self)
+            self.network = self.cohorts.network
+            self.dynamics = self.cohorts.dynamics(initial_states(sc), self.t0_ns)
+            agent_class = cohort.CohortAgent
+        else:
+            self.network = Network(sc)
+            self.dynamics = make_dynamics(sc, initial_states(sc), self.t0_ns)
+            agent_class = Agent if self.law.order == 1 else SecondOrderAgent
         self.agents = [agent_class(self, i) for i in range(sc.agents.n)]
         self._phase2: dict[int, Event] = {}
         self.done = self.env.event()
@@ -113,8 +141,8 @@ class Simulation:
                 return
             yield _At(env, seg.start_ns - env.now, TOPOLOGY)
             removed = topo.edges_of_segment(k - 1) - topo.edges_of_segment(k)
-            for i, j in sorted(removed):
-                self.network.remove_edge(i, j, seg.start_ns)
+            if removed:
+                self.network.remove_edges(sorted(removed), seg.start_ns)
 
     def log_process(self):
         env = self.env
@@ -144,7 +172,27 @@ class Simulation:
         self.network.finish(self.stop_ns)
 
 
-def simulate(scenario: Scenario, *, progress: Callable[[float], None] | None = None) -> Result:
+def choose_engine(sc: Scenario, law, engine: str) -> str:
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {', '.join(ENGINES)}, not {engine!r}")
+    fits = cohort.supports(law, sc)
+    if engine == "vector" and not fits:
+        raise ValueError(
+            "the vector engine runs single integrators with the fwat, pal, pt-linear or linear"
+            f" law; this scenario has {sc.agents.dynamics} agents and law {sc.protocol.law}"
+        )
+    if engine == "auto":
+        sync = sc.sampling.offsets == "zero" and sc.sampling.jitter == 0
+        return "vector" if fits and sync and sc.agents.n >= VECTOR_MIN_AGENTS else "agents"
+    return engine
+
+
+def simulate(
+    scenario: Scenario,
+    *,
+    progress: Callable[[float], None] | None = None,
+    engine: str = "auto",
+) -> Result:
     """Run one scenario through the discrete-event engine.
 
     Parameters
@@ -153,6 +201,8 @@ def simulate(scenario: Scenario, *, progress: Callable[[float], None] | None = N
         From :func:`fwat_des.load_scenario`.
     progress : callable, optional
         Called with the simulation time (s) of each log row.
+    engine : {"auto", "agents", "vector"}
+        Which engine lives the samples (module docstring); they give identical results.
 
     Returns
     -------
@@ -160,7 +210,7 @@ def simulate(scenario: Scenario, *, progress: Callable[[float], None] | None = N
         ``states``, ``messages``, ``events`` and ``metrics`` (SPEC §4).
     """
     wall = time.perf_counter()
-    sim = Simulation(scenario, progress)
+    sim = Simulation(scenario, progress, engine)
     sim.run()
     extra: dict[str, Any] = {"wall_time_s": time.perf_counter() - wall}
     return build_result(sim, extra)

@@ -24,6 +24,8 @@ from __future__ import annotations
 import math
 from typing import ClassVar
 
+import numpy as np
+
 from .clock import NS_PER_S, to_ns
 from .schema import ProtocolSection
 
@@ -33,12 +35,29 @@ def exp(y: float) -> float:
     return math.exp(y) if y < 709.78 else math.inf
 
 
+def exps(values: np.ndarray) -> np.ndarray:
+    """:func:`exp` of each value: the same numbers as the scalar law computes (``np.exp`` may
+    differ from ``math.exp`` in the last bit)."""
+    big = ~(values < 709.78)  # as exp(): NaN too (the scalar law never sees one)
+    out = np.fromiter(map(math.exp, np.where(big, 0.0, values).tolist()), float, len(values))
+    out[big] = math.inf
+    return out
+
+
 class Law:
-    """Base class: stores the parameters and the time gain of SPEC §1.1 and §2 (guards)."""
+    """Base class: stores the parameters and the time gain of SPEC §1.1 and §2 (guards).
+
+    A law may also have ``inputs(t_ns, s, es, count, ok, esj)``: :meth:`input` for many agents
+    at once (the vector engine, :mod:`fwat_des.cohort`), with ``s`` their sums, ``es`` = e^s
+    (when ``uses_exp``), ``count`` how many relative measurements each made, and ``ok``/``esj``
+    (agents × neighbour slots) which neighbours' messages are usable and their e^{s_j}. It must
+    give exactly the numbers :meth:`input` gives (same operations in the same order).
+    """
 
     name: ClassVar[str]
     order: ClassVar[int] = 1  # 1: single integrators (input), 2: double/unicycle (input2)
     sends: ClassVar[bool] = False
+    uses_exp: ClassVar[bool] = False
     prescribed_time: ClassVar[bool] = True  # u = 0 for t ≥ tf
 
     def __init__(self, protocol: ProtocolSection, tf: float):
@@ -72,6 +91,7 @@ class FwAT(Law):
 
     name = "fwat"
     sends = True
+    uses_exp = True
 
     def input(self, t_ns, s, rel, received):
         if t_ns >= self.tf_ns or not received:
@@ -82,16 +102,30 @@ class FwAT(Law):
             total += es - exp(sj)
         return self.gain(t_ns) * total
 
+    def inputs(self, t_ns, s, es, count, ok, esj):
+        if t_ns >= self.tf_ns:
+            return np.zeros(len(s))
+        total = np.zeros(len(s))
+        for k in range(ok.shape[1]):  # neighbour by neighbour, as input() adds them
+            total += np.where(ok[:, k], es - esj[:, k], 0.0)
+        return np.where(ok.any(axis=1), self.gain(t_ns) * total, 0.0)
+
 
 class Pal(Law):
     """``u_i = −g(t) (1 − e^{s_i})`` — Pal et al. 2020, eq. (Pal_consensus_law)."""
 
     name = "pal"
+    uses_exp = True
 
     def input(self, t_ns, s, rel, received):
         if t_ns >= self.tf_ns or not rel:
             return 0.0
         return -self.gain(t_ns) * (1.0 - exp(s))
+
+    def inputs(self, t_ns, s, es, count, ok, esj):
+        if t_ns >= self.tf_ns:
+            return np.zeros(len(s))
+        return np.where(count > 0, -self.gain(t_ns) * (1.0 - es), 0.0)
 
 
 class PrescribedTimeLinear(Law):
@@ -107,6 +141,11 @@ class PrescribedTimeLinear(Law):
             return 0.0
         return self.gain(t_ns) * s
 
+    def inputs(self, t_ns, s, es, count, ok, esj):
+        if t_ns >= self.tf_ns:
+            return np.zeros(len(s))
+        return self.gain(t_ns) * s
+
 
 class Linear(Law):
     """``u_i = k · s_i`` for all t — classic asymptotic consensus."""
@@ -118,6 +157,9 @@ class Linear(Law):
         return None
 
     def input(self, t_ns, s, rel, received):
+        return self.p.param("k") * s
+
+    def inputs(self, t_ns, s, es, count, ok, esj):
         return self.p.param("k") * s
 
 

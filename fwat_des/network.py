@@ -57,7 +57,13 @@ class ConstantDelay:
 
 
 class _RandomDelay:
-    """A delay ``offset + draw`` with draws buffered from the link's own stream."""
+    """A delay ``offset + draw`` with draws buffered from the link's own stream.
+
+    A draw is ``scale(raw)``: ``raw`` fills an array from the stream (NumPy's standard
+    distribution), ``scale`` maps it to the model's parameters element-wise — Generator's own
+    formulas, written out, so that a block of many links' raw draws is scaled at once
+    (:class:`fwat_des.streams.StreamBank`); the numbers are Generator's.
+    """
 
     uses_rng = True
 
@@ -70,20 +76,35 @@ class _RandomDelay:
     def draw_ns(self) -> int:
         return self.offset_ns + round(self.draws.next() * NS_PER_S)
 
+    def sample(self, rng, size):
+        out = np.empty(size)
+        self.raw(rng, out)
+        return self.scale(out)
+
+    def scale(self, v):
+        return v
+
 
 class UniformDelay(_RandomDelay):
-    def sample(self, rng, size):
-        return rng.uniform(self.spec.low, self.spec.high, size)
+    def raw(self, rng, out):
+        rng.random(out=out)
+
+    def scale(self, v):  # Generator.uniform: low + (high − low)·U
+        low = self.spec.low
+        return low + (self.spec.high - low) * v
 
 
 class ExponentialDelay(_RandomDelay):
-    def sample(self, rng, size):
-        return rng.exponential(self.spec.mean, size)
+    def raw(self, rng, out):
+        rng.standard_exponential(out=out)
+
+    def scale(self, v):  # Generator.exponential: mean·E
+        return self.spec.mean * v
 
 
 class LognormalDelay(_RandomDelay):
-    def sample(self, rng, size):
-        return rng.lognormal(math.log(self.spec.median), self.spec.sigma, size)
+    def raw(self, rng, out):
+        out[:] = rng.lognormal(math.log(self.spec.median), self.spec.sigma, len(out))
 
 
 DELAYS = {
@@ -179,21 +200,32 @@ class MessageLog:
             self.status[msg_id] = new
 
     def frame(self) -> pd.DataFrame:
-        status = (
-            np.frombuffer(self.status, dtype=np.int8) if len(self.status) else np.zeros(0, np.int8)
+        def col(a: array, dtype) -> np.ndarray:
+            return np.frombuffer(a, dtype=dtype) if len(a) else np.zeros(0, dtype)
+
+        return message_frame(
+            col(self.src, np.int32),
+            col(self.dst, np.int32),
+            col(self.seq, np.int64),
+            col(self.sent_at, np.int64),
+            col(self.arrives_at, np.int64),
+            col(self.status, np.int8),
         )
-        arrives = np.frombuffer(self.arrives_at, dtype=np.int64).astype(float) / NS_PER_S
-        arrived = (status == DELIVERED) | (status == STALE)
-        return pd.DataFrame(
-            {
-                "src": np.frombuffer(self.src, dtype=np.int32).astype(np.int64),
-                "dst": np.frombuffer(self.dst, dtype=np.int32).astype(np.int64),
-                "seq": np.frombuffer(self.seq, dtype=np.int64),
-                "sent_at": np.frombuffer(self.sent_at, dtype=np.int64) / NS_PER_S,
-                "arrives_at": np.where(arrived, arrives, np.nan),
-                "status": pd.Categorical.from_codes(status, categories=list(STATUSES)),
-            }
-        )
+
+
+def message_frame(src, dst, seq, sent_at, arrives_at, status) -> pd.DataFrame:
+    """The ``messages`` table (SPEC §4) from the log's integer columns."""
+    arrived = (status == DELIVERED) | (status == STALE)
+    return pd.DataFrame(
+        {
+            "src": src.astype(np.int64),
+            "dst": dst.astype(np.int64),
+            "seq": seq.astype(np.int64),
+            "sent_at": sent_at / NS_PER_S,
+            "arrives_at": np.where(arrived, arrives_at.astype(float) / NS_PER_S, np.nan),
+            "status": pd.Categorical.from_codes(status, categories=list(STATUSES)),
+        }
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -329,6 +361,10 @@ class Network:
             if held is not None and t_ns - link.held_sent <= max_age:
                 out.append(held)
         return out
+
+    def remove_edges(self, edges: list[tuple[int, int]], t_ns: int) -> None:
+        for i, j in edges:
+            self.remove_edge(i, j, t_ns)
 
     def remove_edge(self, i: int, j: int, t_ns: int) -> None:
         """The undirected edge {i, j} disappears at ``t_ns``."""

@@ -83,8 +83,8 @@ CASES = {
 }
 
 
-def _compare(sc):
-    res = fd.simulate(sc)
+def _compare(sc, engine="auto"):
+    res = fd.simulate(sc, engine=engine)
     ref = fd.reference.sampled(sc)
     assert res.metrics["status"] == ref.attrs.get("status", "ok") == "ok"
     assert len(res.states) == len(ref)
@@ -97,17 +97,43 @@ def _compare(sc):
     return res, err_x / scale, err_u / uscale
 
 
+@pytest.mark.parametrize("engine", ["agents", "vector"])
 @pytest.mark.parametrize("case", sorted(CASES))
 @pytest.mark.parametrize("seed_offset", [0, 1])
-def test_des_equals_lockstep(make, case, seed_offset):
+def test_des_equals_lockstep(make, case, seed_offset, engine):
     overrides, topology, n = CASES[case]
     overrides = dict(overrides)
     overrides["seed"] = overrides.get("seed", 1) + 100 * seed_offset
     overrides.setdefault("time.end", overrides.get("time.end", 4.2))
     sc = make({**overrides, "agents.n": n, "log.every": 5}, topology=topology)
-    res, rel_x, rel_u = _compare(sc)
+    res, rel_x, rel_u = _compare(sc, engine)
     assert rel_x <= 1e-12, f"{case}: state mismatch {rel_x:.3g}"
     assert rel_u <= 1e-10, f"{case}: input mismatch {rel_u:.3g}"
+
+
+@pytest.mark.parametrize("engine", ["agents", "vector"])
+def test_large_random_regular_network_equals_lockstep(make, engine):
+    """200 agents on a random 6-regular graph switching to a ring, an empty interval: the
+    size where ``engine="auto"`` runs the vector engine."""
+    topology = {
+        "graphs": {
+            "rr": {"generator": "random_regular", "d": 6, "seed": 2},
+            "ring": {"generator": "cycle"},
+        },
+        "schedule": [[0.0, "rr"], [0.4, "ring"], [0.7, "rr"]],
+        "empty_intervals": [[0.2, 0.25]],
+    }
+    sc = make(
+        {
+            "agents.n": 200,
+            "protocol": {"law": "fwat", "eta": 1.0, "guard": {"gain_cap": 15.0}},
+            "time.tf": 1.0,
+            "log.every": 10,
+        },
+        topology=topology,
+    )
+    res, rel_x, rel_u = _compare(sc, engine)
+    assert rel_x <= 1e-12 and rel_u <= 1e-10, (rel_x, rel_u)
 
 
 @pytest.mark.parametrize("seed", [1, 2, 3])

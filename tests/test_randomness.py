@@ -7,12 +7,14 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import BASE
 
 import fwat_des as fd
 from fwat_des.agent import sample_times
 from fwat_des.engine import Simulation
 from fwat_des.initial import initial_states
-from fwat_des.network import Network
+from fwat_des.network import DELAYS, Network
+from fwat_des.streams import KINDS, BufferedDraws, StreamBank, seed_words, stream
 
 LONG = {"time": {"tf": 4.0, "end": 8.0}, "log": {"every": 100}}
 
@@ -101,3 +103,64 @@ def test_offsets_and_jitter_sample_times(make):
     fixed = make(sampling={"period": 1e-3, "offsets": [0.0, 1e-4, 2e-4, 9e-4]})
     sim = Simulation(fixed)
     assert [next(iter(sample_times(sim, i))) for i in range(4)] == [0, 100_000, 200_000, 900_000]
+
+
+# ---------------------------------------------------------------------------------------------
+# many streams at once (the vector engine): the same generators and the same draws
+
+
+@pytest.mark.parametrize("seed", [0, 1, 7, 2**40 + 3, 12345678901234567890])
+def test_seed_words_are_numpys_seed_sequence_state(seed):
+    ids = np.array([[0, 1], [5, 7], [999, 3], [0, 0], [2**31, 17], [2**32 - 1, 4]])
+    words = seed_words(seed, "delay", ids)
+    for w, (i, j) in zip(words, ids.tolist(), strict=True):
+        ref = np.random.SeedSequence(seed, spawn_key=(KINDS["delay"], i, j))
+        np.testing.assert_array_equal(w, ref.generate_state(4, np.uint64))
+    one = seed_words(seed, "noise", np.arange(4).reshape(4, 1))
+    for i in range(4):
+        ref = np.random.SeedSequence(seed, spawn_key=(KINDS["noise"], i))
+        np.testing.assert_array_equal(one[i], ref.generate_state(4, np.uint64))
+
+
+@pytest.mark.parametrize(
+    "raw",
+    [
+        lambda r, out: r.random(out=out),
+        lambda r, out: r.standard_exponential(out=out),
+        lambda r, out: r.standard_normal(out=out),
+    ],
+    ids=["uniform", "exponential", "normal"],
+)
+@pytest.mark.parametrize("block", [2, 7, 256])
+def test_stream_bank_hands_out_what_each_stream_would(raw, block):
+    """Rows asked for 0–3 draws at a time, in random subsets, get exactly the values a
+    BufferedDraws on ``stream(seed, kind, *ids)`` hands out, whatever the block size."""
+    ids = np.array([[0, 1], [5, 7], [999, 3], [0, 0], [2**31, 17]])
+    bank = StreamBank(3, "loss", ids, raw, block=block)
+
+    def sample(rng, size):
+        out = np.empty(size)
+        raw(rng, out)
+        return out
+
+    refs = [BufferedDraws(stream(3, "loss", *row), sample) for row in ids.tolist()]
+    rng = np.random.default_rng(0)
+    for _ in range(150):
+        rows = np.sort(rng.choice(len(ids), size=rng.integers(1, len(ids) + 1), replace=False))
+        k = rng.integers(0, min(3, block) + 1, size=len(rows))
+        out = bank.take(rows, k)
+        for r, kk, o in zip(rows.tolist(), k.tolist(), out, strict=True):
+            assert list(o[:kk]) == [refs[r].next() for _ in range(kk)]
+
+
+def test_stream_bank_scales_raw_draws_like_the_scalar_model():
+    spec = fd.load_scenario(
+        {**BASE, "network": {"delay": {"model": "uniform", "low": 0.001, "high": 0.004}}},
+        warn=False,
+    ).network.delay
+    model = DELAYS["uniform"](spec, stream(9, "delay", 0, 1))
+    bank = StreamBank(9, "delay", np.array([[0, 1]]), model.raw, block=5, scale=model.scale)
+    got = [float(bank.take(np.array([0]))[0, 0]) for _ in range(12)]
+    want = [model.draws.next() for _ in range(12)]
+    assert got == want
+    assert all(0.001 <= v < 0.004 for v in got)

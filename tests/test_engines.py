@@ -1,0 +1,281 @@
+"""The two engines (``engine="agents"``, one agent's sample per process step; ``"vector"``, the
+cohort of an instant in one numpy pass) give the same results bit for bit: states, messages
+(row order, statuses, times), events and metrics — on hand-picked scenarios that reach every
+branch of the network and the laws, and on random scenarios (Hypothesis).
+
+A difference here is a semantic difference between ``agent.py``/``network.py`` and
+``cohort.py``/``network_vec.py``; the lock-step oracle (``test_oracle.py``) holds for both.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pytest
+from conftest import make_scenario
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import fwat_des as fd
+from fwat_des import network_vec
+from fwat_des.engine import VECTOR_MIN_AGENTS, choose_engine
+from fwat_des.laws import make_law
+
+
+def assert_same_results(sc) -> fd.Result:
+    a = fd.simulate(sc, engine="agents")
+    b = fd.simulate(sc, engine="vector")
+    pd.testing.assert_frame_equal(a.states, b.states, check_exact=True)
+    pd.testing.assert_frame_equal(a.messages, b.messages, check_exact=True)
+    pd.testing.assert_frame_equal(a.events, b.events, check_exact=True)
+    ma = {k: v for k, v in a.metrics.items() if k != "wall_time_s"}
+    mb = {k: v for k, v in b.metrics.items() if k != "wall_time_s"}
+    assert ma == mb
+    return a
+
+
+RR = {"g": {"generator": "random_regular", "d": 4, "seed": 3}, "h": {"generator": "cycle"}}
+DENSE = {"k": {"generator": "complete"}, "e": {"generator": "erdos_renyi", "p": 0.5, "seed": 2}}
+UNIFORM_300MS = {"model": "uniform", "low": 0.0, "high": 0.3}
+
+CASES: dict[str, dict[str, Any]] = {
+    "example1-ideal": {},
+    "example1-delay-loss-drop": {
+        "network": {"delay": UNIFORM_300MS, "loss": {"model": "bernoulli", "p": 0.2}},
+        "time": {"tf": 2.0},
+    },
+    "example1-deliver-policy": {
+        "network": {"delay": UNIFORM_300MS, "on_link_removed": "deliver"},
+        "time": {"tf": 2.0},
+    },
+    "switching-ge-overrides-max-age": {
+        "agents": {"n": 30, "x0": {"uniform": [0, 1]}},
+        "topology": {
+            "graphs": RR,
+            "schedule": [[0.0, "g"], [0.3, "h"], [0.6, "g"]],
+            "empty_intervals": [[0.2, 0.25]],
+        },
+        "network": {
+            "delay": {"model": "exponential", "mean": 0.002, "offset": 0.0005},
+            "loss": {"model": "gilbert_elliott", "p_gb": 0.1, "p_bg": 0.3},
+            "links": [
+                {"src": 0, "dst": 1, "delay": {"model": "constant", "value": 0.01}},
+                {"src": 2, "dst": 3, "loss": {"model": "bernoulli", "p": 0.5}},
+                {"src": 3, "dst": 2, "loss": {"model": "none"}},
+            ],
+            "max_age": 0.004,
+        },
+        "time": {"tf": 1.0},
+        "protocol": {"law": "fwat", "eta": 1.0, "guard": {"gain_cap": 20.0}},
+    },
+    # degrees up to 19: numpy's pairwise summation would differ from agent.py's sums here
+    "dense-graphs-sums-in-neighbour-order": {
+        "agents": {"n": 20, "x0": {"uniform": [0, 1]}},
+        "topology": {"graphs": DENSE, "cycle": {"period": 0.1, "order": ["k", "e"]}},
+        "network": {"delay": {"model": "uniform", "low": 0.0, "high": 0.003}},
+        "time": {"tf": 0.5},
+        "protocol": {"law": "fwat", "eta": 0.5, "guard": {"gain_cap": 10.0}},
+    },
+    "messages-sensing-noise-lognormal-pal": {
+        "agents": {"n": 20, "x0": {"uniform": [0, 1]}},
+        "topology": {"graphs": RR, "schedule": [[0.0, "g"]]},
+        "sensing": {"mode": "messages", "noise": 0.01},
+        "network": {"delay": {"model": "lognormal", "median": 0.001, "sigma": 0.5}},
+        "time": {"tf": 0.5},
+        "protocol": {"law": "pal", "eta": 1.0},
+    },
+    "local-noise": {"sensing": {"mode": "local", "noise": 0.01}, "time": {"tf": 1.0}},
+    "pt-linear": {"protocol": {"law": "pt-linear", "kappa": 2.0}, "time": {"tf": 1.0}},
+    "linear-constant-delay-loss": {
+        "protocol": {"law": "linear", "k": 2.0},
+        "time": {"tf": 1.0},
+        "network": {
+            "delay": {"model": "constant", "value": 0.002},
+            "loss": {"model": "bernoulli", "p": 0.3},
+        },
+    },
+    "random-offsets-jitter": {
+        "sampling": {"period": 1e-3, "offsets": "random", "jitter": 1e-4},
+        "time": {"tf": 1.0},
+        "network": {"delay": {"model": "uniform", "low": 0.0, "high": 0.002}},
+    },
+    "listed-offsets-t0": {
+        "sampling": {"period": 1e-3, "offsets": [0.0, 0.0, 5e-4, 5e-4]},
+        "time": {"t0": 0.25, "tf": 1.0},
+        "topology": {"graphs": {"c": {"generator": "complete"}}, "schedule": [[0.25, "c"]]},
+    },
+    "diverges": {"agents": {"n": 4, "x0": [0.0, 10.0, 30.0, 5.0]}},
+    "guards": {
+        "protocol": {
+            "law": "fwat",
+            "eta": 3.0,
+            "guard": {"freeze_before": 0.01, "input_limit": 2.0},
+        },
+        "time": {"tf": 1.0},
+        "agents": {"n": 4, "x0": [0.0, 10.0, 30.0, 5.0]},
+    },
+    "messages-table-off": {
+        "log": {"messages": False},
+        "network": {"delay": UNIFORM_300MS},
+        "time": {"tf": 1.0},
+    },
+    "delay-beyond-the-horizon": {
+        "network": {"delay": {"model": "constant", "value": 5.0}},
+        "time": {"tf": 1.0},
+    },
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_engines_agree_bit_for_bit(case):
+    res = assert_same_results(make_scenario(**CASES[case]))
+    assert len(res.states) > 0
+
+
+def test_the_cases_reach_what_they_are_named_for():
+    """The equivalence above is only worth what the scenarios exercise."""
+    m = {
+        c: assert_same_results(make_scenario(**CASES[c])).metrics
+        for c in ("example1-delay-loss-drop", "example1-deliver-policy", "diverges")
+    }
+    assert m["example1-delay-loss-drop"]["messages_stale"] > 0
+    assert m["example1-delay-loss-drop"]["messages_link_down"] > 0
+    assert m["example1-delay-loss-drop"]["messages_lost"] > 0
+    assert m["example1-deliver-policy"]["messages_link_down"] == 0
+    assert m["diverges"]["status"] == "diverged"
+
+
+def test_wide_arrival_spread_takes_the_one_by_one_path(monkeypatch):
+    """Messages due together whose arrival times are too far apart to offset in int64 are
+    ordered one by one; forced here, with the same results."""
+    calls = []
+    slow = network_vec.VectorNetwork._arrival_order_slow
+
+    def spy(*args):
+        calls.append(1)
+        return slow(*args)
+
+    monkeypatch.setattr(network_vec.VectorNetwork, "_arrival_order_slow", staticmethod(spy))
+    monkeypatch.setattr(network_vec, "OFFSET_LIMIT", 0)
+    assert_same_results(make_scenario(**CASES["example1-delay-loss-drop"]))
+    assert calls
+
+
+# ---------------------------------------------------------------------------------------------
+# random scenarios
+
+GRAPHS = {
+    "ring": {"generator": "cycle"},
+    "path": {"generator": "path"},
+    "star": {"generator": "star"},
+    "full": {"generator": "complete"},
+    "er": {"generator": "erdos_renyi", "p": 0.4, "seed": 1},
+}
+DELAYS = [
+    {"model": "constant", "value": 0.0},
+    {"model": "constant", "value": 0.003},
+    {"model": "uniform", "low": 0.0, "high": 0.004},
+    {"model": "exponential", "mean": 0.002},
+    {"model": "lognormal", "median": 0.002, "sigma": 0.7, "offset": 0.001},
+]
+LOSSES = [
+    {"model": "none"},
+    {"model": "bernoulli", "p": 0.3},
+    {"model": "gilbert_elliott", "p_gb": 0.2, "p_bg": 0.4, "loss_good": 0.05},
+]
+LAWS = [
+    {"law": "fwat", "eta": 0.5, "guard": {"gain_cap": 20.0}},
+    {"law": "fwat", "eta": 2.0},
+    {"law": "pal", "eta": 1.0},
+    {"law": "pt-linear", "kappa": 1.0, "guard": {"input_limit": 1.0}},
+    {"law": "linear", "k": 3.0},
+]
+
+
+@st.composite
+def scenarios(draw) -> dict[str, Any]:
+    n = draw(st.integers(1, 12))
+    names = draw(st.lists(st.sampled_from(sorted(GRAPHS)), min_size=1, max_size=3))
+    times = sorted(draw(st.sets(st.integers(1, 9), max_size=len(names) - 1)))
+    schedule = [[0.0, names[0]]] + [[t / 100, g] for t, g in zip(times, names[1:], strict=False)]
+    empty = draw(st.lists(st.integers(0, 9), max_size=2, unique=True))
+    links = []
+    for _ in range(draw(st.integers(0, 2))):
+        src, dst = draw(st.integers(0, n - 1)), draw(st.integers(0, n - 1))
+        if src != dst and (src, dst) not in [(lk["src"], lk["dst"]) for lk in links]:
+            links.append({"src": src, "dst": dst, "loss": draw(st.sampled_from(LOSSES))})
+    offsets = draw(st.sampled_from(["zero", "zero", "random"]))
+    return {
+        "seed": draw(st.integers(0, 2**32)),
+        "time": {"t0": 0.0, "tf": 0.1, "end": 0.12},
+        "agents": {"n": n, "x0": {"uniform": [0.0, draw(st.sampled_from([1.0, 5.0]))]}},
+        "protocol": copy.deepcopy(draw(st.sampled_from(LAWS))),
+        "sampling": {
+            "period": draw(st.sampled_from([1e-3, 2.5e-3])),
+            "offsets": offsets,
+            "jitter": draw(st.sampled_from([0.0, 2e-4])),
+        },
+        "sensing": {
+            "mode": draw(st.sampled_from(["local", "messages"])),
+            "noise": draw(st.sampled_from([0.0, 0.01])),
+        },
+        "topology": {
+            "graphs": {g: GRAPHS[g] for g in set(names)},
+            "schedule": schedule,
+            "empty_intervals": [[e / 100, e / 100 + 0.005] for e in sorted(empty)],
+        },
+        "network": {
+            "delay": draw(st.sampled_from(DELAYS)),
+            "loss": draw(st.sampled_from(LOSSES)),
+            "on_link_removed": draw(st.sampled_from(["drop", "deliver"])),
+            "max_age": draw(st.sampled_from([float("inf"), 0.003])),
+            "links": links,
+        },
+        "log": {"every": draw(st.sampled_from([1, 7])), "messages": draw(st.booleans())},
+    }
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenarios())
+def test_engines_agree_on_random_scenarios(d):
+    assert_same_results(fd.load_scenario(d, warn=False))
+
+
+# ---------------------------------------------------------------------------------------------
+# which engine runs what
+
+
+def _choice(engine="auto", **sections):
+    sc = make_scenario(**sections)
+    return choose_engine(sc, make_law(sc.protocol, sc.time.tf), engine)
+
+
+def test_auto_takes_the_vector_engine_for_synchronous_networks_of_enough_agents():
+    many = {"agents": {"n": VECTOR_MIN_AGENTS, "x0": {"uniform": [0, 1]}}}
+    ring = {"graphs": {"r": {"generator": "cycle"}}, "schedule": [[0.0, "r"]]}
+    assert _choice(**many, topology=ring) == "vector"
+    assert _choice() == "agents"  # Example 1: 4 agents
+    assert _choice(**many, topology=ring, sampling={"period": 1e-3, "jitter": 1e-5}) == "agents"
+    assert _choice(**many, topology=ring, sampling={"period": 1e-3, "offsets": "random"}) == (
+        "agents"
+    )
+    assert _choice("vector") == "vector"
+
+
+def test_the_vector_engine_refuses_what_it_does_not_run():
+    finite = {"law": "finite-time", "k": 1.0, "alpha": 0.5}
+    with pytest.raises(ValueError, match="vector engine"):
+        _choice("vector", protocol=finite)
+    assert _choice(protocol=finite, agents={"n": 40, "x0": {"uniform": [0, 1]}}) == "agents"
+    with pytest.raises(ValueError, match="engine must be one of"):
+        _choice("fast")
+
+
+def test_vector_engine_runs_are_reproducible():
+    sc = make_scenario(**CASES["switching-ge-overrides-max-age"])
+    a, b = fd.simulate(sc, engine="vector"), fd.simulate(sc, engine="vector")
+    pd.testing.assert_frame_equal(a.messages, b.messages, check_exact=True)
+    assert np.array_equal(a.states.x.to_numpy(), b.states.x.to_numpy())
