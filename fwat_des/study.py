@@ -204,6 +204,7 @@ def make_study(
     description: str | None = None,
     source: str | None = None,
     base_where: str = "base",
+    repeats_where: str = "sweep.repeats",
 ) -> Study:
     """Validate a study and plan its runs; raises :class:`ScenarioError` with every problem.
 
@@ -219,7 +220,7 @@ def make_study(
         errors += [(f"{base_where}: {p}" if p else base_where, m) for p, m in exc.errors]
     axes = _axes(grid or {}, cases or {}, errors)
     if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
-        errors.append(("sweep.repeats", "must be an integer ≥ 1"))
+        errors.append((repeats_where, "must be an integer ≥ 1"))
         repeats = 1
     names = [a.name for a in axes]
     common = _names_list(common_seed, "sweep.common_seed", errors)
@@ -245,6 +246,7 @@ def make_study(
 
     columns = set(names) | {"repeat", "seed", "status"}
     errors += figure_errors(list(figures), list(tables), columns)
+    errors += _metric_errors(figures, tables, [m for m in meas if m in MEASURES])
     if base_dict is not None:  # every grid point of the good axes, even if others are bad
         try:
             plan = _plan(base_dict, axes, repeats, common)
@@ -266,6 +268,36 @@ def make_study(
         source=source,
         plan=tuple(plan),
     )
+
+
+def _metric_errors(
+    figures: Sequence[Mapping[str, Any]],
+    tables: Sequence[Mapping[str, Any]],
+    measures: Sequence[str],
+) -> list[tuple[str, str]]:
+    """Figure and table metrics that are no column of the runs table (nor a rate): caught
+    here, not by a KeyError once every run is done."""
+    from .sweep_figures import RATES
+    from .sweep_measures import measure_columns
+    from .sweep_store import METRIC_COLUMNS
+
+    known = sorted({*METRIC_COLUMNS, *measure_columns(list(measures)), *RATES})
+    named: list[tuple[str, Any]] = []  # (path, metric); other shapes: see figure_errors
+    for k, fig in enumerate(figures):
+        metric = fig.get("metric")
+        if isinstance(metric, str):
+            named.append((f"sweep.figures.{k}.metric", metric))
+        elif isinstance(metric, list):
+            named += [(f"sweep.figures.{k}.metric.{j}", m) for j, m in enumerate(metric)]
+    for k, table in enumerate(tables):
+        metrics = table.get("metrics")
+        if isinstance(metrics, list):
+            named += [(f"sweep.tables.{k}.metrics.{j}", m) for j, m in enumerate(metrics)]
+    return [
+        (at, f"unknown metric {m!r}; known: {known}")
+        for at, m in named
+        if isinstance(m, str) and m not in known
+    ]
 
 
 def _names_list(value: Any, where: str, errors: list[tuple[str, str]]) -> list[str]:
@@ -590,7 +622,13 @@ def load_study(path: str | Path, *, full: bool = False) -> Study:
             errors.append(
                 (f"sweep.full.{path_key(key)}", f"unknown key; allowed: {list(FULL_KEYS)}")
             )
+    for key in ("grid", "cases"):  # else silently ignored, with or without --full
+        if not isinstance(full_table.get(key, {}), dict):
+            errors.append((f"sweep.full.{key}", "must be a table"))
+    repeats_where = "sweep.repeats"
     if full:
+        if "repeats" in full_table:
+            repeats_where = "sweep.full.repeats"
         repeats = full_table.get("repeats", repeats)
         if isinstance(grid, dict) and isinstance(full_table.get("grid", {}), dict):
             grid.update(full_table.get("grid", {}))
@@ -629,6 +667,7 @@ def load_study(path: str | Path, *, full: bool = False) -> Study:
             else None,
             source=str(path),
             base_where=f"sweep.base ({base})",
+            repeats_where=repeats_where,
         )
     except ScenarioError as exc:
         errors += [
