@@ -227,8 +227,15 @@ def roundoff_amplification(c: float) -> float:
     Linearised near tf with m samples left, one sample multiplies a mode by 1 − c/m
     (SPEC §1.4); capped at 1e304 to stay finite.
     """
-    log_sum = sum(math.log(abs(1.0 - c / m)) for m in range(1, int(c / 2) + 1))
-    return math.exp(min(log_sum, 700.0))
+    if not math.isfinite(c):
+        return math.exp(700.0)
+    # every factor is ≥ 1 (m ≤ c/2): the partial sums only grow, so stop at the cap
+    log_sum = 0.0
+    for m in range(1, int(c / 2) + 1):
+        log_sum += math.log(abs(1.0 - c / m))
+        if log_sum >= 700.0:
+            return math.exp(700.0)
+    return math.exp(log_sum)
 
 
 def diagnostics(sc: Scenario) -> dict[str, Any]:

@@ -326,10 +326,38 @@ def _evaluate(sol, s: NDArray[np.float64], x_end: NDArray[np.float64]) -> NDArra
     return values
 
 
+class Budget:
+    """At most ``limit`` right-hand-side evaluations over a whole solution (None: no limit):
+    an explicit solver on a stiff problem takes ever smaller steps, and a caller that only
+    wants an overlay must not wait minutes for it."""
+
+    def __init__(self, limit: int | None):
+        self.limit = limit
+        self.used = 0
+
+    def wrap(self, rhs: Callable) -> Callable:
+        if self.limit is None:
+            return rhs
+
+        def counted(s, y):
+            self.used += 1
+            if self.used > self.limit:
+                raise RuntimeError(
+                    f"more than {self.limit} right-hand-side evaluations (a stiff problem for "
+                    "DOP853: a large gain, a large initial disagreement)"
+                )
+            return rhs(s, y)
+
+        return counted
+
+
 class _Continuous:
     """The continuous-time solution of one scenario, piece by piece over ``[t0, t_stop]``."""
 
-    def __init__(self, sc: Scenario, law: _Law, topo: Topology, t_max: float):
+    def __init__(
+        self, sc: Scenario, law: _Law, topo: Topology, t_max: float, budget: Budget | None = None
+    ):
+        self.budget = budget or Budget(None)
         self.law, self.topo = law, topo
         self.n = sc.agents.n
         self.ops = _OperatorCache(topo, self.n)
@@ -464,6 +492,7 @@ class _Continuous:
         return _Joined(sol, more)
 
     def _solve(self, rhs: Callable, span: tuple[float, float], x: NDArray[np.float64], **kw):
+        rhs = self.budget.wrap(rhs)
         sol = solve_ivp(
             rhs, span, x, method="DOP853", rtol=RTOL, atol=self.atol, dense_output=True, **kw
         )
@@ -503,7 +532,9 @@ class _Continuous:
         return U
 
 
-def continuous(scenario: Scenario, times: ArrayLike) -> pd.DataFrame:
+def continuous(
+    scenario: Scenario, times: ArrayLike, *, max_evaluations: int | None = None
+) -> pd.DataFrame:
     """The continuous-time solution ``ẋ = u(t, x)`` at the given times.
 
     Parameters
@@ -512,6 +543,8 @@ def continuous(scenario: Scenario, times: ArrayLike) -> pd.DataFrame:
         A single-integrator scenario; the sampling period, network and sensing are ignored.
     times : array_like of float
         Times in seconds, in any order, inside ``[t0, end]``. Duplicates are merged.
+    max_evaluations : int, optional
+        Give up (RuntimeError) after this many right-hand-side evaluations; default no limit.
 
     Returns
     -------
@@ -525,7 +558,8 @@ def continuous(scenario: Scenario, times: ArrayLike) -> pd.DataFrame:
     ValueError
         For a law this module does not solve, or a time outside ``[t0, end]``.
     RuntimeError
-        If the integrator fails (e.g. e^{−Lx} overflowing for a huge initial disagreement).
+        If the integrator fails (e.g. e^{−Lx} overflowing for a huge initial disagreement), or
+        needs more than ``max_evaluations``.
 
     Notes
     -----
@@ -555,13 +589,14 @@ def continuous(scenario: Scenario, times: ArrayLike) -> pd.DataFrame:
     if sc.agents.dynamics != "single":
         from . import reference_second
 
-        return reference_second.continuous(sc, times)
+        return reference_second.continuous(sc, times, max_evaluations=max_evaluations)
     law = _law(sc)
     t = np.unique(np.asarray(times, dtype=float).ravel())
     t0, end = sc.time.t0, sc.time.end_time
     if t.size and (not np.all(np.isfinite(t)) or t[0] < t0 or t[-1] > end):
         raise ValueError(f"times must lie in [t0, end] = [{t0:g}, {end:g}]")
-    solver = _Continuous(sc, law, Topology(sc), float(t[-1]) if t.size else t0)
+    t_max = float(t[-1]) if t.size else t0
+    solver = _Continuous(sc, law, Topology(sc), t_max, Budget(max_evaluations))
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         X = solver.states(t)
         U = solver.inputs(t, X)

@@ -60,6 +60,7 @@ from .reference import (
     RTOL,
     SETTLE_TIME,
     TAU_MAX,
+    Budget,
     _evaluate,
     _Joined,
     _OperatorCache,
@@ -339,9 +340,17 @@ class _Coordinate:
     """The continuous solution of one coordinate: x (n,) and v (n,) over ``[t0, t_stop]``."""
 
     def __init__(
-        self, p: _Params, topo: Topology, ops: _OperatorCache, t0: float, tf: float, t_max: float
+        self,
+        p: _Params,
+        topo: Topology,
+        ops: _OperatorCache,
+        t0: float,
+        tf: float,
+        t_max: float,
+        budget: Budget,
     ):
         self.p, self.topo, self.ops = p, topo, ops
+        self.budget = budget
         self.t0, self.tf, self.t1 = t0, tf, p.t1
         self.t_stop = max(min(t_max, tf), t0)
 
@@ -487,6 +496,7 @@ class _Coordinate:
         return _Joined(sol, more)
 
     def _solve(self, rhs: Callable, span: tuple[float, float], x: Array, **kw):
+        rhs = self.budget.wrap(rhs)
         sol = solve_ivp(
             rhs, span, x, method="DOP853", rtol=RTOL, atol=self.atol, dense_output=True, **kw
         )
@@ -497,7 +507,9 @@ class _Coordinate:
         return sol
 
 
-def continuous(scenario: Scenario, times: ArrayLike) -> pd.DataFrame:
+def continuous(
+    scenario: Scenario, times: ArrayLike, *, max_evaluations: int | None = None
+) -> pd.DataFrame:
     """The continuous-time solution of fwat-double at the given times.
 
     Parameters
@@ -507,6 +519,8 @@ def continuous(scenario: Scenario, times: ArrayLike) -> pd.DataFrame:
         The sampling period, network and sensing are ignored.
     times : array_like of float
         Times in seconds, in any order, inside ``[t0, end]``. Duplicates are merged.
+    max_evaluations : int, optional
+        Give up (RuntimeError) after this many right-hand-side evaluations; default no limit.
 
     Returns
     -------
@@ -562,9 +576,10 @@ def continuous(scenario: Scenario, times: ArrayLike) -> pd.DataFrame:
     V = np.empty((len(t), n, d))
     U = np.zeros((len(t), n, d))
     t_max = float(t[-1]) if t.size else t0
+    budget = Budget(max_evaluations)  # over all coordinates
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         for c in range(d):
-            solver = _Coordinate(p, topo, ops, t0, tf, t_max)
+            solver = _Coordinate(p, topo, ops, t0, tf, t_max, budget)
             X[:, :, c], V[:, :, c] = solver.solve(P0[:, c] - off[:, c], V0[:, c], t)
         for r, ti in enumerate(t):
             if ti >= tf:

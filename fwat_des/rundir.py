@@ -19,6 +19,9 @@ if TYPE_CHECKING:
 #: the continuous-time overlay is computed for runs up to this many agents, at most at
 #: this many instants
 OVERLAY_MAX_AGENTS, OVERLAY_MAX_TIMES = 50, 1000
+#: ... and given up (no overlay) beyond this many right-hand-side evaluations: the shipped
+#: scenarios need at most ~9 000; a stiff one (η = 1e5) would keep DOP853 busy for minutes
+OVERLAY_MAX_EVALUATIONS = 200_000
 
 
 #: Packages whose versions go into a run's ``scenario.toml`` provenance table.
@@ -151,7 +154,7 @@ def continuous_overlay(res: Result) -> Any:
     try:
         with warnings.catch_warnings(), np.errstate(all="ignore"):
             warnings.simplefilter("ignore")
-            ref = reference.continuous(sc, times)
+            ref = reference.continuous(sc, times, max_evaluations=OVERLAY_MAX_EVALUATIONS)
     except (ValueError, ArithmeticError, RuntimeError):
         return None
     finite = np.isfinite(ref.select_dtypes("number").to_numpy()).all()

@@ -105,7 +105,11 @@ def figure_errors(
 def _where_errors(where: Any, at: str, axes: set[str]) -> list[tuple[str, str]]:
     if not isinstance(where, Mapping):
         return [(at, "must be a table of axis = value")]
-    return [(f"{at}.{k}", f"{k!r} is not an axis of the grid") for k in where if k not in axes]
+    from .scenario import path_key
+
+    return [
+        (f"{at}.{path_key(k)}", f"{k!r} is not an axis of the grid") for k in where if k not in axes
+    ]
 
 
 # --------------------------------------------------------------------------------------

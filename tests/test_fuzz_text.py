@@ -21,6 +21,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import math
 import os
 import re
 import subprocess
@@ -39,7 +40,8 @@ from fwat_des.cli import main
 from fwat_des.initial import initial_states
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
-EXAMPLE1 = (SCENARIOS / "paper_example1.toml").read_text(encoding="utf-8")
+EXAMPLE1_PATH = SCENARIOS / "paper_example1.toml"
+EXAMPLE1 = EXAMPLE1_PATH.read_text(encoding="utf-8")
 
 #: A tiny valid scenario (3 agents, 60 samples) touching most sections.
 TINY = """\
@@ -438,14 +440,9 @@ def test_fuzz_text_through_the_cli_slow(seed, mutations, cut):
 
 
 # --------------------------------------------------------------------------------------
-# known problems the fuzzing found (outside the loader and the CLI)
+# problems the fuzzing found (outside the loader and the CLI), fixed
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="checks.roundoff_amplification does int(c / 2) with c = η·λmax² = inf: "
-    "OverflowError, exit 1 (and for a large finite η it loops ~c/2 times)",
-)
 def test_check_with_a_huge_finite_eta_reports(tmp_path):
     path = tmp_path / "scenario.toml"
     path.write_bytes(mutate(EXAMPLE1, [("token", _token(EXAMPLE1, "eta"), "1e308")], None))
@@ -455,15 +452,41 @@ def test_check_with_a_huge_finite_eta_reports(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    raises=subprocess.TimeoutExpired,
-    reason="rundir.continuous_overlay (reference.continuous, an explicit RK solver) takes "
-    "minutes on a stiff scenario, even with --no-figures",
-)
 def test_run_with_a_large_eta_finishes(tmp_path):
     path = tmp_path / "scenario.toml"
     path.write_bytes(mutate(EXAMPLE1, [("token", _token(EXAMPLE1, "eta"), "1e5")], None))
     cmd = [sys.executable, "-m", "fwat_des", "run", str(path), "--out", str(tmp_path / "out")]
     proc = subprocess.run([*cmd, "--no-figures"], capture_output=True, timeout=60)
     assert proc.returncode == 0
+
+
+@pytest.mark.parametrize("eta", [1e5, 1e9])
+def test_check_with_a_large_eta_is_quick_and_capped(tmp_path, eta):
+    """The round-off amplification is a product over ~c/2 samples (c = η·λmax²): it stops
+    at its cap instead of looping c/2 times."""
+    path = tmp_path / "scenario.toml"
+    path.write_bytes(mutate(EXAMPLE1, [("token", _token(EXAMPLE1, "eta"), repr(eta))], None))
+    code, out, err = cli("check", str(path))
+    assert code == 0, err
+    from fwat_des.checks import diagnostics
+
+    d = diagnostics(fd.load_scenario(path, warn=False))
+    assert d["roundoff_amplification"] == pytest.approx(math.exp(700.0))
+
+
+def test_a_stiff_overlay_is_given_up_not_waited_for(tmp_path, monkeypatch):
+    """η = 1e5 makes the continuous solution stiff for DOP853: beyond the evaluation budget
+    the reference raises, and a run has no overlay (instead of hanging)."""
+    from fwat_des import reference, rundir
+
+    path = tmp_path / "scenario.toml"
+    path.write_bytes(mutate(EXAMPLE1, [("token", _token(EXAMPLE1, "eta"), "1e5")], None))
+    sc = fd.load_scenario(path, {"time.end": 0.5, "time.tf": 0.5}, warn=False)
+    with pytest.raises(RuntimeError, match="right-hand-side evaluations"):
+        reference.continuous(sc, [0.0, 0.25, 0.5], max_evaluations=2000)
+    monkeypatch.setattr(rundir, "OVERLAY_MAX_EVALUATIONS", 2000)
+    res = fd.simulate(sc)
+    assert rundir.continuous_overlay(res) is None
+    # and an ordinary scenario still gets its overlay within the same budget
+    ok = fd.simulate(fd.load_scenario(EXAMPLE1_PATH, {"time.end": 0.5}, warn=False))
+    assert rundir.continuous_overlay(ok) is not None

@@ -558,11 +558,6 @@ def test_measure_columns_are_metrics_when_the_measure_is_listed(tmp_path):
     assert study.figures[0]["metric"] == ["disagreement_at_tf", "roundoff_growth"]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="sweep_figures._where_errors does not quote a dotted axis name with path_key, "
-    "so the path reads as nested tables (sweep.figures.0.where.protocol.law)",
-)
 def test_figure_where_path_quotes_a_dotted_axis(tmp_path):
     text = HEAD + GRID + LINES + 'metric = "settling_time"\nwhere = { "network.loss.p" = 0.1 }\n'
     errors = errors_of(write_study(tmp_path, text))
