@@ -1,7 +1,7 @@
 """Engine benchmark: every row of the performance issue, measured side by side in one run.
 
-    python benchmarks/bench_engine.py            # full size (several minutes)
-    python benchmarks/bench_engine.py --quick    # a fast look (about a minute)
+    python benchmarks/bench_engine.py            # full size (about 10 minutes)
+    python benchmarks/bench_engine.py --quick    # a fast look (about 2 minutes)
     python benchmarks/bench_engine.py --json out.json
 
 Each timing is a median over repeats, and the SimPy floor (one ``env.timeout`` per
@@ -132,7 +132,7 @@ def bench_p1_p2(n, samples, repeats):
 def bench_p3(sizes, samples_total, repeats):
     per = {}
     for n in sizes:
-        samples = max(20, samples_total // n)
+        samples = max(100, samples_total // n)
         sc = p1_scenario(n, samples, messages=False)
         e = statistics.median(engine_seconds(sc) for _ in range(repeats))
         per[n] = 1e6 * e / (n * samples)
@@ -166,15 +166,17 @@ def bench_p4(repeats):
     ]
 
 
-def bench_p5(runs):
+def bench_p5(runs, n=100, samples=1000):
+    """A study of ``runs`` runs (n agents on the P1 network, ``samples`` samples each, a
+    delay grid), with 1 and then 2 workers, each after a warm-up of its pool's imports."""
     from fwat_des.sweep import sweep
 
-    sc = fd.load_scenario(ROOT / "scenarios" / "paper_example1.toml", {"time.end": 2.0})
-    grid = {"network.delay.value": [0.0, 0.001, 0.002, 0.005]}
+    sc = p1_scenario(n, samples, messages=False)
+    grid = {"network.delay.high": [0.001, 0.002, 0.003, 0.004]}
     repeats = max(1, runs // 4)
     times = {}
     with tempfile.TemporaryDirectory() as tmp:  # warm up: imports, the page cache
-        sweep(sc, grid={"network.delay.value": [0.0]}, repeats=2, workers=2, out=Path(tmp) / "w")
+        sweep(sc, grid={"network.delay.high": [0.001]}, repeats=2, workers=2, out=Path(tmp) / "w")
     for workers in (1, 2):
         t = time.perf_counter()
         with tempfile.TemporaryDirectory() as tmp:
@@ -184,7 +186,7 @@ def bench_p5(runs):
     return [
         row(
             "P5",
-            f"{4 * repeats}-run study: 2 workers ÷ 1 worker throughput",
+            f"{4 * repeats}-run study (n = {n}, {samples} samples): 2 workers ÷ 1 worker",
             f"{speedup:.2f}× ({times[1]:.1f} s vs {times[2]:.1f} s)",
             "≥ 1.7",
             speedup >= 1.7,
@@ -256,16 +258,16 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     q = args.quick
     plan = {
-        "P1": lambda: bench_p1_p2(200 if q else 1000, 50 if q else 200, 3 if q else 5),
+        "P1": lambda: bench_p1_p2(1000, 300 if q else 4000, 3),
         "P3": lambda: bench_p3(
             [10, 100, 1000] if q else [10, 100, 1000, 10000],
-            20_000 if q else 200_000,
-            1 if q else 3,
+            200_000 if q else 1_000_000,
+            1 if q else 2,
         ),
         "P4": lambda: bench_p4(3 if q else 5),
-        "P5": lambda: bench_p5(8 if q else 40),
-        "P6": lambda: bench_p6(200 if q else 1000, 50 if q else 200),
-        "P7": lambda: bench_p7(200 if q else 1000, 200 if q else 4000),
+        "P5": lambda: bench_p5(8 if q else 40, samples=300 if q else 1000),
+        "P6": lambda: bench_p6(1000, 300 if q else 1000),
+        "P7": lambda: bench_p7(1000, 1000 if q else 4000),
         "P8": lambda: bench_p8(3 if q else 5),
     }
     only = set(args.only.split(",")) if args.only else set(plan)

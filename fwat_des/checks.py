@@ -136,8 +136,14 @@ def semantic_errors(sc: Scenario) -> list[tuple[str, str]]:
             e.append((f"topology.empty_intervals.{k}", f"start {a:g} must be < end {b:g}"))
 
     # network
+    for k, (a, b) in enumerate(sc.network.outages):
+        if not a < b:
+            e.append((f"network.outages.{k}", f"start {a:g} must be < end {b:g}"))
     seen_links: dict[tuple[int, int], int] = {}
     for k, link in enumerate(sc.network.links):
+        for j, (a, b) in enumerate(link.outages):
+            if not a < b:
+                e.append((f"network.links.{k}.outages.{j}", f"start {a:g} must be < end {b:g}"))
         for key in ("src", "dst"):
             if getattr(link, key) >= n:
                 e.append((f"network.links.{k}.{key}", f"must be an agent in 0..{n - 1}"))

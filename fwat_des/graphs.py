@@ -24,6 +24,21 @@ def build_graph(name: str, spec, n: int, seed: int) -> frozenset[Edge]:
     """
     if isinstance(spec, EdgesGraph):
         return frozenset((min(i, j), max(i, j)) for i, j in spec.edges)
+    key = (name, spec.model_dump_json(), n, seed)
+    edges = _GENERATED.get(key)
+    if edges is None:
+        if len(_GENERATED) >= 64:
+            _GENERATED.clear()
+        edges = _GENERATED[key] = _generate(name, spec, n, seed)
+    return edges
+
+
+#: generated graphs, remembered: a scenario's graphs are built by its checks and again by each
+#: run (a 10 000-agent random regular graph takes networkx ~0.3 s)
+_GENERATED: dict[tuple[str, str, int, int], frozenset[Edge]] = {}
+
+
+def _generate(name: str, spec, n: int, seed: int) -> frozenset[Edge]:
     gen = spec.generator
     own = spec.seed
     if own is None:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from .schema import Normal, Scenario, Uniform
-from .streams import stream
+from .streams import streams
 
 
 def _draw(spec, kind: str, seed: int, n: int, dim: int) -> np.ndarray:
@@ -16,8 +16,7 @@ def _draw(spec, kind: str, seed: int, n: int, dim: int) -> np.ndarray:
     if isinstance(spec, list):
         return np.array(spec, dtype=float)
     out = np.empty((n, dim))
-    for i in range(n):
-        rng = stream(seed, kind, i)
+    for i, rng in enumerate(streams(seed, kind, np.arange(n).reshape(n, 1))):
         if isinstance(spec, Uniform):
             out[i] = rng.uniform(spec.uniform[0], spec.uniform[1], size=dim)
         elif isinstance(spec, Normal):

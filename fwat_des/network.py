@@ -4,8 +4,9 @@ The life of one message, all in this file:
 
 1. **send** (:meth:`Network.broadcast`, called by the sender at its sample instant, to each
    current neighbour): the link draws a delay (always, so the delay stream never depends on
-   losses) and a loss decision (Gilbert–Elliott advances once per message). A lost message is
-   logged ``lost``; otherwise it goes into the link's ``pending`` list stamped with
+   losses) and a loss decision (Gilbert–Elliott advances once per message). A message sent
+   in one of the link's *outages* (``network.outages``, ``network.links.*.outages``: a loss
+   burst with p = 1) is lost whatever the draw. A lost message is logged ``lost``; otherwise it goes into the link's ``pending`` list stamped with
    ``arrives_at = sent_at + delay`` — data, not a SimPy event.
 2. **arrival** is processed lazily, in arrival order, whenever the receiver reads the link
    (:meth:`Link.deliver_until`), when the link is removed, or when the run ends. A message
@@ -236,16 +237,38 @@ def _arrival_order(m: tuple) -> tuple[int, int]:
     return m[0], m[1]
 
 
+def outages_ns(sc: Scenario) -> dict[tuple[int, int] | None, list[tuple[int, int]]]:
+    """``network.outages`` (key None: every link) and each link's own, in integer ns."""
+    out: dict[tuple[int, int] | None, list[tuple[int, int]]] = {}
+    if sc.network.outages:
+        out[None] = [(to_ns(a), to_ns(b)) for a, b in sc.network.outages]
+    for lk in sc.network.links:
+        if lk.outages:
+            out[(lk.src, lk.dst)] = [(to_ns(a), to_ns(b)) for a, b in lk.outages]
+    return out
+
+
 class Link:
     """One directed link src → dst: its models, its messages in flight, the held message."""
 
-    __slots__ = ("src", "dst", "delay", "loss", "pending", "held_sent", "held", "newest_sent")
+    __slots__ = (
+        "src",
+        "dst",
+        "delay",
+        "loss",
+        "outages",
+        "pending",
+        "held_sent",
+        "held",
+        "newest_sent",
+    )
 
-    def __init__(self, src: int, dst: int, delay, loss):
+    def __init__(self, src: int, dst: int, delay, loss, outages=()):
         self.src = src
         self.dst = dst
         self.delay = delay
         self.loss = loss
+        self.outages = tuple(outages)  # [start, end) in ns: every message sent is lost
         self.pending: list[tuple[int, int, Any, int]] = []  # (arrives, sent, payload, id)
         self.held: Any = None  # payload of the held (newest delivered) message, or None
         self.held_sent = 0
@@ -298,6 +321,7 @@ class Network:
         self.drop_on_removal = sc.network.on_link_removed == "drop"
         self.max_age_ns = math.inf if math.isinf(sc.network.max_age) else to_ns(sc.network.max_age)
         self.log = MessageLog(sc.log.messages)
+        self.outages = outages_ns(sc)
         self.links: dict[tuple[int, int], Link] = {}
         # inbox[i][j] is the link j → i
         self.inbox: list[dict[int, Link]] = [{} for _ in range(sc.agents.n)]
@@ -315,7 +339,8 @@ class Network:
             dcls, lcls = DELAYS[dspec.model], LOSSES[lspec.model]
             delay = dcls(dspec, stream(self.seed, "delay", src, dst) if dcls.uses_rng else None)
             loss = lcls(lspec, stream(self.seed, "loss", src, dst) if lcls.uses_rng else None)
-            link = Link(src, dst, delay, loss)
+            jams = self.outages.get(None, []) + self.outages.get((src, dst), [])
+            link = Link(src, dst, delay, loss, jams)
             self.links[(src, dst)] = link
             self.inbox[dst][src] = link
         return link
@@ -333,7 +358,8 @@ class Network:
         log = self.log
         for link in links:
             arrives = t_ns + link.delay.draw_ns()
-            if link.loss.lost():
+            lost = link.loss.lost()  # drawn even in an outage: the stream never shifts
+            if lost or (link.outages and any(a <= t_ns < b for a, b in link.outages)):
                 log.new(link.src, link.dst, seq, t_ns, arrives, LOST)
                 continue
             msg_id = log.new(link.src, link.dst, seq, t_ns, arrives, IN_FLIGHT)

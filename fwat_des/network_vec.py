@@ -27,7 +27,16 @@ from typing import Any
 import numpy as np
 
 from .clock import NS_PER_S, to_ns
-from .network import DELAYS, DELIVERED, IN_FLIGHT, LINK_DOWN, LOST, STALE, message_frame
+from .network import (
+    DELAYS,
+    DELIVERED,
+    IN_FLIGHT,
+    LINK_DOWN,
+    LOST,
+    STALE,
+    message_frame,
+    outages_ns,
+)
 from .schema import Scenario
 from .streams import StreamBank
 
@@ -156,6 +165,12 @@ class VectorNetwork:
             has = over is not None
             delay_spec.append(over.delay if has and over.delay is not None else net.delay)
             loss_spec.append(over.loss if has and over.loss is not None else net.loss)
+        # outages: (start, end, links or None for all)
+        self.outages = [
+            (a, b, None if key is None else np.array([self.index.get(key, -1)]))
+            for key, spans in outages_ns(sc).items()
+            for a, b in spans
+        ]
         self._setup_delays(sc.seed, arr, delay_spec, samples_per_agent)
         self._setup_losses(sc.seed, arr, loss_spec, samples_per_agent)
         # per link: whether the receiver holds a message, the send time of the newest message
@@ -271,7 +286,10 @@ class VectorNetwork:
         """Messages on ``links`` (in send order) sent at ``t_ns``, carrying ``s``, ``x``, ``e``
         and the senders' ``seq`` numbers (one entry per link)."""
         arrives = t_ns + self._delays_ns(links)
-        lost = self._lost(links)
+        lost = self._lost(links)  # drawn even in an outage: the streams never shift
+        for a, b, jammed in self.outages:
+            if a <= t_ns < b:
+                lost = lost | (True if jammed is None else np.isin(links, jammed))
         log = self.log
         if log.record:
             status = np.where(lost, LOST, IN_FLIGHT).astype(np.int8)

@@ -380,6 +380,7 @@ class LinkOverride(_Model):
     dst: Annotated[StrictInt, Field(ge=0)]
     delay: DelaySpec | None = None
     loss: LossSpec | None = None
+    outages: list[InstantPair] = []  # this link's own outages (besides network.outages)
 
 
 def _check_max_age(v: float) -> float:
@@ -400,6 +401,9 @@ class NetworkSection(_Model):
         math.inf
     )
     links: list[LinkOverride] = []
+    # extension: half-open intervals [start, end) in which every message sent is lost (a loss
+    # burst with p = 1), on every link; the links' draws go on as usual meanwhile
+    outages: list[InstantPair] = []
 
 
 class LogSection(_Model):

@@ -157,6 +157,11 @@ class _Words(ISeedSequence):
         return self.words
 
 
+def streams(seed: int, kind: str, ids) -> list[np.random.Generator]:
+    """``[stream(seed, kind, *row) for row in ids]``, seeded together (≈ 7× faster)."""
+    return [np.random.Generator(np.random.PCG64(_Words(w))) for w in seed_words(seed, kind, ids)]
+
+
 class StreamBank:
     """The buffered draws of many streams of one kind (``stream(seed, kind, *ids[r])`` for
     row r), handed out to many rows at once: ``raw(rng, out)`` draws, ``scale`` (optional)

@@ -116,3 +116,52 @@ def test_a_table_too_large_for_memory_is_refused_with_advice(make):
         {"agents.n": 10_000, "time.end": 1000.0, "time.tf": 1000.0, "log.every": every},
         topology={"graphs": {"r": {"generator": "cycle"}}, "schedule": [[0.0, "r"]]},
     )
+
+
+@pytest.mark.parametrize("engine", ["agents", "vector"])
+def test_nan_in_a_neighbours_message_ends_the_run_as_diverged(make, monkeypatch, engine):
+    """A NaN can only reach a message through a fault (a neighbour whose own state is NaN has
+    diverged already), so it is injected: from t = 0.5 s agent 0's messages carry s = NaN.
+    They arrive 1 ms later; its neighbours' inputs are then not finite and the run ends there,
+    with finite tables up to that instant and no warning."""
+    from fwat_des import network, network_vec
+
+    at = 500_000_000  # ns
+    if engine == "agents":
+        orig = network.Network.broadcast
+
+        def corrupt(self, src, dsts, seq, t_ns, payload):
+            if src == 0 and t_ns >= at:
+                payload = (float("nan"), *payload[1:])
+            return orig(self, src, dsts, seq, t_ns, payload)
+
+        monkeypatch.setattr(network.Network, "broadcast", corrupt)
+    else:
+        orig_v = network_vec.VectorNetwork.broadcast
+
+        def corrupt(self, links, seq, t_ns, s, x, e):
+            if t_ns >= at:
+                bad = self.src[links] == 0
+                s, e = np.where(bad, np.nan, s), np.where(bad, np.inf, e)  # e^NaN as exp() says
+            return orig_v(self, links, seq, t_ns, s, x, e)
+
+        monkeypatch.setattr(network_vec.VectorNetwork, "broadcast", corrupt)
+    sc = make(
+        {
+            "agents.n": 6,
+            "protocol.guard.gain_cap": 50.0,
+            "network.delay": {"model": "constant", "value": 0.001},
+        },
+        topology=RING,
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        res = fd.simulate(sc, engine=engine)
+    assert res.metrics["status"] == "diverged"
+    assert res.metrics["diverged_at"] == 0.501
+    detail = res.events.detail.iloc[-1]
+    assert detail.startswith(("agent 1:", "agent 5:"))  # a neighbour of 0 on the ring
+    assert_finite_tables(res)
+    assert res.states.t.max() < 0.501
+    monkeypatch.undo()  # without the fault the same scenario settles
+    assert fd.simulate(sc, engine=engine).metrics["status"] == "ok"

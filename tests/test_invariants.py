@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import pytest
 
 import fwat_des as fd
@@ -225,3 +226,82 @@ def test_links_removed_and_re_added_never_deliver_an_old_message(make, policy):
             for s, d, a in zip(arrived.src, arrived.dst, arrived.arrives_at, strict=True)
         ]
         assert any(crossed)
+
+
+PAIR = {"graphs": {"p": {"generator": "path"}}, "schedule": [[0.0, "p"]]}
+
+
+def _burst(make, max_age: float, engine: str):
+    """Two agents, messages 1 ms late; every message 0 → 1 sent in [1.0, 1.5) is lost."""
+    sc = make(
+        {
+            "agents.n": 2,
+            "agents.x0": [0.0, 1.0],
+            "protocol": {"law": "fwat", "eta": 1.0, "guard": {"gain_cap": 50.0}},
+            "network": {
+                "delay": {"model": "constant", "value": 0.001},
+                "links": [{"src": 0, "dst": 1, "outages": [[1.0, 1.5]]}],
+                "max_age": max_age,
+            },
+        },
+        topology=PAIR,
+    )
+    return fd.simulate(sc, engine=engine)
+
+
+@pytest.mark.parametrize("engine", ["agents", "vector"])
+def test_a_loss_burst_longer_than_max_age_removes_the_neighbours_term(make, engine):
+    """SPEC §2: a neighbour heard longer ago than max_age contributes no term. During a
+    burst with p = 1 on 0 → 1, agent 1 keeps using 0's last message for max_age = 0.1 s, then
+    holds u = 0 (fwat: no term left) until the first message after the burst arrives; agent 0
+    still hears agent 1 and keeps moving. With max_age = inf agent 1 keeps moving too."""
+    res = _burst(make, 0.1, engine)
+    msgs = res.messages
+    to1 = msgs[(msgs.src == 0) & (msgs.dst == 1)]
+    in_burst = (to1.sent_at >= 1.0) & (to1.sent_at < 1.5)
+    assert (to1.status[in_burst] == "lost").all() and in_burst.sum() == 500
+    last = to1.sent_at == to1.sent_at.max()  # sent at the end, still travelling
+    assert (to1.status[~in_burst & ~last] == "delivered").all()
+    assert (to1.status[last] == "in_flight").all()
+    assert res.metrics["messages_lost"] == 500
+    s = res.states
+    u1 = s[s.agent == 1].set_index("t").u
+    u0 = s[s.agent == 0].set_index("t").u
+    # last message before the burst: sent at 0.999, usable up to 1.099; the next one is sent
+    # at 1.5 and arrives at 1.501
+    assert (u1.loc[1.0:1.099] != 0).all()
+    assert (u1.loc[1.1:1.5] == 0).all()
+    assert (u1.loc[1.501:1.6] != 0).all()
+    assert (u0.loc[1.1:1.5] != 0).all()
+    x1 = s[s.agent == 1].set_index("t").x
+    assert x1.loc[1.1:1.501].nunique() == 1  # held still, bit for bit
+    stale = _burst(make, float("inf"), engine)
+    u1_inf = stale.states[stale.states.agent == 1].set_index("t").u
+    assert (u1_inf.loc[1.1:1.5] != 0).all()
+    assert res.metrics["status"] == stale.metrics["status"] == "ok"
+
+
+def test_outage_draws_leave_every_other_message_unchanged(make):
+    """Messages sent in an outage still draw their delay and loss: the fates of all other
+    messages are those of the same scenario without the outage."""
+    base = {
+        "network": {
+            "delay": {"model": "uniform", "low": 0.0, "high": 0.01},
+            "loss": {"model": "bernoulli", "p": 0.2},
+        },
+        "time": {"tf": 2.0},
+    }
+    plain = fd.simulate(make(base))
+    jammed = make({**base, "network.outages": [[0.5, 0.7]]})
+    out = fd.simulate(jammed).messages
+    ref = plain.messages
+    same = ["src", "dst", "seq", "sent_at"]
+    pd.testing.assert_frame_equal(out[same], ref[same])  # the same messages are sent
+    inside = (ref.sent_at >= 0.5) & (ref.sent_at < 0.7)
+    assert inside.sum() > 0 and (out.status[inside] == "lost").all()
+    # outside the outage: the same losses, and the same arrival instants (the delay draws)
+    lost_ref, lost_out = ref.status == "lost", out.status == "lost"
+    np.testing.assert_array_equal(lost_out[~inside], lost_ref[~inside])
+    both = ~inside & ref.arrives_at.notna() & out.arrives_at.notna()
+    assert both.sum() > 0.5 * len(ref)
+    np.testing.assert_array_equal(out.arrives_at[both], ref.arrives_at[both])
