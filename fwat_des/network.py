@@ -6,8 +6,9 @@ The life of one message, all in this file:
    current neighbour): the link draws a delay (always, so the delay stream never depends on
    losses) and a loss decision (Gilbert–Elliott advances once per message). A message sent
    in one of the link's *outages* (``network.outages``, ``network.links.*.outages``: a loss
-   burst with p = 1) is lost whatever the draw. A lost message is logged ``lost``; otherwise it goes into the link's ``pending`` list stamped with
-   ``arrives_at = sent_at + delay`` — data, not a SimPy event.
+   burst with p = 1) is lost whatever the draw. A lost message is logged ``lost``; otherwise
+   it goes into the link's ``pending`` list stamped with ``arrives_at = sent_at + delay`` —
+   data, not a SimPy event.
 2. **arrival** is processed lazily, in arrival order, whenever the receiver reads the link
    (:meth:`Link.deliver_until`), when the link is removed, or when the run ends. A message
    newer (by send time) than everything delivered before on this link becomes the held one
