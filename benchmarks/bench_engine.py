@@ -220,10 +220,12 @@ def bench_p6(n, samples):
 
 def bench_p7(n, samples):
     here = str(Path(__file__).parent)
+    # VmHWM is the peak of the child's own memory (kB); ru_maxrss would also count this
+    # process's RSS, which a vfork()ed child carries across exec on Linux
     code = (
-        f"import resource, sys; sys.path.insert(0, {here!r}); import bench_engine as b;"
+        f"import sys; sys.path.insert(0, {here!r}); import bench_engine as b;"
         f"import fwat_des as fd; fd.simulate(b.p1_scenario({n}, {samples}, messages=False));"
-        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)"
+        "print(open('/proc/self/status').read().split('VmHWM:')[1].split()[0])"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     mb = int(out.stdout.strip().splitlines()[-1]) / 1024

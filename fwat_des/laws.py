@@ -105,9 +105,10 @@ class FwAT(Law):
     def inputs(self, t_ns, s, es, count, ok, esj):
         if t_ns >= self.tf_ns:
             return np.zeros(len(s))
+        terms = np.where(ok, es[:, None] - esj, 0.0)
         total = np.zeros(len(s))
         for k in range(ok.shape[1]):  # neighbour by neighbour, as input() adds them
-            total += np.where(ok[:, k], es - esj[:, k], 0.0)
+            total += terms[:, k]
         return np.where(ok.any(axis=1), self.gain(t_ns) * total, 0.0)
 
 

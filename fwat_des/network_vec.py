@@ -100,9 +100,8 @@ class VectorMessageLog:
         self.counts[IN_FLIGHT] += k - lost
 
     def new(self, src, dst, seq, sent_ns: int, arrives, status) -> np.ndarray:
-        """Append messages (with ``record``); returns their row ids."""
+        """Append the rows of messages counted already (with ``record``); returns their ids."""
         k = len(status)
-        self.count(k, int(np.count_nonzero(status == LOST)))
         start, end = self.size, self.size + k
         cols = self.cols
         if end > len(cols["status"]):
@@ -291,26 +290,21 @@ class VectorNetwork:
             if a <= t_ns < b:
                 lost = lost | (True if jammed is None else np.isin(links, jammed))
         log = self.log
+        n_lost = int(np.count_nonzero(lost))
+        log.count(len(links), n_lost)
         if log.record:
-            status = np.where(lost, LOST, IN_FLIGHT).astype(np.int8)
+            status = np.where(lost, np.int8(LOST), np.int8(IN_FLIGHT))
             ids = log.new(self.src[links], self.dst[links], seq, t_ns, arrives, status)
         else:
-            log.count(len(links), int(np.count_nonzero(lost)))
             ids = np.zeros(len(links), dtype=np.int64)  # unused
-        if lost.any():
-            keep = ~lost
-            if not keep.any():
-                return
-            links, arrives, ids, s, x, e = (
-                links[keep],
-                arrives[keep],
-                ids[keep],
-                s[keep],
-                x[keep],
-                e[keep],
-            )
         ints = np.column_stack([arrives, links, ids])
-        self.chunks.append(_Chunk(t_ns, ints, np.column_stack([s, x, e])))
+        floats = np.column_stack([s, x, e])
+        if n_lost:
+            if n_lost == len(links):
+                return
+            keep = ~lost
+            ints, floats = np.compress(keep, ints, axis=0), np.compress(keep, floats, axis=0)
+        self.chunks.append(_Chunk(t_ns, ints, floats))
 
     def deliver(self, t_ns: int, *, inclusive: bool = True) -> None:
         """Every message arriving before (or at) ``t_ns``, in arrival order per link."""
@@ -368,9 +362,14 @@ class VectorNetwork:
         order = np.argsort(link, kind="stable")  # by link, in send order within each
         lk, ar = link[order], arrives[order]
         m = len(lk)
-        end = np.r_[lk[1:] != lk[:-1], True]  # last (newest) message of each link
+        end = np.empty(m, dtype=bool)  # the last (newest) message of each link
+        np.not_equal(lk[1:], lk[:-1], out=end[:-1])
+        end[-1] = True
+        start = np.empty(m, dtype=bool)
+        start[0] = True
+        start[1:] = end[:-1]
         # suffix minimum of arrival within each link, excluding the message itself
-        group = np.cumsum(np.r_[True, end[:-1]]) - 1
+        group = np.cumsum(start) - 1
         base = int(ar.min())
         span = int(ar.max()) - base + 1
         if span * (int(group[-1]) + 1) >= OFFSET_LIMIT:  # too wide to offset: one by one

@@ -33,6 +33,7 @@ Guards (``[protocol.guard]``, SPEC §2): ``gain_cap`` makes ``g = min(c/(tf − 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -253,7 +254,7 @@ def sampled(scenario: Scenario) -> pd.DataFrame:
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         for k in range(last_sample + 1):
             t_k = t0_ns + k * h_ns
-            if not np.all(np.isfinite(x)) or np.max(np.abs(x)) > blowup:
+            if not np.max(np.abs(x)) <= blowup:  # (NaN compares False: diverged too)
                 diverged_at = to_s(t_k)
                 break
             if (freeze_ns is not None and t_k >= freeze_ns) or (law.has_tf and t_k >= tf_ns):
@@ -266,7 +267,7 @@ def sampled(scenario: Scenario) -> pd.DataFrame:
                         g = min(g, law.gain_cap)
                     u = g * u
                 u = law.clip(u)
-                if not np.all(np.isfinite(u)):
+                if not math.isfinite(np.max(np.abs(u))):  # NaN or inf anywhere
                     diverged_at = to_s(t_k)
                     break
             while row < len(log_ns) and sample_of_log[row] == k:
