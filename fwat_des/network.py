@@ -412,15 +412,20 @@ class Network:
             link.deliver_until(t_ns, self.log, inclusive=True)
 
     def counts(self) -> dict[str, int]:
-        c = self.log.counts
-        return {
-            "messages_sent": self.log.sent,
-            "messages_delivered": c[DELIVERED],
-            "messages_lost": c[LOST],
-            "messages_stale": c[STALE],
-            "messages_link_down": c[LINK_DOWN],
-            "messages_in_flight": c[IN_FLIGHT],
-        }
+        return message_counts(self.log)
+
+
+def message_counts(log) -> dict[str, int]:
+    """The message metrics (SPEC §4) from a log's ``sent`` and ``counts`` by status."""
+    c = log.counts
+    return {
+        "messages_sent": log.sent,
+        "messages_delivered": c[DELIVERED],
+        "messages_lost": c[LOST],
+        "messages_stale": c[STALE],
+        "messages_link_down": c[LINK_DOWN],
+        "messages_in_flight": c[IN_FLIGHT],
+    }
 
 
 __all__ = ["Network", "Link", "MessageLog", "STATUSES", "DELAYS", "LOSSES", "to_s"]

@@ -34,6 +34,7 @@ from .network import (
     LINK_DOWN,
     LOST,
     STALE,
+    message_counts,
     message_frame,
     outages_ns,
 )
@@ -443,12 +444,4 @@ class VectorNetwork:
         self.deliver(t_ns, inclusive=True)
 
     def counts(self) -> dict[str, int]:
-        c = self.log.counts
-        return {
-            "messages_sent": self.log.sent,
-            "messages_delivered": c[DELIVERED],
-            "messages_lost": c[LOST],
-            "messages_stale": c[STALE],
-            "messages_link_down": c[LINK_DOWN],
-            "messages_in_flight": c[IN_FLIGHT],
-        }
+        return message_counts(self.log)
