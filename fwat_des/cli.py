@@ -42,6 +42,10 @@ class BadInput(Exception):
 # entry point
 
 
+#: simulate()'s engines (fwat_des.engine.ENGINES, not imported: --help stays light)
+ENGINES = ("auto", "agents", "vector")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -85,6 +89,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="replace DIR if it exists and is not empty (its contents are deleted)",
     )
     run.add_argument("--no-figures", action="store_true", help="do not draw the PNG figures")
+    run.add_argument(
+        "--engine",
+        choices=ENGINES,
+        default="auto",
+        help="which engine lives the samples (same results): per agent, or per instant in "
+        "numpy (single integrators with fwat, pal, pt-linear, linear); default auto",
+    )
     run.set_defaults(func=cmd_run)
 
     check = verbs.add_parser(
@@ -185,6 +196,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     out = Path(os.path.abspath(args.out))
     errors += _out_problems(out, args.overwrite, shown=args.out)
     sc = _load_collecting(args.scenario, overrides, errors)
+    if sc is not None and args.engine != "auto":
+        from .engine import choose_engine
+        from .laws import make_law
+
+        try:
+            choose_engine(sc, make_law(sc.protocol, sc.time.tf), args.engine)
+        except ValueError as exc:
+            errors.append(("--engine", str(exc)))
     if errors:
         raise BadInput(errors)
     assert sc is not None
@@ -194,7 +213,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from .rundir import provenance, write_run
 
     with _progress_bar(sc) as progress:
-        res = simulate(sc, progress=progress)
+        res = simulate(sc, progress=progress, engine=args.engine)
     written = write_run(out, res, provenance(args.scenario, args.overrides), args.no_figures)
     for line in summary_lines(res, out, written):
         _out(line)

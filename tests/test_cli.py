@@ -482,3 +482,20 @@ def test_subprocess_run_without_a_terminal(tmp_path):
     assert "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 2
     assert not (tmp_path / "o2").exists()
+
+
+def test_run_engine_option(tmp_path, capsys):
+    from fwat_des import cli, engine
+
+    assert cli.ENGINES == engine.ENGINES
+    out = tmp_path / "vec"
+    base = ["run", "scenarios/paper_example1.toml", "--set", "time.end=0.2", "--no-figures"]
+    assert cli.main([*base, "--out", str(out), "--engine", "vector"]) == 0
+    assert (out / "states.parquet").exists()
+    bad = tmp_path / "bad"
+    args = [*base, "--out", str(bad), "--engine", "vector", "--set", "protocol.law=finite-time"]
+    args += ["--set", "protocol.k=1.0", "--set", "protocol.alpha=0.5"]
+    assert cli.main(args) == 2
+    err = capsys.readouterr().err
+    assert "--engine: the vector engine runs single integrators" in err
+    assert "Traceback" not in err and not bad.exists()
