@@ -16,6 +16,8 @@ from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
 import fwat_des as fd
+from fwat_des.cohort import supports
+from fwat_des.laws import make_law
 
 #: A small valid scenario touching most sections (≈ 100 samples, 3 agents).
 BASE: dict[str, Any] = {
@@ -230,6 +232,8 @@ def fuzz_once(
     else:
         assert _cost_ok(sc)
     _check_finite(fd.simulate(sc))
+    if supports(make_law(sc.protocol, sc.time.tf), sc):  # the vector engine, too
+        _check_finite(fd.simulate(sc, engine="vector"))
 
 
 def test_base_is_valid_and_runs():
