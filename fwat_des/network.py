@@ -202,8 +202,8 @@ class MessageLog:
             self.status[msg_id] = new
 
     def frame(self) -> pd.DataFrame:
-        def col(a: array, dtype) -> np.ndarray:
-            return np.frombuffer(a, dtype=dtype) if len(a) else np.zeros(0, dtype)
+        def col(a: array, dtype) -> np.ndarray:  # a copy: the table must not pin the array
+            return np.frombuffer(a, dtype=dtype).copy() if len(a) else np.zeros(0, dtype)
 
         return message_frame(
             col(self.src, np.int32),
@@ -216,18 +216,19 @@ class MessageLog:
 
 
 def message_frame(src, dst, seq, sent_at, arrives_at, status) -> pd.DataFrame:
-    """The ``messages`` table (SPEC §4) from the log's integer columns."""
-    arrived = (status == DELIVERED) | (status == STALE)
-    return pd.DataFrame(
-        {
-            "src": src.astype(np.int64),
-            "dst": dst.astype(np.int64),
-            "seq": seq.astype(np.int64),
-            "sent_at": sent_at / NS_PER_S,
-            "arrives_at": np.where(arrived, arrives_at.astype(float) / NS_PER_S, np.nan),
-            "status": pd.Categorical.from_codes(status, categories=list(STATUSES)),
-        }
-    )
+    """The ``messages`` table (SPEC §4) from the log's integer columns, which the table may
+    keep (not copied: tens of millions of rows)."""
+    arrives = arrives_at / NS_PER_S
+    arrives[(status != DELIVERED) & (status != STALE)] = np.nan
+    columns = {
+        "src": src.astype(np.int64),
+        "dst": dst.astype(np.int64),
+        "seq": np.asarray(seq, dtype=np.int64),
+        "sent_at": sent_at / NS_PER_S,
+        "arrives_at": arrives,
+        "status": pd.Categorical.from_codes(status, categories=list(STATUSES), validate=False),
+    }
+    return pd.DataFrame(columns, copy=False)  # (copy=True would stack same-typed columns)
 
 
 # ---------------------------------------------------------------------------------------------

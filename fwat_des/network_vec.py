@@ -87,12 +87,17 @@ class VectorMessageLog:
         ("status", np.int8),
     )
 
-    def __init__(self, record: bool):
+    #: rows reserved up front at most (untouched reserved memory costs address space only)
+    RESERVE_MAX = 2**26
+
+    def __init__(self, record: bool, expected: int = 0):
         self.record = record
         self.counts = [0] * 5
         self.sent = 0
         self.size = 0
-        self.cols = {name: np.empty(0, dtype) for name, dtype in self._COLUMNS}
+        # reserve the expected rows at once: growing by doubling would copy every row once
+        cap = min(expected, self.RESERVE_MAX) if record else 0
+        self.cols = {name: np.empty(cap, dtype) for name, dtype in self._COLUMNS}
 
     def count(self, k: int, lost: int) -> None:
         """``k`` messages sent, ``lost`` of them lost at once."""
@@ -158,7 +163,8 @@ class VectorNetwork:
         overrides = {(lk.src, lk.dst): lk for lk in net.links}
         self.drop_on_removal = net.on_link_removed == "drop"
         self.max_age_ns = math.inf if math.isinf(net.max_age) else to_ns(net.max_age)
-        self.log = VectorMessageLog(sc.log.messages)
+        # at most every link sends at every sample (exactly so for a fixed graph)
+        self.log = VectorMessageLog(sc.log.messages, L * samples_per_agent)
         delay_spec, loss_spec = [], []
         for p in pairs:
             over = overrides.get(p)
