@@ -88,7 +88,7 @@ class VectorMessageLog:
     )
 
     #: rows reserved up front at most (untouched reserved memory costs address space only)
-    RESERVE_MAX = 2**26
+    RESERVE_MAX = 2**25
 
     def __init__(self, record: bool, expected: int = 0):
         self.record = record
