@@ -631,6 +631,24 @@ BAD: list[tuple[str, list[tuple[str, Any]], str, str]] = [
     ),
     ("unicycle-with-x0", UNICYCLE + [("agents.x0", [0.0] * 4)], "agents.x0", "not used"),
     ("sensing-mode", [("sensing.mode", "radio")], "sensing.mode", "must be one of"),
+    # outages (an extension of the SPEC: loss bursts with p = 1)
+    ("outage-reversed", [("network.outages", [[1.0, 0.5]])], "network.outages.0", "must be <"),
+    ("outage-empty", [("network.outages", [[1.0, 1.0]])], "network.outages.0", "must be <"),
+    ("outage-one-bound", [("network.outages", [[1.0]])], "network.outages.0", "at least 2"),
+    ("outage-nan", [("network.outages", [[0.0, math.nan]])], "network.outages.0.1", "finite"),
+    ("outage-not-list", [("network.outages", 1.0)], "network.outages", "list"),
+    (
+        "link-outage-reversed",
+        [("network.links", [{"src": 0, "dst": 1, "outages": [[0.2, 0.1]]}])],
+        "network.links.0.outages.0",
+        "must be <",
+    ),
+    (
+        "link-outage-string",
+        [("network.links", [{"src": 0, "dst": 1, "outages": [["a", 0.1]]}])],
+        "network.links.0.outages.0.0",
+        "number",
+    ),
 ]
 
 
