@@ -134,7 +134,7 @@ class Cohorts:
         self.noise = sc.sensing.noise
         self.noise_bank = None
         if self.noise > 0:
-            dmax = max((len(a) for g in topo.used_graphs for a in topo._adj[g]), default=1)
+            dmax = max(topo.max_degree(), 1)
             block = max(bank_block(n, samples * dmax), dmax)
             ids = np.arange(n).reshape(n, 1)
             self.noise_bank = StreamBank(

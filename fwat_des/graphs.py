@@ -208,6 +208,10 @@ class Topology:
         vals = [self.spectra[g].lambda2 for g in self.used_graphs if self.graphs[g]]
         return min(vals) if vals else 0.0
 
+    def max_degree(self) -> int:
+        """The largest number of neighbours any agent has in any of the schedule's graphs."""
+        return max((len(row) for g in self.used_graphs for row in self._adj[g]), default=0)
+
     def lambda_max(self) -> float:
         """The largest λmax over the schedule's graphs."""
         vals = [self.spectra[g].lambda_max for g in self.used_graphs]

@@ -6,8 +6,9 @@ first); what differs is only how it is stored:
 
 1. **send** (:meth:`VectorNetwork.broadcast`): the senders of one instant send on all their
    links at once. Each link draws its delay and its loss from its own keyed stream, exactly the
-   values :class:`fwat_des.network.Link` would draw (:class:`fwat_des.streams.StreamBank`).
-   The messages not lost form one *chunk*: their arrival instants, links, log ids and payloads
+   values :class:`fwat_des.network.Link` would draw (:class:`fwat_des.streams.StreamBank`);
+   a message sent in an outage is lost whatever its draw. The messages not lost form one
+   *chunk*: their arrival instants, links, log ids and payloads
    (``s``, the sender's state ``x``, and ``e^s`` for the fwat law), sent at one instant.
 2. **arrival** (:meth:`VectorNetwork.deliver`), eagerly, before each phase of every instant and
    at switches: every message due is taken out of its chunk. Per link, in arrival order, a
@@ -44,7 +45,7 @@ from .streams import StreamBank
 _NEVER = -(2**62)
 #: arrival keys are offset per link in int64; wider spreads are ordered one by one
 OFFSET_LIMIT = 2**62
-#: values buffered per stream row, in total over a network's banks (≈ 64 MB of doubles)
+#: values buffered in one bank, over all its rows (≈ 64 MB of doubles)
 BANK_VALUES = 2**23
 
 
