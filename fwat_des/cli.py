@@ -328,7 +328,29 @@ def cmd_check(args: argparse.Namespace) -> int:
 
     for line in check_report(sc, diagnostics(sc)):
         _out(line)
+    _out(engine_line(sc))
     return EXIT_OK
+
+
+def engine_line(sc) -> str:
+    """Which engine ``run`` takes by default, and why."""
+    from .cohort import supports
+    from .engine import VECTOR_MIN_AGENTS, choose_engine
+    from .laws import make_law
+
+    law = make_law(sc.protocol, sc.time.tf)
+    engine = choose_engine(sc, law, "auto")
+    if engine == "vector":
+        return "engine: vector (each instant's samples in one numpy pass; the default here)"
+    if supports(law, sc):
+        return (
+            "engine: agents (the default below "
+            f"{VECTOR_MIN_AGENTS} synchronous agents; --engine vector gives the same results)"
+        )
+    return (
+        "engine: agents (the vector engine runs single integrators with fwat, pal, pt-linear "
+        "or linear)"
+    )
 
 
 # --------------------------------------------------------------------------------------

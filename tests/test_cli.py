@@ -499,3 +499,16 @@ def test_run_engine_option(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "--engine: the vector engine runs single integrators" in err
     assert "Traceback" not in err and not bad.exists()
+
+
+def test_check_says_which_engine_runs(capsys):
+    from fwat_des import cli
+
+    assert cli.main(["check", "scenarios/paper_example1.toml"]) == 0
+    assert capsys.readouterr().out.splitlines()[-1].startswith("engine: agents (the default below")
+    ring = ["--set", 'topology.graphs={r={generator="cycle"}}']
+    ring += ["--set", 'topology.cycle={period=0.5,order=["r"]}', "--set", "agents.n=20"]
+    assert cli.main(["check", "scenarios/paper_example1.toml", *ring]) == 0
+    assert capsys.readouterr().out.splitlines()[-1].startswith("engine: vector")
+    assert cli.main(["check", "scenarios/paper_formation.toml"]) == 0
+    assert "vector engine runs single integrators" in capsys.readouterr().out.splitlines()[-1]
