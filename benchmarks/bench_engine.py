@@ -268,7 +268,7 @@ def main(argv=None) -> int:
         ),
         "P4": lambda: bench_p4(3 if q else 5),
         "P5": lambda: bench_p5(8 if q else 40, samples=300 if q else 1000),
-        "P6": lambda: bench_p6(1000, 300 if q else 1000),
+        "P6": lambda: bench_p6(1000, 300 if q else 4000),  # the P1 run, zero delay
         "P7": lambda: bench_p7(1000, 1000 if q else 4000),
         "P8": lambda: bench_p8(3 if q else 5),
     }
