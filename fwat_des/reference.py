@@ -352,6 +352,26 @@ class Budget:
         return counted
 
 
+def dop853(
+    rhs: Callable,
+    span: tuple[float, float],
+    x: NDArray[np.float64],
+    atol: float,
+    budget: Budget,
+    who: str,
+    note: str = "",
+    **kw,
+):
+    """``solve_ivp`` by DOP853 at ``RTOL`` with dense output, within ``budget``; a failure is
+    a RuntimeError naming ``who``, the span and ``note``."""
+    sol = solve_ivp(
+        budget.wrap(rhs), span, x, method="DOP853", rtol=RTOL, atol=atol, dense_output=True, **kw
+    )
+    if sol.status < 0:
+        raise RuntimeError(f"{who}: integration failed on {span}{note}: {sol.message}")
+    return sol
+
+
 class _Continuous:
     """The continuous-time solution of one scenario, piece by piece over ``[t0, t_stop]``."""
 
@@ -493,16 +513,8 @@ class _Continuous:
         return _Joined(sol, more)
 
     def _solve(self, rhs: Callable, span: tuple[float, float], x: NDArray[np.float64], **kw):
-        rhs = self.budget.wrap(rhs)
-        sol = solve_ivp(
-            rhs, span, x, method="DOP853", rtol=RTOL, atol=self.atol, dense_output=True, **kw
-        )
-        if sol.status < 0:
-            raise RuntimeError(
-                f"reference.continuous: integration failed on {span} "
-                f"({'τ' if self.law.has_tf else 't'} span): {sol.message}"
-            )
-        return sol
+        scale = f" ({'τ' if self.law.has_tf else 't'} span)"
+        return dop853(rhs, span, x, self.atol, self.budget, "reference.continuous", scale, **kw)
 
     @staticmethod
     def _consensus(x: NDArray[np.float64], ops: _Operators) -> NDArray[np.float64]:

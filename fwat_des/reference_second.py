@@ -50,7 +50,6 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike, NDArray
-from scipy.integrate import solve_ivp
 
 from .clock import NS_PER_S, log_times_ns, to_ns, to_s
 from .graphs import Topology
@@ -65,6 +64,7 @@ from .reference import (
     _Joined,
     _OperatorCache,
     _Operators,
+    dop853,
 )
 from .schema import Scenario
 
@@ -496,15 +496,7 @@ class _Coordinate:
         return _Joined(sol, more)
 
     def _solve(self, rhs: Callable, span: tuple[float, float], x: Array, **kw):
-        rhs = self.budget.wrap(rhs)
-        sol = solve_ivp(
-            rhs, span, x, method="DOP853", rtol=RTOL, atol=self.atol, dense_output=True, **kw
-        )
-        if sol.status < 0:
-            raise RuntimeError(
-                f"reference_second.continuous: integration failed on {span}: {sol.message}"
-            )
-        return sol
+        return dop853(rhs, span, x, self.atol, self.budget, "reference_second.continuous", **kw)
 
 
 def continuous(
