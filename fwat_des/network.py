@@ -239,6 +239,15 @@ def _arrival_order(m: tuple) -> tuple[int, int]:
     return m[0], m[1]
 
 
+def link_specs(net, override) -> tuple[Any, Any]:
+    """A directed link's (delay, loss) specs: its ``[[network.links]]`` override's, else the
+    ``[network]`` defaults."""
+    if override is None:
+        return net.delay, net.loss
+    delay = override.delay if override.delay is not None else net.delay
+    return delay, override.loss if override.loss is not None else net.loss
+
+
 def outages_ns(sc: Scenario) -> dict[tuple[int, int] | None, list[tuple[int, int]]]:
     """``network.outages`` (key None: every link) and each link's own, in integer ns."""
     out: dict[tuple[int, int] | None, list[tuple[int, int]]] = {}
@@ -317,8 +326,7 @@ class Network:
 
     def __init__(self, sc: Scenario):
         self.seed = sc.seed
-        self.default_delay = sc.network.delay
-        self.default_loss = sc.network.loss
+        self.net = sc.network
         self.overrides = {(lk.src, lk.dst): lk for lk in sc.network.links}
         self.drop_on_removal = sc.network.on_link_removed == "drop"
         self.max_age_ns = math.inf if math.isinf(sc.network.max_age) else to_ns(sc.network.max_age)
@@ -333,11 +341,7 @@ class Network:
     def link(self, src: int, dst: int) -> Link:
         link = self.links.get((src, dst))
         if link is None:
-            over = self.overrides.get((src, dst))
-            dspec = (
-                over.delay if over is not None and over.delay is not None else self.default_delay
-            )
-            lspec = over.loss if over is not None and over.loss is not None else self.default_loss
+            dspec, lspec = link_specs(self.net, self.overrides.get((src, dst)))
             dcls, lcls = DELAYS[dspec.model], LOSSES[lspec.model]
             delay = dcls(dspec, stream(self.seed, "delay", src, dst) if dcls.uses_rng else None)
             loss = lcls(lspec, stream(self.seed, "loss", src, dst) if lcls.uses_rng else None)

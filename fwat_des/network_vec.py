@@ -35,6 +35,7 @@ from .network import (
     LINK_DOWN,
     LOST,
     STALE,
+    link_specs,
     message_counts,
     message_frame,
     outages_ns,
@@ -166,12 +167,8 @@ class VectorNetwork:
         self.max_age_ns = math.inf if math.isinf(net.max_age) else to_ns(net.max_age)
         # at most every link sends at every sample (exactly so for a fixed graph)
         self.log = VectorMessageLog(sc.log.messages, L * samples_per_agent)
-        delay_spec, loss_spec = [], []
-        for p in pairs:
-            over = overrides.get(p)
-            has = over is not None
-            delay_spec.append(over.delay if has and over.delay is not None else net.delay)
-            loss_spec.append(over.loss if has and over.loss is not None else net.loss)
+        specs = [link_specs(net, overrides.get(p)) for p in pairs]
+        delay_spec, loss_spec = [d for d, _ in specs], [lo for _, lo in specs]
         # outages: (start, end, links or None for all)
         self.outages = [
             (a, b, None if key is None else np.array([self.index.get(key, -1)]))
