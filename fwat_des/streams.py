@@ -90,7 +90,7 @@ def _words(n: int) -> list[int]:
     return out
 
 
-def _seed_words(seed: int, kind: int, ids: np.ndarray) -> list[np.ndarray]:
+def _entropy_columns(seed: int, kind: int, ids: np.ndarray) -> list[np.ndarray]:
     """The assembled entropy of ``SeedSequence(seed, spawn_key=(kind, *row))`` for every row
     of ``ids``, as one uint32 column per word (each id must fit one word)."""
     run = _words(seed)
@@ -112,7 +112,7 @@ def seed_words(seed: int, kind: str, ids) -> np.ndarray:
     ids = np.asarray(ids, dtype=np.int64).reshape(len(ids), -1)
     if ids.size and (ids.min() < 0 or ids.max() > _MASK32):
         raise ValueError("stream ids must fit in 32 bits")
-    entropy = _seed_words(seed, KINDS[kind], ids)
+    entropy = _entropy_columns(seed, KINDS[kind], ids)
     const = _INIT_A
 
     def hashmix(value: np.ndarray) -> np.ndarray:
@@ -157,9 +157,14 @@ class _Words(ISeedSequence):
         return self.words
 
 
+def _generator(words: np.ndarray) -> np.random.Generator:
+    """The generator :func:`stream` gives, from its :func:`seed_words` row."""
+    return np.random.Generator(np.random.PCG64(_Words(words)))
+
+
 def streams(seed: int, kind: str, ids) -> list[np.random.Generator]:
     """``[stream(seed, kind, *row) for row in ids]``, seeded together (≈ 7× faster)."""
-    return [np.random.Generator(np.random.PCG64(_Words(w))) for w in seed_words(seed, kind, ids)]
+    return [_generator(w) for w in seed_words(seed, kind, ids)]
 
 
 class StreamBank:
@@ -195,7 +200,7 @@ class StreamBank:
             for k, r in enumerate(same.tolist()):
                 rng = rngs[r]
                 if rng is None:  # the row's generator: stream(seed, kind, *ids[r]), cheaply
-                    rng = rngs[r] = np.random.Generator(np.random.PCG64(_Words(self._words[r])))
+                    rng = rngs[r] = _generator(self._words[r])
                 self._raw(rng, fresh[k])
             if self._scale is not None:
                 fresh = self._scale(fresh)
