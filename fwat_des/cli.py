@@ -336,7 +336,7 @@ def engine_line(sc) -> str:
     """Which engine ``run`` takes by default, and why."""
     from .cohort import supports
     from .engine import VECTOR_MIN_AGENTS, choose_engine
-    from .laws import make_law
+    from .laws import make_law, vector_laws_text
 
     law = make_law(sc.protocol, sc.time.tf)
     engine = choose_engine(sc, law, "auto")
@@ -347,10 +347,7 @@ def engine_line(sc) -> str:
             "engine: agents (the default below "
             f"{VECTOR_MIN_AGENTS} synchronous agents; --engine vector gives the same results)"
         )
-    return (
-        "engine: agents (the vector engine runs single integrators with fwat, pal, pt-linear "
-        "or linear)"
-    )
+    return f"engine: agents (the vector engine runs single integrators with {vector_laws_text()})"
 
 
 # --------------------------------------------------------------------------------------

@@ -44,7 +44,7 @@ from .clock import log_times_ns, to_ns, to_s
 from .dynamics import make_dynamics
 from .graphs import Topology
 from .initial import initial_states
-from .laws import make_law
+from .laws import make_law, vector_laws_text
 from .network import Network
 from .results import Result, build_result
 from .scenario import Scenario
@@ -178,8 +178,8 @@ def choose_engine(sc: Scenario, law, engine: str) -> str:
     fits = cohort.supports(law, sc)
     if engine == "vector" and not fits:
         raise ValueError(
-            "the vector engine runs single integrators with the fwat, pal, pt-linear or linear"
-            f" law; this scenario has {sc.agents.dynamics} agents and law {sc.protocol.law}"
+            f"the vector engine runs single integrators with the {vector_laws_text()} law; "
+            f"this scenario has {sc.agents.dynamics} agents and law {sc.protocol.law}"
         )
     if engine == "auto":
         sync = sc.sampling.offsets == "zero" and sc.sampling.jitter == 0

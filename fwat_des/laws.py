@@ -29,16 +29,19 @@ import numpy as np
 from .clock import NS_PER_S, to_ns
 from .schema import ProtocolSection
 
+#: above this e^y is taken as inf (math.exp raises from ≈ 709.7827)
+EXP_MAX = 709.78
+
 
 def exp(y: float) -> float:
     """``math.exp`` that overflows to ``inf`` (as numpy does) instead of raising."""
-    return math.exp(y) if y < 709.78 else math.inf
+    return math.exp(y) if y < EXP_MAX else math.inf
 
 
 def exps(values: np.ndarray) -> np.ndarray:
     """:func:`exp` of each value: the same numbers as the scalar law computes (``np.exp`` may
     differ from ``math.exp`` in the last bit)."""
-    big = ~(values < 709.78)  # as exp(): NaN too (the scalar law never sees one)
+    big = ~(values < EXP_MAX)  # as exp(): NaN too (the scalar law never sees one)
     out = np.fromiter(map(math.exp, np.where(big, 0.0, values).tolist()), float, len(values))
     out[big] = math.inf
     return out
@@ -253,6 +256,15 @@ LAWS: dict[str, type[Law]] = {
     cls.name: cls
     for cls in (FwAT, Pal, PrescribedTimeLinear, Linear, FiniteTime, FixedTime, FwATDouble)
 }
+
+
+#: the laws with ``inputs``, which the vector engine runs
+VECTOR_LAWS: tuple[str, ...] = tuple(name for name, cls in LAWS.items() if hasattr(cls, "inputs"))
+
+
+def vector_laws_text() -> str:
+    """``"fwat, pal, pt-linear or linear"``, for messages."""
+    return f"{', '.join(VECTOR_LAWS[:-1])} or {VECTOR_LAWS[-1]}"
 
 
 def make_law(protocol: ProtocolSection, tf: float) -> Law:
