@@ -2,12 +2,13 @@
 
 The life of one sample of agent i at instant t (integer ns), all in :meth:`Agent.run`:
 
-1. *phase 1* (:meth:`Agent.sense_and_send`), when i's sample timeout fires: i senses the
+1. *phase 1* (:meth:`Agent.sense_and_send`), when i's sample event fires (a timeout shared
+   by the agents sampling at t, :meth:`fwat_des.engine.Simulation.sample`): i senses the
    relative states of its current neighbours — exactly, with Gaussian noise, or, with
    ``sensing.mode = "messages"``, from the states in the freshest messages that arrived before
    t — and, if the law needs messages, broadcasts ``s_i`` to its current neighbours
    (:meth:`fwat_des.network.Network.broadcast`).
-2. i waits on the instant's shared *phase-2* event, scheduled behind every sample timeout of
+2. i waits on the instant's shared *phase-2* event, scheduled behind every sample event of
    the same instant, so that every message due at t — zero-delay messages sent in phase 1 by
    agents sampling at t included — has been delivered before anyone computes.
 3. *phase 2* (:meth:`Agent.compute_and_hold`): i reads the freshest message it holds from each
@@ -86,11 +87,8 @@ class Agent:
 
     def run(self):
         sim = self.sim
-        env = sim.env
-        now = env.now
         for t in sample_times(sim, self.i):
-            yield env.timeout(t - now)
-            now = t
+            yield sim.sample(t)
             self.sense_and_send(t)
             yield sim.phase2(t)
             self.compute_and_hold(t)

@@ -43,7 +43,7 @@ class BadInput(Exception):
 
 
 #: simulate()'s engines (fwat_des.engine.ENGINES, not imported: --help stays light)
-ENGINES = ("auto", "agents", "vector")
+ENGINES = ("auto", "agents", "scalar", "vector")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -93,8 +93,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--engine",
         choices=ENGINES,
         default="auto",
-        help="which engine lives the samples (same results): per agent, or per instant in "
-        "numpy (single integrators with fwat, pal, pt-linear, linear); default auto",
+        help="which engine lives the samples (same results): per agent; per instant in plain "
+        "Python (single integrators); or per instant in numpy (single integrators with fwat, "
+        "pal, pt-linear, linear); default auto",
     )
     run.set_defaults(func=cmd_run)
 
@@ -342,12 +343,14 @@ def engine_line(sc) -> str:
     engine = choose_engine(sc, law, "auto")
     if engine == "vector":
         return "engine: vector (each instant's samples in one numpy pass; the default here)"
-    if supports(law, sc):
-        return (
-            "engine: agents (the default below "
-            f"{VECTOR_MIN_AGENTS} synchronous agents; --engine vector gives the same results)"
+    if engine == "scalar":
+        why = (
+            f"below {VECTOR_MIN_AGENTS} synchronous agents"
+            if supports(law, sc)
+            else f"the vector engine runs {vector_laws_text()}"
         )
-    return f"engine: agents (the vector engine runs single integrators with {vector_laws_text()})"
+        return f"engine: scalar (each instant's samples in one Python pass; {why})"
+    return "engine: agents (the scalar and vector engines run single integrators)"
 
 
 # --------------------------------------------------------------------------------------

@@ -18,7 +18,7 @@ lived by all members together, at the instant's phase-2 event, as numpy operatio
 
 Doing every member's phase 1 at the phase-2 event changes nothing: phase 1 reads states at t
 (closed forms, order-free) and messages that arrived strictly before t, and nothing between
-the sample timeouts (priority 1) and the phase-2 event (priority 2) of one instant changes
+the sample events (priority 1) and the phase-2 event (priority 2) of one instant changes
 either. The numbers are the per-agent engine's, bit for bit (``tests/test_engines.py`` runs
 both on the same scenarios); only the cost differs: a few dozen numpy operations per instant
 instead of a few Python calls per message.
@@ -61,13 +61,10 @@ class CohortAgent:
 
     def run(self):
         sim, i = self.sim, self.i
-        env = sim.env
         join = sim.cohorts.join
-        timeout = env.timeout
-        now = env.now
+        sample = sim.sample
         for t in sample_times(sim, i):
-            yield timeout(t - now)
-            now = t
+            yield sample(t)
             join(t, i)
 
 

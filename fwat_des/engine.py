@@ -38,7 +38,7 @@ import numpy as np
 import simpy
 from simpy.events import Event
 
-from . import cohort
+from . import cohort, scalar
 from .agent import Agent, SecondOrderAgent
 from .clock import log_times_ns, to_ns, to_s
 from .dynamics import make_dynamics
@@ -50,7 +50,7 @@ from .results import Result, build_result
 from .scenario import Scenario
 
 TOPOLOGY, SAMPLE, PHASE2, LOG, END = 0, 1, 2, 3, 4
-ENGINES = ("auto", "agents", "vector")
+ENGINES = ("auto", "agents", "scalar", "vector")
 #: below this many agents the per-agent engine is faster than numpy's per-call overhead
 VECTOR_MIN_AGENTS = 16
 
@@ -91,8 +91,10 @@ class Simulation:
         )
         self.input_limit = guard.input_limit
         self.blowup = sc.log.blowup
-        if self.engine == "vector":
-            self.cohorts = cohort.Cohorts(self)
+        self.synchronous = sc.sampling.offsets == "zero" and sc.sampling.jitter == 0
+        if self.engine in ("scalar", "vector"):
+            cohorts = scalar.ScalarCohorts if self.engine == "scalar" else cohort.Cohorts
+            self.cohorts = cohorts(self)
             self.network = self.cohorts.network
             self.dynamics = self.cohorts.dynamics(initial_states(sc), self.t0_ns)
             agent_class = cohort.CohortAgent
@@ -101,6 +103,7 @@ class Simulation:
             self.dynamics = make_dynamics(sc, initial_states(sc), self.t0_ns)
             agent_class = Agent if self.law.order == 1 else SecondOrderAgent
         self.agents = [agent_class(self, i) for i in range(sc.agents.n)]
+        self._samples: dict[int, Event] = {}
         self._phase2: dict[int, Event] = {}
         self.done = self.env.event()
         self.stop_ns = self.end_ns
@@ -115,13 +118,27 @@ class Simulation:
         self.rows_logged = 0
 
     # shared events ---------------------------------------------------------------------
+    def sample(self, t_ns: int) -> Event:
+        """The sample event at ``t_ns``, shared by every agent sampling then.
+
+        It is the timeout each agent's process waits on for its sample at ``t_ns``: one event
+        (one heap entry) per instant instead of one per agent. The order is a per-agent
+        timeout's: an event's callbacks run in the order the processes yielded it, and a
+        process yields its next sample's event when it resumes, as it would schedule its own
+        timeout then; agents that share an instant share a priority (SAMPLE), and nothing else
+        is scheduled at (t, SAMPLE) that could have run between their timeouts.
+        """
+        return self._shared(self._samples, t_ns, SAMPLE)
+
     def phase2(self, t_ns: int) -> Event:
         """The instant's phase-2 event, shared by every agent sampling at ``t_ns``."""
-        ev = self._phase2.get(t_ns)
+        return self._shared(self._phase2, t_ns, PHASE2)
+
+    def _shared(self, events: dict[int, Event], t_ns: int, priority: int) -> Event:
+        ev = events.get(t_ns)
         if ev is None:
-            ev = _At(self.env, 0, PHASE2)
-            ev.callbacks.append(lambda _ev: self._phase2.pop(t_ns, None))
-            self._phase2[t_ns] = ev
+            ev = events[t_ns] = _At(self.env, t_ns - self.env.now, priority)
+            ev.callbacks.append(lambda _ev: events.pop(t_ns))
         return ev
 
     def diverge(self, t_ns: int, detail: str) -> None:
@@ -181,9 +198,16 @@ def choose_engine(sc: Scenario, law, engine: str) -> str:
             f"the vector engine runs single integrators with the {vector_laws_text()} law; "
             f"this scenario has {sc.agents.dynamics} agents and law {sc.protocol.law}"
         )
+    if engine == "scalar" and not scalar.supports(law, sc):
+        raise ValueError(
+            "the scalar engine runs single integrators with a first-order law; "
+            f"this scenario has {sc.agents.dynamics} agents and law {sc.protocol.law}"
+        )
     if engine == "auto":
         sync = sc.sampling.offsets == "zero" and sc.sampling.jitter == 0
-        return "vector" if fits and sync and sc.agents.n >= VECTOR_MIN_AGENTS else "agents"
+        if fits and sync and sc.agents.n >= VECTOR_MIN_AGENTS:
+            return "vector"
+        return "scalar" if scalar.supports(law, sc) else "agents"
     return engine
 
 

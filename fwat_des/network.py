@@ -44,8 +44,10 @@ DELIVERED, LOST, STALE, LINK_DOWN, IN_FLIGHT = range(5)
 
 
 # ---------------------------------------------------------------------------------------------
-# delay and loss models: "given a message and an RNG, return a delay or a loss"; a model that
-# never draws says so (``uses_rng = False``) and its link creates no stream for it
+# delay and loss models: "given a link's RNG, give its next messages' delays or losses", a block
+# at a time (:meth:`Link.fate`); a model that never draws says so (``uses_rng = False``) and its
+# link creates no stream for it. The values depend only on the stream, never on the block size:
+# a model's block is its stream's next draws, in order.
 
 
 class ConstantDelay:
@@ -54,12 +56,12 @@ class ConstantDelay:
     def __init__(self, spec, rng):
         self.value_ns = to_ns(spec.value)
 
-    def draw_ns(self) -> int:
-        return self.value_ns
+    def block_ns(self, size: int) -> np.ndarray:
+        return np.full(size, self.value_ns, dtype=np.int64)
 
 
 class _RandomDelay:
-    """A delay ``offset + draw`` with draws buffered from the link's own stream.
+    """A delay ``offset + draw`` (rounded to the ns), draws from the link's own stream.
 
     A draw is ``scale(raw)``: ``raw`` fills an array from the stream (NumPy's standard
     distribution), ``scale`` maps it to the model's parameters element-wise — Generator's own
@@ -71,12 +73,12 @@ class _RandomDelay:
 
     def __init__(self, spec, rng):
         self.spec = spec
-        self.draws = BufferedDraws(rng, self.sample)
+        self.rng = rng
         # (read from the model's fields: a missing attribute is slow on a pydantic model)
         self.offset_ns = to_ns(vars(spec).get("offset", 0.0))
 
-    def draw_ns(self) -> int:
-        return self.offset_ns + round(self.draws.next() * NS_PER_S)
+    def block_ns(self, size: int) -> np.ndarray:
+        return self.offset_ns + np.rint(self.sample(self.rng, size) * NS_PER_S).astype(np.int64)
 
     def sample(self, rng, size):
         out = np.empty(size)
@@ -123,8 +125,8 @@ class NoLoss:
     def __init__(self, spec, rng):
         pass
 
-    def lost(self) -> bool:
-        return False
+    def block(self, size: int) -> np.ndarray:
+        return np.zeros(size, dtype=bool)
 
 
 class BernoulliLoss:
@@ -132,10 +134,10 @@ class BernoulliLoss:
 
     def __init__(self, spec, rng):
         self.p = spec.p
-        self.u = BufferedDraws(rng, lambda r, size: r.random(size))
+        self.rng = rng
 
-    def lost(self) -> bool:
-        return self.u.next() < self.p
+    def block(self, size: int) -> np.ndarray:
+        return self.rng.random(size) < self.p
 
 
 class GilbertElliottLoss:
@@ -160,6 +162,9 @@ class GilbertElliottLoss:
             self.bad = not self.bad
         return lost
 
+    def block(self, size: int) -> np.ndarray:
+        return np.fromiter((self.lost() for _ in range(size)), dtype=bool, count=size)
+
 
 LOSSES = {"none": NoLoss, "bernoulli": BernoulliLoss, "gilbert_elliott": GilbertElliottLoss}
 
@@ -182,11 +187,10 @@ class MessageLog:
         self.arrives_at = array("q")
         self.status = array("b")
 
-    def new(self, src: int, dst: int, seq: int, sent_ns: int, arrives_ns: int, status: int) -> int:
-        self.sent += 1
-        self.counts[status] += 1
-        if not self.record:
-            return -1
+    def append(
+        self, src: int, dst: int, seq: int, sent_ns: int, arrives_ns: int, status: int
+    ) -> int:
+        """Record one message (``record`` only; the sender counts it); returns its row."""
         self.src.append(src)
         self.dst.append(dst)
         self.seq.append(seq)
@@ -259,6 +263,10 @@ def outages_ns(sc: Scenario) -> dict[tuple[int, int] | None, list[tuple[int, int
     return out
 
 
+#: messages whose fates (delay, loss) a link draws at a time
+FATE_BLOCK = 256
+
+
 class Link:
     """One directed link src → dst: its models, its messages in flight, the held message."""
 
@@ -268,6 +276,8 @@ class Link:
         "delay",
         "loss",
         "outages",
+        "fates",
+        "next_fate",
         "pending",
         "held_sent",
         "held",
@@ -280,10 +290,24 @@ class Link:
         self.delay = delay
         self.loss = loss
         self.outages = tuple(outages)  # [start, end) in ns: every message sent is lost
+        self.fates = array("q")  # the next messages' fates (:meth:`fate`), from next_fate on
+        self.next_fate = 0
         self.pending: list[tuple[int, int, Any, int]] = []  # (arrives, sent, payload, id)
         self.held: Any = None  # payload of the held (newest delivered) message, or None
         self.held_sent = 0
         self.newest_sent = -(2**62)  # send time of the newest message ever delivered
+
+    def fate(self) -> int:
+        """The next message's fate by the link's models: its delay in ns, or ``~delay`` (< 0)
+        if the loss model loses it. Both are drawn for every message, so that neither stream
+        depends on the other; they are drawn :data:`FATE_BLOCK` messages at a time."""
+        k = self.next_fate
+        if k == len(self.fates):
+            d = self.delay.block_ns(FATE_BLOCK)
+            self.fates = array("q", np.where(self.loss.block(FATE_BLOCK), ~d, d).tobytes())
+            k = 0
+        self.next_fate = k + 1
+        return self.fates[k]
 
     def deliver_until(self, t_ns: int, log: MessageLog, *, inclusive: bool = True) -> None:
         """Process, in arrival order, the messages arriving before (or at) ``t_ns``.
@@ -293,32 +317,31 @@ class Link:
         pending = self.pending
         if not pending:
             return
+        limit = t_ns if inclusive else t_ns - 1
         k = 0
-        if inclusive:
-            for m in pending:
-                if m[0] > t_ns:
-                    break
-                k += 1
-        else:
-            for m in pending:
-                if m[0] >= t_ns:
-                    break
-                k += 1
+        for m in pending:
+            if m[0] > limit:
+                break
+            k += 1
         if k == 0:
             return
         if k == len(pending):
             due, self.pending = pending, []
         else:
             due, self.pending = pending[:k], pending[k:]
-        set_status = log.set_status
+        counts, status = log.counts, log.status
         for _arrives, sent, payload, msg_id in due:
             if sent > self.newest_sent:
                 self.newest_sent = sent
                 self.held_sent = sent
                 self.held = payload
-                set_status(msg_id, IN_FLIGHT, DELIVERED)
+                new = DELIVERED
             else:
-                set_status(msg_id, IN_FLIGHT, STALE)
+                new = STALE
+            counts[IN_FLIGHT] -= 1  # MessageLog.set_status, inline: once per message
+            counts[new] += 1
+            if msg_id >= 0:
+                status[msg_id] = new
 
 
 class Network:
@@ -352,27 +375,33 @@ class Network:
         return link
 
     def broadcast(self, src: int, dsts: list[int], seq: int, t_ns: int, payload: Any) -> None:
-        """Agent ``src`` sends ``payload`` to each of its current neighbours ``dsts``, in order."""
+        """Agent ``src`` sends ``payload`` to each of its current neighbours ``dsts``, in order:
+        each message's fate is drawn, it is logged, and unless lost it joins its link's
+        ``pending`` list, sorted by (arrival, send time)."""
         # the links of one neighbour list, found once: topology keeps one list per graph
         out = self._out[src]
         if out is None or out[0] is not dsts:
             out = (dsts, [self.links.get((src, d)) or self.link(src, d) for d in dsts])
             self._out[src] = out
-        self._send_on(out[1], seq, t_ns, payload)
-
-    def _send_on(self, links: list[Link], seq: int, t_ns: int, payload: Any) -> None:
         log = self.log
-        for link in links:
-            arrives = t_ns + link.delay.draw_ns()
-            lost = link.loss.lost()  # drawn even in an outage: the stream never shifts
+        counts, record = log.counts, log.record
+        log.sent += len(dsts)
+        for link in out[1]:
+            fate = link.fate()
+            lost = fate < 0  # drawn even in an outage: the streams never shift
+            arrives = t_ns + (~fate if lost else fate)
             if lost or (link.outages and any(a <= t_ns < b for a, b in link.outages)):
-                log.new(link.src, link.dst, seq, t_ns, arrives, LOST)
+                status = LOST
+            else:
+                status = IN_FLIGHT
+            counts[status] += 1
+            msg_id = log.append(src, link.dst, seq, t_ns, arrives, status) if record else -1
+            if status == LOST:
                 continue
-            msg_id = log.new(link.src, link.dst, seq, t_ns, arrives, IN_FLIGHT)
             msg = (arrives, t_ns, payload, msg_id)
             pending = link.pending
-            # keep pending sorted by (arrival, send time): sends on a link are strictly
-            # increasing in time, so a message arriving no earlier than the last goes last
+            # sends on a link are strictly increasing in time, so a message arriving no
+            # earlier than the last goes last
             if not pending or pending[-1][0] <= arrives:
                 pending.append(msg)
             else:
@@ -381,14 +410,16 @@ class Network:
     def held_all(self, dst: int, srcs, t_ns: int, *, inclusive: bool = True) -> list[Any]:
         """The payloads ``dst`` holds from each of ``srcs`` at ``t_ns``, in order, skipping
         those it holds none from (never heard, or heard longer ago than ``max_age``)."""
-        inbox, log, max_age = self.inbox[dst], self.log, self.max_age_ns
+        inbox, max_age = self.inbox[dst], self.max_age_ns
+        limit = t_ns if inclusive else t_ns - 1
         out = []
         for src in srcs:
             link = inbox.get(src)
             if link is None:
                 continue
-            if link.pending:
-                link.deliver_until(t_ns, log, inclusive=inclusive)
+            pending = link.pending
+            if pending and pending[0][0] <= limit:
+                link.deliver_until(t_ns, self.log, inclusive=inclusive)
             held = link.held
             if held is not None and t_ns - link.held_sent <= max_age:
                 out.append(held)

@@ -499,16 +499,32 @@ def test_run_engine_option(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "--engine: the vector engine runs single integrators" in err
     assert "Traceback" not in err and not bad.exists()
+    second = [*base[:2], "--out", str(bad), "--engine", "scalar", "--set", "time.end=0.2"]
+    second[1] = "scenarios/paper_formation.toml"
+    assert cli.main([*second, "--no-figures"]) == 2
+    assert "--engine: the scalar engine runs single integrators" in capsys.readouterr().err
+    assert not bad.exists()
 
 
 def test_check_says_which_engine_runs(capsys):
     from fwat_des import cli
 
     assert cli.main(["check", "scenarios/paper_example1.toml"]) == 0
-    assert capsys.readouterr().out.splitlines()[-1].startswith("engine: agents (the default below")
+    assert capsys.readouterr().out.splitlines()[-1] == (
+        "engine: scalar (each instant's samples in one Python pass; below 16 synchronous agents)"
+    )
     ring = ["--set", 'topology.graphs={r={generator="cycle"}}']
     ring += ["--set", 'topology.cycle={period=0.5,order=["r"]}', "--set", "agents.n=20"]
     assert cli.main(["check", "scenarios/paper_example1.toml", *ring]) == 0
     assert capsys.readouterr().out.splitlines()[-1].startswith("engine: vector")
     assert cli.main(["check", "scenarios/paper_formation.toml"]) == 0
-    assert "vector engine runs single integrators" in capsys.readouterr().out.splitlines()[-1]
+    assert capsys.readouterr().out.splitlines()[-1] == (
+        "engine: agents (the scalar and vector engines run single integrators)"
+    )
+    finite = ["--set", "protocol.law=finite-time", "--set", "protocol.k=1.0"]
+    finite += ["--set", "protocol.alpha=0.5"]
+    assert cli.main(["check", "scenarios/paper_example1.toml", *ring, *finite]) == 0
+    assert capsys.readouterr().out.splitlines()[-1] == (
+        "engine: scalar (each instant's samples in one Python pass; "
+        "the vector engine runs fwat, pal, pt-linear or linear)"
+    )

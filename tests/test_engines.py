@@ -25,15 +25,16 @@ from fwat_des.engine import VECTOR_MIN_AGENTS, choose_engine
 from fwat_des.laws import make_law
 
 
-def assert_same_results(sc) -> fd.Result:
+def assert_same_results(sc, engines=("vector", "scalar")) -> fd.Result:
+    """``sc`` on the agents engine and on each of ``engines``: identical results."""
     a = fd.simulate(sc, engine="agents")
-    b = fd.simulate(sc, engine="vector")
-    pd.testing.assert_frame_equal(a.states, b.states, check_exact=True)
-    pd.testing.assert_frame_equal(a.messages, b.messages, check_exact=True)
-    pd.testing.assert_frame_equal(a.events, b.events, check_exact=True)
     ma = {k: v for k, v in a.metrics.items() if k != "wall_time_s"}
-    mb = {k: v for k, v in b.metrics.items() if k != "wall_time_s"}
-    assert ma == mb
+    for engine in engines:
+        b = fd.simulate(sc, engine=engine)
+        pd.testing.assert_frame_equal(a.states, b.states, check_exact=True)
+        pd.testing.assert_frame_equal(a.messages, b.messages, check_exact=True)
+        pd.testing.assert_frame_equal(a.events, b.events, check_exact=True)
+        assert ma == {k: v for k, v in b.metrics.items() if k != "wall_time_s"}, engine
     return a
 
 
@@ -257,19 +258,20 @@ def test_auto_takes_the_vector_engine_for_synchronous_networks_of_enough_agents(
     many = {"agents": {"n": VECTOR_MIN_AGENTS, "x0": {"uniform": [0, 1]}}}
     ring = {"graphs": {"r": {"generator": "cycle"}}, "schedule": [[0.0, "r"]]}
     assert _choice(**many, topology=ring) == "vector"
-    assert _choice() == "agents"  # Example 1: 4 agents
-    assert _choice(**many, topology=ring, sampling={"period": 1e-3, "jitter": 1e-5}) == "agents"
+    assert _choice() == "scalar"  # Example 1: 4 agents
+    assert _choice(**many, topology=ring, sampling={"period": 1e-3, "jitter": 1e-5}) == "scalar"
     assert _choice(**many, topology=ring, sampling={"period": 1e-3, "offsets": "random"}) == (
-        "agents"
+        "scalar"
     )
     assert _choice("vector") == "vector"
+    assert _choice("agents") == "agents"
 
 
 def test_the_vector_engine_refuses_what_it_does_not_run():
     finite = {"law": "finite-time", "k": 1.0, "alpha": 0.5}
     with pytest.raises(ValueError, match="vector engine"):
         _choice("vector", protocol=finite)
-    assert _choice(protocol=finite, agents={"n": 40, "x0": {"uniform": [0, 1]}}) == "agents"
+    assert _choice(protocol=finite, agents={"n": 40, "x0": {"uniform": [0, 1]}}) == "scalar"
     with pytest.raises(ValueError, match="engine must be one of"):
         _choice("fast")
 

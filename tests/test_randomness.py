@@ -83,10 +83,10 @@ def test_streams_are_keyed_per_entity(make):
             }
         )
     )
-    da = [a.link(0, 1).delay.draw_ns() for _ in range(5)]
-    db = [b.link(0, 1).delay.draw_ns() for _ in range(5)]
+    da = [a.link(0, 1).fate() for _ in range(5)]
+    db = [b.link(0, 1).fate() for _ in range(5)]
     assert da == db
-    assert [a.link(1, 0).delay.draw_ns() for _ in range(5)] != da  # each direction its own stream
+    assert [a.link(1, 0).fate() for _ in range(5)] != da  # each direction its own stream
 
 
 def test_offsets_and_jitter_sample_times(make):
@@ -161,6 +161,6 @@ def test_stream_bank_scales_raw_draws_like_the_scalar_model():
     model = DELAYS["uniform"](spec, stream(9, "delay", 0, 1))
     bank = StreamBank(9, "delay", np.array([[0, 1]]), model.raw, block=5, scale=model.scale)
     got = [float(bank.take(np.array([0]))[0, 0]) for _ in range(12)]
-    want = [model.draws.next() for _ in range(12)]
+    want = model.sample(model.rng, 12).tolist()
     assert got == want
     assert all(0.001 <= v < 0.004 for v in got)

@@ -1,0 +1,154 @@
+"""The scalar engine: the samples of one instant, of every agent sampling at it, in one pass
+of plain Python float math — the vector engine's cohorts for networks too small for numpy.
+
+Agents are SimPy processes here too (:class:`fwat_des.cohort.CohortAgent`): each keeps its own
+clock and joins its instant's cohort. The cohort then lives :mod:`fwat_des.agent`'s two phases
+for its members, single integrators with any first-order law (:meth:`ScalarCohorts.step`):
+
+1. *phase 1*, member by member in join order (the order of the per-agent engine's sample
+   events): its state and its neighbours' (closed forms, the same expression as
+   :meth:`fwat_des.dynamics.SingleIntegrator.value`), the relative measurements (exact, with
+   noise, or from messages that arrived before t) and their sum s_i, and its broadcast
+   (:meth:`fwat_des.network.Network.broadcast`: the per-agent engine's network, unchanged);
+2. *phase 2*, member by member in the same order: the freshest message held from each
+   neighbour (arrivals up to t, zero-delay messages of this instant included), ``Law.input``,
+   the guards, the divergence check and the commit.
+
+The numbers are the per-agent engine's, bit for bit (``tests/test_engines.py``): the same
+operations in the same order, without the second process resume per agent-sample and the method
+calls around each measurement.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+from .clock import NS_PER_S
+from .dynamics import SingleIntegrator
+from .network import Network
+from .streams import BufferedDraws, stream
+
+if TYPE_CHECKING:
+    from .engine import Simulation
+
+
+def supports(law, scenario) -> bool:
+    """Whether the scalar engine runs this scenario: single integrators, a first-order law."""
+    return scenario.agents.dynamics == "single" and law.order == 1
+
+
+class ScalarCohorts:
+    """The scalar engine's shared state and the step of one instant."""
+
+    def __init__(self, sim: Simulation):
+        sc = sim.scenario
+        self.sim = sim
+        n = sc.agents.n
+        self.n = n
+        self.network = Network(sc)
+        self.law = sim.law
+        self.by_messages = sc.sensing.mode == "messages"
+        self.sends = self.law.sends or self.by_messages
+        self.noise = sc.sensing.noise
+        self.noise_draws = (
+            [
+                BufferedDraws(stream(sc.seed, "noise", i), lambda r, size: r.standard_normal(size))
+                for i in range(n)
+            ]
+            if self.noise > 0
+            else None
+        )
+        self.seq = [0] * n
+        self.max_abs = [0.0] * n
+        self._members: dict[int, list[int]] = {}
+        # every agent samples at every instant of a synchronous run: the cohort is complete when
+        # all n have joined, and is stepped there, without waiting for the phase-2 event
+        self.complete_at = n if sim.synchronous else 0
+
+    def dynamics(self, initial, t0_ns: int) -> SingleIntegrator:
+        self.dyn = SingleIntegrator(initial, t0_ns)
+        return self.dyn
+
+    def join(self, t_ns: int, i: int) -> None:
+        """Agent i samples at ``t_ns``: the first to join schedules the instant's step."""
+        members = self._members.get(t_ns)
+        if members is None:
+            members = self._members[t_ns] = [i]
+            if not self.complete_at:
+                self.sim.phase2(t_ns).callbacks.append(lambda _ev: self.step(t_ns))
+        else:
+            members.append(i)
+        if len(members) == self.complete_at:
+            self.step(t_ns)
+
+    def step(self, t: int) -> None:
+        sim, net, law = self.sim, self.network, self.law
+        members = self._members.pop(t)
+        adj = sim.topology.neighbours(t)
+        dyn = self.dyn
+        x, u, tk = dyn.x, dyn.u, dyn.t
+        if len(members) == self.n:
+            xt = [x[j] + u[j] * ((t - tk[j]) / NS_PER_S) for j in range(self.n)]
+        else:  # a partial cohort (offsets, jitter): the states it reads, as it reads them
+            xt = _States(x, u, tk, t)
+        seq, noise, noise_draws = self.seq, self.noise, self.noise_draws
+        by_messages, sends = self.by_messages, self.sends
+        held_all, broadcast = net.held_all, net.broadcast
+        # phase 1: sense and send, member by member -------------------------------------
+        sensed = []
+        for i in members:
+            nbrs = adj[i]
+            xi = xt[i]
+            if by_messages:
+                rel = [msg[1] - xi for msg in held_all(i, nbrs, t, inclusive=False)]
+            else:
+                rel = [xt[j] - xi for j in nbrs]
+            if noise_draws is not None:
+                draw = noise_draws[i].next
+                rel = [r + noise * draw() for r in rel]
+            s = 0.0
+            for r in rel:
+                s += r
+            sensed.append((s, rel))
+            if sends and nbrs:
+                broadcast(i, nbrs, seq[i], t, (s, xi))
+            seq[i] += 1
+        # phase 2: read what is held, compute, hold, member by member --------------------
+        law_input = law.input
+        receives = law.sends
+        frozen = t >= sim.freeze_ns
+        limit, blowup = sim.input_limit, sim.blowup
+        isfinite = math.isfinite
+        max_abs = self.max_abs
+        for i, (s, rel) in zip(members, sensed, strict=True):
+            received = [msg[0] for msg in held_all(i, adj[i], t)] if receives else []
+            try:
+                ui = law_input(t, s, rel, received)
+            except (OverflowError, ZeroDivisionError):
+                ui = math.nan
+            if frozen:  # the guards of Agent.guarded
+                ui = 0.0
+            elif limit is not None and not math.isnan(ui):
+                ui = min(max(ui, -limit), limit)
+            xi = xt[i]
+            if not (isfinite(ui) and isfinite(xi) and abs(xi) <= blowup):
+                sim.diverge(t, f"agent {i}: u = {ui:.6g}, x = {xi:.6g}")
+                continue
+            if abs(ui) > max_abs[i]:
+                max_abs[i] = abs(ui)
+            x[i] = xi  # SingleIntegrator.commit, with the state at t already in hand
+            tk[i] = t
+            u[i] = ui
+
+
+class _States(dict):
+    """Agent j's state at ``t`` on first reading ``[j]``."""
+
+    def __init__(self, x: list[float], u: list[float], tk: list[int], t: int):
+        super().__init__()
+        self.x, self.u, self.tk, self.t = x, u, tk, t
+
+    def __missing__(self, j: int) -> float:
+        v = self[j] = self.x[j] + self.u[j] * ((self.t - self.tk[j]) / NS_PER_S)
+        return v
