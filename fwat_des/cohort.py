@@ -62,9 +62,10 @@ class CohortAgent:
     def run(self):
         sim, i = self.sim, self.i
         join = sim.cohorts.join
-        sample = sim.sample
+        sample, samples = sim.sample, sim.samples
         for t in sample_times(sim, i):
-            yield sample(t)
+            ev = samples.get(t)  # sim.sample(t), inline
+            yield ev if ev is not None else sample(t)
             join(t, i)
 
 
@@ -111,7 +112,51 @@ class _Members:
         self.send_link = rows(hood.out_link)[self.send_row, send_col]
 
 
-class Cohorts:
+class Joining:
+    """How agents join their instant's cohort, and when its step runs (both cohort engines).
+
+    The step runs at the instant's phase-2 event, with the members in the order they joined.
+    In a synchronous run (no offsets, no jitter) every agent samples at every instant and the
+    agents join in index order — their processes start in that order, and each yields its
+    next sample event as it resumes — so the cohort is everyone once agent n − 1 has joined,
+    and steps there: nothing else is scheduled between the last sample of an instant and its
+    phase 2.
+    """
+
+    sim: Simulation
+
+    def init_joining(self, sim: Simulation, n: int) -> None:
+        self.everyone = list(range(n))
+        self._synchronous = sim.synchronous
+        self._joined = 0
+        self._members: dict[int, list[int]] = {}
+
+    def step(self, t_ns: int, members: list[int]) -> None:
+        raise NotImplementedError
+
+    def join(self, t_ns: int, i: int) -> None:
+        """Agent i samples at ``t_ns``."""
+        if self._synchronous:
+            k = self._joined
+            if i != k:  # (the order argued above; a change that breaks it must not pass)
+                raise RuntimeError(f"agent {i} joined the cohort at {t_ns} ns as member {k}")
+            if k + 1 < len(self.everyone):
+                self._joined = k + 1
+            else:
+                self._joined = 0
+                self.step(t_ns, self.everyone)
+            return
+        members = self._members.get(t_ns)
+        if members is None:
+            members = self._members[t_ns] = [i]
+            self.sim.phase2(t_ns).callbacks.append(
+                lambda _ev: self.step(t_ns, self._members.pop(t_ns))
+            )
+        else:
+            members.append(i)
+
+
+class Cohorts(Joining):
     """The vector engine's shared state and the step of one instant."""
 
     def __init__(self, sim: Simulation):
@@ -140,20 +185,12 @@ class Cohorts:
         self.seq = np.zeros(n, dtype=np.int64)
         self.max_abs = np.zeros(n)
         self._hoods: dict[int, _Neighbourhood] = {}
-        self._members: dict[int, list[int]] = {}
+        self._everyone = np.arange(n, dtype=np.int64)
+        self.init_joining(sim, n)
 
     def dynamics(self, initial, t0_ns: int) -> SingleIntegratorArrays:
         self.dyn = SingleIntegratorArrays(initial, t0_ns)
         return self.dyn
-
-    def join(self, t_ns: int, i: int) -> None:
-        """Agent i samples at ``t_ns``: the first to join schedules the instant's step."""
-        members = self._members.get(t_ns)
-        if members is None:
-            self._members[t_ns] = [i]
-            self.sim.phase2(t_ns).callbacks.append(lambda _ev: self.step(t_ns))
-        else:
-            members.append(i)
 
     def hood(self, t_ns: int) -> _Neighbourhood:
         adj = self.sim.topology.neighbours(t_ns)
@@ -162,8 +199,11 @@ class Cohorts:
             hood = self._hoods[id(adj)] = _Neighbourhood(adj, self.network)
         return hood
 
-    def step(self, t_ns: int) -> None:
-        members = np.fromiter(self._members.pop(t_ns), dtype=np.int64)
+    def step(self, t_ns: int, members: list[int]) -> None:
+        if members is self.everyone:
+            members = self._everyone
+        else:
+            members = np.fromiter(members, dtype=np.int64)
         # overflow and NaN are results here (reported as divergence), not warnings
         with np.errstate(all="ignore"):
             self._step(t_ns, members)

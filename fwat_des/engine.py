@@ -103,7 +103,7 @@ class Simulation:
             self.dynamics = make_dynamics(sc, initial_states(sc), self.t0_ns)
             agent_class = Agent if self.law.order == 1 else SecondOrderAgent
         self.agents = [agent_class(self, i) for i in range(sc.agents.n)]
-        self._samples: dict[int, Event] = {}
+        self.samples: dict[int, Event] = {}
         self._phase2: dict[int, Event] = {}
         self.done = self.env.event()
         self.stop_ns = self.end_ns
@@ -128,7 +128,7 @@ class Simulation:
         timeout then; agents that share an instant share a priority (SAMPLE), and nothing else
         is scheduled at (t, SAMPLE) that could have run between their timeouts.
         """
-        return self._shared(self._samples, t_ns, SAMPLE)
+        return self._shared(self.samples, t_ns, SAMPLE)
 
     def phase2(self, t_ns: int) -> Event:
         """The instant's phase-2 event, shared by every agent sampling at ``t_ns``."""

@@ -102,7 +102,7 @@ class FwAT(Law):
         es = exp(s)
         total = 0.0
         for sj in received:
-            total += es - exp(sj)
+            total += es - (math.exp(sj) if sj < EXP_MAX else math.inf)  # exp(sj), inline
         return self.gain(t_ns) * total
 
     def inputs(self, t_ns, s, es, count, ok, esj):

@@ -23,6 +23,9 @@ The life of one message, all in this file:
 Timing of same-instant messages: a message arriving exactly at a sample instant is delivered
 *between* the two phases of that instant (after the senders of phase 1, before anyone computes
 in phase 2): phase-1 reads see arrivals strictly before now, phase-2 reads arrivals up to now.
+Only sensing by messages reads in phase 1; otherwise a zero-delay message on a link with
+nothing in flight is delivered as it is sent — the same held message, status and time, without
+a trip through ``pending`` (the ideal network of the paper's examples).
 """
 
 from __future__ import annotations
@@ -170,52 +173,39 @@ LOSSES = {"none": NoLoss, "bernoulli": BernoulliLoss, "gilbert_elliott": Gilbert
 
 
 # ---------------------------------------------------------------------------------------------
-# the message log: columnar, ~33 bytes per message
+# the message log: one row of 6 integers per message (48 bytes), made columns at the end
 
 
 class MessageLog:
-    """Every message sent, as columns; or, with ``record=False``, only the counts."""
+    """Every message sent, as rows ``(src, dst, seq, sent_at, arrives_at, status)`` of one flat
+    integer array; or, with ``record=False``, only the counts. A message's id is the index of
+    its status in ``rows``: its status changes in place."""
+
+    WIDTH = 6
 
     def __init__(self, record: bool):
         self.record = record
         self.counts = [0] * len(STATUSES)
         self.sent = 0
-        self.src = array("i")
-        self.dst = array("i")
-        self.seq = array("q")
-        self.sent_at = array("q")
-        self.arrives_at = array("q")
-        self.status = array("b")
-
-    def append(
-        self, src: int, dst: int, seq: int, sent_ns: int, arrives_ns: int, status: int
-    ) -> int:
-        """Record one message (``record`` only; the sender counts it); returns its row."""
-        self.src.append(src)
-        self.dst.append(dst)
-        self.seq.append(seq)
-        self.sent_at.append(sent_ns)
-        self.arrives_at.append(arrives_ns)
-        self.status.append(status)
-        return len(self.status) - 1
+        self.rows = array("q")
 
     def set_status(self, msg_id: int, old: int, new: int) -> None:
         self.counts[old] -= 1
         self.counts[new] += 1
         if msg_id >= 0:
-            self.status[msg_id] = new
+            self.rows[msg_id] = new
 
     def frame(self) -> pd.DataFrame:
-        def col(a: array, dtype) -> np.ndarray:  # a copy: the table must not pin the array
-            return np.frombuffer(a, dtype=dtype).copy() if len(a) else np.zeros(0, dtype)
-
+        r = np.frombuffer(self.rows, dtype=np.int64) if self.rows else np.zeros(0, np.int64)
+        r = r.reshape(-1, self.WIDTH)
+        # copies: the table must not pin the array
         return message_frame(
-            col(self.src, np.int32),
-            col(self.dst, np.int32),
-            col(self.seq, np.int64),
-            col(self.sent_at, np.int64),
-            col(self.arrives_at, np.int64),
-            col(self.status, np.int8),
+            r[:, 0].astype(np.int32),
+            r[:, 1].astype(np.int32),
+            r[:, 2].copy(),
+            r[:, 3].copy(),
+            r[:, 4].copy(),
+            r[:, 5].astype(np.int8),
         )
 
 
@@ -315,21 +305,17 @@ class Link:
         ``pending`` is kept sorted by (arrival, send time), so the due messages are a prefix.
         """
         pending = self.pending
-        if not pending:
-            return
         limit = t_ns if inclusive else t_ns - 1
-        k = 0
-        for m in pending:
-            if m[0] > limit:
-                break
-            k += 1
-        if k == 0:
+        if not pending or pending[0][0] > limit:
             return
-        if k == len(pending):
+        if pending[-1][0] <= limit:
             due, self.pending = pending, []
         else:
+            k = 1
+            while pending[k][0] <= limit:
+                k += 1
             due, self.pending = pending[:k], pending[k:]
-        counts, status = log.counts, log.status
+        counts, rows = log.counts, log.rows
         for _arrives, sent, payload, msg_id in due:
             if sent > self.newest_sent:
                 self.newest_sent = sent
@@ -341,7 +327,7 @@ class Link:
             counts[IN_FLIGHT] -= 1  # MessageLog.set_status, inline: once per message
             counts[new] += 1
             if msg_id >= 0:
-                status[msg_id] = new
+                rows[msg_id] = new
 
 
 class Network:
@@ -355,6 +341,9 @@ class Network:
         self.max_age_ns = math.inf if math.isinf(sc.network.max_age) else to_ns(sc.network.max_age)
         self.log = MessageLog(sc.log.messages)
         self.outages = outages_ns(sc)
+        # a zero-delay message to a link with nothing in flight is delivered as it is sent
+        # when nothing reads a link between the two phases of an instant (module docstring)
+        self.deliver_at_send = sc.sensing.mode != "messages"
         self.links: dict[tuple[int, int], Link] = {}
         # inbox[i][j] is the link j → i
         self.inbox: list[dict[int, Link]] = [{} for _ in range(sc.agents.n)]
@@ -384,21 +373,35 @@ class Network:
             out = (dsts, [self.links.get((src, d)) or self.link(src, d) for d in dsts])
             self._out[src] = out
         log = self.log
-        counts, record = log.counts, log.record
+        counts, rows = log.counts, log.rows if log.record else None
+        at_send = self.deliver_at_send
         log.sent += len(dsts)
         for link in out[1]:
-            fate = link.fate()
-            lost = fate < 0  # drawn even in an outage: the streams never shift
-            arrives = t_ns + (~fate if lost else fate)
-            if lost or (link.outages and any(a <= t_ns < b for a, b in link.outages)):
+            k = link.next_fate  # link.fate(), inline
+            fates = link.fates
+            if k == len(fates):
+                fate = link.fate()
+            else:
+                link.next_fate = k + 1
+                fate = fates[k]
+            # the fate is drawn even in an outage: the streams never shift
+            if fate < 0 or (link.outages and any(a <= t_ns < b for a, b in link.outages)):
                 status = LOST
+                arrives = t_ns + (~fate if fate < 0 else fate)
+            elif fate == 0 and at_send and not link.pending:
+                status = DELIVERED  # deliver_until's, now: it is the newest ever sent
+                arrives = t_ns
+                link.newest_sent = link.held_sent = t_ns
+                link.held = payload
             else:
                 status = IN_FLIGHT
+                arrives = t_ns + fate
             counts[status] += 1
-            msg_id = log.append(src, link.dst, seq, t_ns, arrives, status) if record else -1
-            if status == LOST:
+            if rows is not None:  # the log's row; the status is its last field
+                rows.extend((src, link.dst, seq, t_ns, arrives, status))
+            if status != IN_FLIGHT:
                 continue
-            msg = (arrives, t_ns, payload, msg_id)
+            msg = (arrives, t_ns, payload, len(rows) - 1 if rows is not None else -1)
             pending = link.pending
             # sends on a link are strictly increasing in time, so a message arriving no
             # earlier than the last goes last

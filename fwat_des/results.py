@@ -81,8 +81,22 @@ def disagreement(states: pd.DataFrame, scenario: Scenario | None = None) -> pd.S
     formations when the scenario is given)."""
     if states.empty:
         return pd.Series(dtype=float, name="disagreement")
-    values = consensus_values(states, scenario)
+    return _spread(consensus_values(states, scenario))
+
+
+def _spread(values: pd.DataFrame) -> pd.Series:
     cols = [c for c in values.columns if c.startswith("c")]
+    t = values["t"].to_numpy()
+    starts = np.flatnonzero(np.r_[True, t[1:] != t[:-1]])
+    size = len(t) // len(starts)
+    if np.all(t[starts[1:]] > t[starts[:-1]]) and np.array_equal(
+        starts, np.arange(0, len(t), size)
+    ):
+        # rows grouped by t, in increasing t, equally many per t (the engine's own layout):
+        # the groupby below, as one reshape (max and min are exact: the same numbers)
+        arr = values[cols].to_numpy().reshape(len(starts), size, len(cols))
+        spread = (arr.max(axis=1) - arr.min(axis=1)).max(axis=1)
+        return pd.Series(spread, index=pd.Index(t[starts], name="t"), name="disagreement")
     g = values.groupby("t", sort=True)[cols]
     spread = (g.max() - g.min()).max(axis=1)
     spread.name = "disagreement"
@@ -130,7 +144,7 @@ def compute_metrics(
         out["disagreement_at_tf"] = None
         out["consensus_error_at_tf"] = None
         out["average_drift"] = None
-    spread = disagreement(states, scenario)
+    spread = _spread(values) if len(values) else disagreement(states)
     out["settling_time"] = (
         settling_time(spread, scenario.log.settle_tol) if status == "ok" else None
     )

@@ -25,6 +25,7 @@ import math
 from typing import TYPE_CHECKING
 
 from .clock import NS_PER_S
+from .cohort import Joining
 from .dynamics import SingleIntegrator
 from .network import Network
 from .streams import BufferedDraws, stream
@@ -38,7 +39,7 @@ def supports(law, scenario) -> bool:
     return scenario.agents.dynamics == "single" and law.order == 1
 
 
-class ScalarCohorts:
+class ScalarCohorts(Joining):
     """The scalar engine's shared state and the step of one instant."""
 
     def __init__(self, sim: Simulation):
@@ -61,30 +62,14 @@ class ScalarCohorts:
         )
         self.seq = [0] * n
         self.max_abs = [0.0] * n
-        self._members: dict[int, list[int]] = {}
-        # every agent samples at every instant of a synchronous run: the cohort is complete when
-        # all n have joined, and is stepped there, without waiting for the phase-2 event
-        self.complete_at = n if sim.synchronous else 0
+        self.init_joining(sim, n)
 
     def dynamics(self, initial, t0_ns: int) -> SingleIntegrator:
         self.dyn = SingleIntegrator(initial, t0_ns)
         return self.dyn
 
-    def join(self, t_ns: int, i: int) -> None:
-        """Agent i samples at ``t_ns``: the first to join schedules the instant's step."""
-        members = self._members.get(t_ns)
-        if members is None:
-            members = self._members[t_ns] = [i]
-            if not self.complete_at:
-                self.sim.phase2(t_ns).callbacks.append(lambda _ev: self.step(t_ns))
-        else:
-            members.append(i)
-        if len(members) == self.complete_at:
-            self.step(t_ns)
-
-    def step(self, t: int) -> None:
+    def step(self, t: int, members: list[int]) -> None:
         sim, net, law = self.sim, self.network, self.law
-        members = self._members.pop(t)
         adj = sim.topology.neighbours(t)
         dyn = self.dyn
         x, u, tk = dyn.x, dyn.u, dyn.t

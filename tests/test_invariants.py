@@ -305,3 +305,20 @@ def test_outage_draws_leave_every_other_message_unchanged(make):
     both = ~inside & ref.arrives_at.notna() & out.arrives_at.notna()
     assert both.sum() > 0.5 * len(ref)
     np.testing.assert_array_equal(out.arrives_at[both], ref.arrives_at[both])
+
+
+def test_disagreement_is_the_same_whatever_the_row_order(make):
+    """``disagreement`` takes a reshape on the engine's row layout and a groupby otherwise:
+    both give max_i x_i − min_i x_i per logged t, computed here by hand."""
+    from fwat_des.results import disagreement
+
+    st = fd.simulate(make(time={"t0": 0.0, "tf": 1.0, "end": 1.0})).states
+    by_hand = {t: g.x.max() - g.x.min() for t, g in st.groupby("t")}
+    fast = disagreement(st)
+    shuffled = disagreement(st.sample(frac=1.0, random_state=3))
+    assert fast.index.name == shuffled.index.name == "t"
+    pd.testing.assert_series_equal(fast, shuffled, check_exact=True)
+    assert fast.to_dict() == by_hand
+    uneven = disagreement(st.iloc[1:])  # one t with fewer rows: the groupby path
+    assert uneven.iloc[0] == st[st.t == 0.0].x.iloc[1:].max() - st[st.t == 0.0].x.iloc[1:].min()
+    assert uneven.iloc[1:].equals(fast.iloc[1:])
