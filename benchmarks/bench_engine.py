@@ -152,9 +152,24 @@ def bench_p3(sizes, samples_total, repeats):
 
 
 def bench_p4(repeats):
+    """Example 1 against the floor; and, for scale, the hand-written pass of
+    ``ideal_example1.py`` (the same numbers, none of the engine's other work) against it."""
+    from ideal_example1 import engine_final_states, final_states
+
     sc = fd.load_scenario(ROOT / "scenarios" / "paper_example1.toml", {"time.end": 3.999})
     samples = 4000
-    e, f = paired(lambda: engine_seconds(sc), lambda: floor_seconds(4, samples), repeats)
+    if final_states(sc) != engine_final_states(sc):
+        raise RuntimeError("ideal_example1 no longer computes the engine's numbers")
+    floor = []
+    times: dict[str, list[float]] = {"engine": [], "ideal": []}
+    for _ in range(repeats):
+        floor.append(floor_seconds(4, samples))
+        times["engine"].append(engine_seconds(sc))
+        t = time.perf_counter()
+        final_states(sc)
+        times["ideal"].append(time.perf_counter() - t)
+    f = statistics.median(floor)
+    e, ideal = (statistics.median(times[k]) for k in ("engine", "ideal"))
     return [
         row(
             "P4",
@@ -162,7 +177,14 @@ def bench_p4(repeats):
             f"{e / f:.2f}×",
             "≤ 3.0",
             e / f <= 3.0,
-        )
+        ),
+        row(
+            "P4-ref",
+            "Example 1 by hand (ideal_example1.py: its numbers, nothing else) ÷ floor",
+            f"{ideal / f:.2f}×",
+            "none (for scale)",
+            True,
+        ),
     ]
 
 

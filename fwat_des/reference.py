@@ -44,6 +44,11 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import solve_ivp
 from scipy.sparse.csgraph import connected_components
 
+try:  # the kernel behind ``L @ x`` for CSR: ~2 µs less per product than the operator's checks
+    from scipy.sparse._sparsetools import csr_matvec as _csr_matvec
+except ImportError:  # pragma: no cover - a SciPy that moved it: ``L @ x``, the same numbers
+    _csr_matvec = None
+
 from .clock import NS_PER_S, log_times_ns, to_ns, to_s
 from .graphs import Topology
 from .initial import initial_states
@@ -84,6 +89,16 @@ class _Operators:
     labels: NDArray[np.intp]  # connected component of each agent
     max_degree: int
 
+    def laplacian_times(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``L @ x``; for a sparse L and one state vector, SciPy's own kernel called directly
+        (the sampled reference's inner loop, twice per sample for fwat)."""
+        L = self.L
+        if _csr_matvec is None or x.ndim != 1 or not sp.issparse(L):
+            return L @ x
+        y = np.zeros(len(x))
+        _csr_matvec(L.shape[0], L.shape[1], L.indptr, L.indices, L.data, x, y)
+        return y
+
 
 def _operators(edges: frozenset[tuple[int, int]], n: int) -> _Operators:
     """B (row e = (i, j), i < j: +1 at i, −1 at j) and L = BᵀB; CSR above SPARSE_ABOVE."""
@@ -123,7 +138,8 @@ class _Law:
             return np.zeros_like(x)
         L, B, p = ops.L, ops.B, self.p
         if self.name == "fwat":
-            return L @ np.exp(-(L @ x))
+            y = ops.laplacian_times(x)
+            return ops.laplacian_times(np.exp(np.negative(y, out=y), out=y))  # L e^{−Lx}
         if self.name == "pal":
             return np.expm1(-(L @ x))  # −(1 − e^{−Lx})
         if self.name == "pt-linear":
@@ -181,14 +197,13 @@ class _OperatorCache:
 
 def _frame(t: NDArray[np.float64], X: NDArray[np.float64], U: NDArray[np.float64]) -> pd.DataFrame:
     rows, n = X.shape
-    return pd.DataFrame(
-        {
-            "t": np.repeat(t, n),
-            "agent": np.tile(np.arange(n, dtype=np.int64), rows),
-            "x": X.ravel(),
-            "u": U.ravel(),
-        }
-    )
+    columns = {
+        "t": np.repeat(t, n),
+        "agent": np.tile(np.arange(n, dtype=np.int64), rows),
+        "x": X.ravel(),
+        "u": U.ravel(),
+    }
+    return pd.DataFrame(columns, copy=False)  # (copy=True would stack t, x and u)
 
 
 # --------------------------------------------------------------------------------------
@@ -233,7 +248,7 @@ def sampled(scenario: Scenario) -> pd.DataFrame:
     law = _law(sc)
     topo = Topology(sc)
     n = sc.agents.n
-    ops = _OperatorCache(topo, n)
+    ops_cache = _OperatorCache(topo, n)
     t0_ns, h_ns = to_ns(sc.time.t0), to_ns(sc.sampling.period)
     tf_ns, end_ns = to_ns(sc.time.tf), to_ns(sc.time.end_time)
     freeze_ns = None if law.freeze_before is None else tf_ns - to_ns(law.freeze_before)
@@ -244,6 +259,9 @@ def sampled(scenario: Scenario) -> pd.DataFrame:
     sample_of_log = (log_ns - t0_ns) // h_ns  # the latest sample at or before each log time
     last_sample = (end_ns - t0_ns) // h_ns
     blowup = sc.log.blowup
+    # (blowup/2)², or −inf where it overflows: x·x ≤ it implies max |x_i| < blowup, whatever
+    # the rounding of the dot product
+    half2 = (blowup / 2) ** 2 if blowup < 1e150 else -math.inf
     dt = h_ns / NS_PER_S
 
     X = np.empty((len(log_ns), n))
@@ -251,23 +269,32 @@ def sampled(scenario: Scenario) -> pd.DataFrame:
     zeros = np.zeros(n)
     x = np.array(initial_states(sc)["x"], dtype=float)
     row, diverged_at = 0, None
+    # the operators of the current topology segment, looked up again only past its end
+    ops, seg_stop = None, t0_ns - 1
+    stops = [seg.stop_ns for seg in topo.segments]
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         for k in range(last_sample + 1):
             t_k = t0_ns + k * h_ns
-            if not np.max(np.abs(x)) <= blowup:  # (NaN compares False: diverged too)
+            # max |x_i| ≤ blowup, tested exactly only if the sum of squares (cheaper, and
+            # ≥ max²) is above (blowup/2)² (NaN compares False: diverged too)
+            if not x.dot(x) <= half2 and not np.abs(x).max() <= blowup:
                 diverged_at = to_s(t_k)
                 break
             if (freeze_ns is not None and t_k >= freeze_ns) or (law.has_tf and t_k >= tf_ns):
                 u = zeros
             else:
-                u = law.drift(x, ops.of_segment(topo.segment_index(t_k)))
+                if t_k >= seg_stop or ops is None:
+                    seg = topo.segment_index(t_k)
+                    ops, seg_stop = ops_cache.of_segment(seg), stops[seg]
+                u = law.drift(x, ops)
                 if law.has_tf:
                     g = law.c / ((tf_ns - t_k) / NS_PER_S)
                     if law.gain_cap is not None:
                         g = min(g, law.gain_cap)
-                    u = g * u
+                    u *= g
                 u = law.clip(u)
-                if not math.isfinite(np.max(np.abs(u))):  # NaN or inf anywhere
+                # u·u is non-finite if an element is (and, rarely, if it overflows)
+                if not math.isfinite(u.dot(u)) and not np.isfinite(u).all():
                     diverged_at = to_s(t_k)
                     break
             while row < len(log_ns) and sample_of_log[row] == k:

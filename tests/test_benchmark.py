@@ -28,7 +28,7 @@ def _run(tmp_path, *args):
 def test_quick_benchmark_rows_print_a_table(tmp_path):
     stdout, data = _run(tmp_path, "--only", "P4,P8")
     ids = [r["id"] for r in data["rows"]]
-    assert ids == ["P4", "P8"]
+    assert ids == ["P4", "P4-ref", "P8"]
     for r in data["rows"]:
         assert {"measure", "figure", "target", "pass"} <= set(r)
         assert r["id"] in stdout and r["target"] in stdout

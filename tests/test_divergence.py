@@ -118,7 +118,7 @@ def test_a_table_too_large_for_memory_is_refused_with_advice(make):
     )
 
 
-@pytest.mark.parametrize("engine", ["agents", "vector"])
+@pytest.mark.parametrize("engine", ["agents", "scalar", "vector"])
 def test_nan_in_a_neighbours_message_ends_the_run_as_diverged(make, monkeypatch, engine):
     """A NaN can only reach a message through a fault (a neighbour whose own state is NaN has
     diverged already), so it is injected: from t = 0.5 s agent 0's messages carry s = NaN.
@@ -127,7 +127,7 @@ def test_nan_in_a_neighbours_message_ends_the_run_as_diverged(make, monkeypatch,
     from fwat_des import network, network_vec
 
     at = 500_000_000  # ns
-    if engine == "agents":
+    if engine in ("agents", "scalar"):  # the same network
         orig = network.Network.broadcast
 
         def corrupt(self, src, dsts, seq, t_ns, payload):

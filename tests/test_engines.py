@@ -1,10 +1,13 @@
-"""The two engines (``engine="agents"``, one agent's sample per process step; ``"vector"``, the
-cohort of an instant in one numpy pass) give the same results bit for bit: states, messages
-(row order, statuses, times), events and metrics — on hand-picked scenarios that reach every
-branch of the network and the laws, and on random scenarios (Hypothesis).
+"""The three engines (``engine="agents"``, one agent's sample per process step; ``"scalar"``,
+the cohort of an instant in one plain-Python pass; ``"vector"``, the cohort in one numpy pass)
+give the same results bit for bit: states, messages (row order, statuses, times), events and
+metrics — on hand-picked scenarios that reach every branch of the network and the laws, and on
+random scenarios (Hypothesis). Each scenario runs on the agents engine and on every other
+engine that runs it.
 
-A difference here is a semantic difference between ``agent.py``/``network.py`` and
-``cohort.py``/``network_vec.py``; the lock-step oracle (``test_oracle.py``) holds for both.
+A difference here is a semantic difference between ``agent.py`` and ``scalar.py`` (same
+network, ``network.py``) or ``cohort.py``/``network_vec.py``; the lock-step oracle
+(``test_oracle.py``) holds for all three.
 """
 
 from __future__ import annotations
@@ -20,13 +23,16 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import fwat_des as fd
-from fwat_des import network_vec
+from fwat_des import cohort, network_vec, scalar
 from fwat_des.engine import VECTOR_MIN_AGENTS, choose_engine
 from fwat_des.laws import make_law
 
 
-def assert_same_results(sc, engines=("vector", "scalar")) -> fd.Result:
-    """``sc`` on the agents engine and on each of ``engines``: identical results."""
+def assert_same_results(sc) -> fd.Result:
+    """``sc`` on the agents engine and on each other engine that runs it: identical results."""
+    law = make_law(sc.protocol, sc.time.tf)
+    engines = [e for e, fits in (("vector", cohort), ("scalar", scalar)) if fits.supports(law, sc)]
+    assert engines, "no second engine runs this scenario: nothing is compared"
     a = fd.simulate(sc, engine="agents")
     ma = {k: v for k, v in a.metrics.items() if k != "wall_time_s"}
     for engine in engines:
@@ -123,6 +129,19 @@ CASES: dict[str, dict[str, Any]] = {
         "network": {"delay": UNIFORM_300MS},
         "time": {"tf": 1.0},
     },
+    # the laws only the scalar engine runs (besides the agents engine)
+    "finite-time-delay-loss": {
+        "protocol": {"law": "finite-time", "k": 1.0, "alpha": 0.5},
+        "time": {"tf": 1.0},
+        "network": {"delay": UNIFORM_300MS, "loss": {"model": "bernoulli", "p": 0.2}},
+    },
+    "fixed-time-by-messages-jitter": {
+        "protocol": {"law": "fixed-time", "a": 1.0, "b": 0.5, "mu": 0.5, "nu": 1.5},
+        "sensing": {"mode": "messages"},
+        "sampling": {"period": 1e-3, "jitter": 1e-4},
+        "network": {"delay": {"model": "exponential", "mean": 0.004}},
+        "time": {"tf": 1.0},
+    },
     "delay-beyond-the-horizon": {
         "network": {"delay": {"model": "constant", "value": 5.0}},
         "time": {"tf": 1.0},
@@ -193,6 +212,7 @@ LAWS = [
     {"law": "pal", "eta": 1.0},
     {"law": "pt-linear", "kappa": 1.0, "guard": {"input_limit": 1.0}},
     {"law": "linear", "k": 3.0},
+    {"law": "finite-time", "k": 1.0, "alpha": 0.6},
 ]
 
 

@@ -16,6 +16,7 @@ from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
 import fwat_des as fd
+from fwat_des import scalar
 from fwat_des.cohort import supports
 from fwat_des.laws import make_law
 
@@ -232,8 +233,11 @@ def fuzz_once(
     else:
         assert _cost_ok(sc)
     _check_finite(fd.simulate(sc))
-    if supports(make_law(sc.protocol, sc.time.tf), sc):  # the vector engine, too
+    law = make_law(sc.protocol, sc.time.tf)
+    if supports(law, sc):  # the vector engine, too
         _check_finite(fd.simulate(sc, engine="vector"))
+    if scalar.supports(law, sc):  # auto took the scalar or vector engine: agents too
+        _check_finite(fd.simulate(sc, engine="agents"))
 
 
 def test_base_is_valid_and_runs():

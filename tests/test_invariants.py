@@ -249,7 +249,7 @@ def _burst(make, max_age: float, engine: str):
     return fd.simulate(sc, engine=engine)
 
 
-@pytest.mark.parametrize("engine", ["agents", "vector"])
+@pytest.mark.parametrize("engine", ["agents", "scalar", "vector"])
 def test_a_loss_burst_longer_than_max_age_removes_the_neighbours_term(make, engine):
     """SPEC §2: a neighbour heard longer ago than max_age contributes no term. During a
     burst with p = 1 on 0 → 1, agent 1 keeps using 0's last message for max_age = 0.1 s, then

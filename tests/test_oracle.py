@@ -97,7 +97,7 @@ def _compare(sc, engine="auto"):
     return res, err_x / scale, err_u / uscale
 
 
-@pytest.mark.parametrize("engine", ["agents", "vector"])
+@pytest.mark.parametrize("engine", ["agents", "scalar", "vector"])
 @pytest.mark.parametrize("case", sorted(CASES))
 @pytest.mark.parametrize("seed_offset", [0, 1])
 def test_des_equals_lockstep(make, case, seed_offset, engine):
@@ -111,7 +111,7 @@ def test_des_equals_lockstep(make, case, seed_offset, engine):
     assert rel_u <= 1e-10, f"{case}: input mismatch {rel_u:.3g}"
 
 
-@pytest.mark.parametrize("engine", ["agents", "vector"])
+@pytest.mark.parametrize("engine", ["agents", "scalar", "vector"])
 def test_large_random_regular_network_equals_lockstep(make, engine):
     """200 agents on a random 6-regular graph switching to a ring, an empty interval: the
     size where ``engine="auto"`` runs the vector engine."""
