@@ -350,6 +350,8 @@ def engine_line(sc) -> str:
             else f"the vector engine runs {vector_laws_text()}"
         )
         return f"engine: scalar (each instant's samples in one Python pass; {why})"
+    if sc.agents.dynamics == "single":
+        return "engine: agents (unsynchronised clocks: each agent samples on its own)"
     return "engine: agents (the scalar and vector engines run single integrators)"
 
 

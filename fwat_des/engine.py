@@ -207,7 +207,7 @@ def choose_engine(sc: Scenario, law, engine: str) -> str:
         sync = sc.sampling.offsets == "zero" and sc.sampling.jitter == 0
         if fits and sync and sc.agents.n >= VECTOR_MIN_AGENTS:
             return "vector"
-        return "scalar" if scalar.supports(law, sc) else "agents"
+        return "scalar" if sync and scalar.supports(law, sc) else "agents"
     return engine
 
 

@@ -528,3 +528,9 @@ def test_check_says_which_engine_runs(capsys):
         "engine: scalar (each instant's samples in one Python pass; "
         "the vector engine runs fwat, pal, pt-linear or linear)"
     )
+    assert (
+        cli.main(["check", "scenarios/paper_example1.toml", "--set", "sampling.jitter=1e-5"]) == 0
+    )
+    assert capsys.readouterr().out.splitlines()[-1] == (
+        "engine: agents (unsynchronised clocks: each agent samples on its own)"
+    )

@@ -279,10 +279,8 @@ def test_auto_takes_the_vector_engine_for_synchronous_networks_of_enough_agents(
     ring = {"graphs": {"r": {"generator": "cycle"}}, "schedule": [[0.0, "r"]]}
     assert _choice(**many, topology=ring) == "vector"
     assert _choice() == "scalar"  # Example 1: 4 agents
-    assert _choice(**many, topology=ring, sampling={"period": 1e-3, "jitter": 1e-5}) == "scalar"
-    assert _choice(**many, topology=ring, sampling={"period": 1e-3, "offsets": "random"}) == (
-        "scalar"
-    )
+    assert _choice(**many, topology=ring, sampling={"period": 1e-3, "jitter": 1e-5}) == "agents"
+    assert _choice(sampling={"period": 1e-3, "offsets": "random"}) == "agents"
     assert _choice("vector") == "vector"
     assert _choice("agents") == "agents"
 
