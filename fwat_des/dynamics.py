@@ -54,10 +54,9 @@ class SingleIntegrator:
         return x
 
     def snapshot(self, t_ns: int) -> dict[str, np.ndarray]:
-        x = np.array(self.x)
-        u = np.array(self.u)
-        dt = (t_ns - np.array(self.t, dtype=np.int64)) / NS_PER_S
-        return {"x": x + u * dt, "u": u}
+        x, u, tk = self.x, self.u, self.t
+        xs = [x[i] + u[i] * ((t_ns - tk[i]) / NS_PER_S) for i in range(self.n)]  # value(i, t)
+        return {"x": np.array(xs), "u": np.array(u)}
 
 
 class SingleIntegratorArrays(SingleIntegrator):

@@ -7,7 +7,7 @@ Same-instant order (SimPy processes events at one time by priority, then inserti
 what                  priority  why
 ====================  ========  ======================================================
 topology change       0         a switch takes effect at its instant for sensing and sending
-agent sample (ph. 1)  1         SimPy's ``Timeout``: sense, send
+agent sample (ph. 1)  1         a timeout shared by the instant's agents: sense, send
 phase 2 (shared)      2         after every phase 1 of the instant: read, compute, hold
 log row               3         after every agent has committed its input for the instant
 end of run            4         last of all at ``end``
@@ -15,16 +15,20 @@ end of run            4         last of all at ``end``
 
 Everything else is order-free: states are closed forms evaluated lazily, messages are data.
 
-Two engines live the same life of a sample (SPEC §2) and give the same numbers, bit for bit:
+Three engines live the same life of a sample (SPEC §2) and give the same numbers, bit for bit:
 
 * ``"agents"`` — each agent's process does its own sample's work (:mod:`fwat_des.agent`,
   :mod:`fwat_des.network`): any dynamics, any law;
-* ``"vector"`` — each agent's process keeps its clock and joins its instant's cohort, whose
-  samples are computed together in numpy (:mod:`fwat_des.cohort`, :mod:`fwat_des.network_vec`):
-  single integrators with the fwat, pal, pt-linear and linear laws.
+* ``"scalar"`` — each agent's process keeps its clock and joins its instant's cohort, whose
+  samples are computed together in plain Python (:mod:`fwat_des.scalar`, over the same
+  :mod:`fwat_des.network`): single integrators with any first-order law;
+* ``"vector"`` — the same cohorts, computed together in numpy (:mod:`fwat_des.cohort`,
+  :mod:`fwat_des.network_vec`): single integrators with the fwat, pal, pt-linear and linear
+  laws.
 
-``engine="auto"`` (the default) takes the vector engine where it applies and pays: synchronous
-sampling (no offsets, no jitter) of at least :data:`VECTOR_MIN_AGENTS` agents.
+``engine="auto"`` (the default) takes, for synchronous sampling (no offsets, no jitter), the
+vector engine from :data:`VECTOR_MIN_AGENTS` agents on and the scalar engine below (or for the
+other first-order laws); the agents engine otherwise.
 """
 
 from __future__ import annotations
@@ -164,11 +168,18 @@ class Simulation:
     def log_process(self):
         env = self.env
         dyn = self.dynamics
+        positions, blowup = dyn.position_columns, self.blowup
         for row, t in enumerate(self.log_times):
             yield _At(env, t - env.now, LOG)
             snap = dyn.snapshot(t)
-            bad = [c for c, v in snap.items() if not np.all(np.isfinite(v))]
-            bad = bad or [c for c in dyn.position_columns if np.max(np.abs(snap[c])) > self.blowup]
+            # a cheap test per column first (NaN fails ≤): positions within blowup, the rest
+            # finite; on failure, which columns are bad and why
+            fine = all(
+                np.abs(v).max() <= blowup if c in positions else np.isfinite(v).all()
+                for c, v in snap.items()
+            )
+            bad = [] if fine else [c for c, v in snap.items() if not np.all(np.isfinite(v))]
+            bad = bad or [c for c in positions if not fine and np.max(np.abs(snap[c])) > blowup]
             if bad:
                 self.diverge(t, f"non-finite or blown-up {', '.join(bad)} at a log row")
                 return
