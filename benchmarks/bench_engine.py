@@ -160,16 +160,14 @@ def bench_p4(repeats):
     samples = 4000
     if final_states(sc) != engine_final_states(sc):
         raise RuntimeError("ideal_example1 no longer computes the engine's numbers")
-    floor = []
-    times: dict[str, list[float]] = {"engine": [], "ideal": []}
-    for _ in range(repeats):
-        floor.append(floor_seconds(4, samples))
-        times["engine"].append(engine_seconds(sc))
+
+    def ideal_seconds() -> float:
         t = time.perf_counter()
         final_states(sc)
-        times["ideal"].append(time.perf_counter() - t)
-    f = statistics.median(floor)
-    e, ideal = (statistics.median(times[k]) for k in ("engine", "ideal"))
+        return time.perf_counter() - t
+
+    e, f = paired(lambda: engine_seconds(sc), lambda: floor_seconds(4, samples), repeats)
+    ideal, f_ideal = paired(ideal_seconds, lambda: floor_seconds(4, samples), repeats)
     return [
         row(
             "P4",
@@ -181,7 +179,7 @@ def bench_p4(repeats):
         row(
             "P4-ref",
             "Example 1 by hand (ideal_example1.py: its numbers, nothing else) ÷ floor",
-            f"{ideal / f:.2f}×",
+            f"{ideal / f_ideal:.2f}×",
             "none (for scale)",
             True,
         ),

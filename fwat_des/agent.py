@@ -51,6 +51,11 @@ def sample_times(sim: Simulation, i: int) -> Iterator[int]:
     return _jittered(base, h, to_ns(sc.sampling.jitter), draws, sim.t0_ns, sim.end_ns)
 
 
+def noise_draws(sc, i: int) -> BufferedDraws:
+    """Agent i's sensing-noise draws: standard normals from its own stream."""
+    return BufferedDraws(stream(sc.seed, "noise", i), lambda r, size: r.standard_normal(size))
+
+
 def _jittered(base: int, h: int, jitter_ns: int, draws: BufferedDraws, t0: int, end: int):
     """``base + k·h`` each moved by its jitter draw, kept in ``[t0, end]`` and increasing."""
     prev = t0 - 1
@@ -72,11 +77,7 @@ class Agent:
         self.i = i
         sc = sim.scenario
         self.noise = sc.sensing.noise
-        self.noise_draws = (
-            BufferedDraws(stream(sc.seed, "noise", i), lambda r, size: r.standard_normal(size))
-            if self.noise > 0
-            else None
-        )
+        self.noise_draws = noise_draws(sc, i) if self.noise > 0 else None
         self.sense_by_messages = sc.sensing.mode == "messages"
         self.sends = sim.law.sends or self.sense_by_messages
         self.seq = 0
@@ -92,16 +93,6 @@ class Agent:
             self.sense_and_send(t)
             yield sim.phase2(t)
             self.compute_and_hold(t)
-
-    def guarded(self, t: int, u: float) -> float:
-        """The guards after the law (SPEC §2): ``freeze_before``, then ``input_limit``."""
-        sim = self.sim
-        if t >= sim.freeze_ns:
-            return 0.0
-        limit = sim.input_limit
-        if limit is not None and not math.isnan(u):
-            return min(max(u, -limit), limit)
-        return u
 
     def noisy(self, measurements: list[float]) -> list[float]:
         if self.noise_draws is None:
@@ -142,7 +133,7 @@ class Agent:
             u = law.input(t, self._s, self._rel, received)
         except (OverflowError, ZeroDivisionError):
             u = math.nan
-        u = self.guarded(t, u)
+        u = sim.guarded(t, u)
         x = sim.dynamics.value(i, t)
         if not (math.isfinite(u) and math.isfinite(x) and abs(x) <= sim.blowup):
             sim.diverge(t, f"agent {i}: u = {u:.6g}, x = {x:.6g}")
@@ -197,7 +188,7 @@ class SecondOrderAgent(Agent):
                 u, e = sim.law.input2(t, self._s[c], self._r[c], vi[c], received)
             except (OverflowError, ZeroDivisionError):
                 u, e = math.nan, math.nan
-            us.append(self.guarded(t, u))
+            us.append(sim.guarded(t, u))
             es.append(e)
         pos = dyn.position(i, t)
         values = [*us, *pos, *vi]

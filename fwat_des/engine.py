@@ -95,7 +95,7 @@ class Simulation:
         )
         self.input_limit = guard.input_limit
         self.blowup = sc.log.blowup
-        self.synchronous = sc.sampling.offsets == "zero" and sc.sampling.jitter == 0
+        self.synchronous = synchronous(sc)
         if self.engine in ("scalar", "vector"):
             cohorts = scalar.ScalarCohorts if self.engine == "scalar" else cohort.Cohorts
             self.cohorts = cohorts(self)
@@ -120,6 +120,15 @@ class Simulation:
         cols = dyn.state_columns + dyn.input_columns + dyn.extra_columns
         self.rows = {c: np.empty((len(self.log_times), sc.agents.n)) for c in cols}
         self.rows_logged = 0
+
+    def guarded(self, t_ns: int, u: float) -> float:
+        """The guards after the law (SPEC §2): ``freeze_before``, then ``input_limit``."""
+        if t_ns >= self.freeze_ns:
+            return 0.0
+        limit = self.input_limit
+        if limit is not None and not math.isnan(u):
+            return min(max(u, -limit), limit)
+        return u
 
     # shared events ---------------------------------------------------------------------
     def sample(self, t_ns: int) -> Event:
@@ -200,6 +209,11 @@ class Simulation:
         self.network.finish(self.stop_ns)
 
 
+def synchronous(sc: Scenario) -> bool:
+    """Every agent samples at t0 + k·h exactly: no offsets, no jitter."""
+    return sc.sampling.offsets == "zero" and sc.sampling.jitter == 0
+
+
 def choose_engine(sc: Scenario, law, engine: str) -> str:
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {', '.join(ENGINES)}, not {engine!r}")
@@ -215,7 +229,7 @@ def choose_engine(sc: Scenario, law, engine: str) -> str:
             f"this scenario has {sc.agents.dynamics} agents and law {sc.protocol.law}"
         )
     if engine == "auto":
-        sync = sc.sampling.offsets == "zero" and sc.sampling.jitter == 0
+        sync = synchronous(sc)
         if fits and sync and sc.agents.n >= VECTOR_MIN_AGENTS:
             return "vector"
         return "scalar" if sync and scalar.supports(law, sc) else "agents"

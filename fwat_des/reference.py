@@ -270,7 +270,7 @@ def sampled(scenario: Scenario) -> pd.DataFrame:
     x = np.array(initial_states(sc)["x"], dtype=float)
     row, diverged_at = 0, None
     # the operators of the current topology segment, looked up again only past its end
-    ops, seg_stop = None, t0_ns - 1
+    ops, seg_stop = None, t0_ns  # (t0 ≥ seg_stop: the first sample looks it up)
     stops = [seg.stop_ns for seg in topo.segments]
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         for k in range(last_sample + 1):
@@ -283,7 +283,7 @@ def sampled(scenario: Scenario) -> pd.DataFrame:
             if (freeze_ns is not None and t_k >= freeze_ns) or (law.has_tf and t_k >= tf_ns):
                 u = zeros
             else:
-                if t_k >= seg_stop or ops is None:
+                if t_k >= seg_stop:
                     seg = topo.segment_index(t_k)
                     ops, seg_stop = ops_cache.of_segment(seg), stops[seg]
                 u = law.drift(x, ops)

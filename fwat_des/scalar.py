@@ -24,11 +24,11 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
+from .agent import noise_draws
 from .clock import NS_PER_S
 from .cohort import Joining
 from .dynamics import SingleIntegrator
 from .network import Network
-from .streams import BufferedDraws, stream
 
 if TYPE_CHECKING:
     from .engine import Simulation
@@ -52,14 +52,7 @@ class ScalarCohorts(Joining):
         self.by_messages = sc.sensing.mode == "messages"
         self.sends = self.law.sends or self.by_messages
         self.noise = sc.sensing.noise
-        self.noise_draws = (
-            [
-                BufferedDraws(stream(sc.seed, "noise", i), lambda r, size: r.standard_normal(size))
-                for i in range(n)
-            ]
-            if self.noise > 0
-            else None
-        )
+        self.noise_draws = [noise_draws(sc, i) for i in range(n)] if self.noise > 0 else None
         self.seq = [0] * n
         self.max_abs = [0.0] * n
         self.init_joining(sim, n)
@@ -102,8 +95,7 @@ class ScalarCohorts(Joining):
         # phase 2: read what is held, compute, hold, member by member --------------------
         law_input = law.input
         receives = law.sends
-        frozen = t >= sim.freeze_ns
-        limit, blowup = sim.input_limit, sim.blowup
+        guarded, blowup = sim.guarded, sim.blowup
         isfinite = math.isfinite
         max_abs = self.max_abs
         for i, (s, rel) in zip(members, sensed, strict=True):
@@ -112,10 +104,7 @@ class ScalarCohorts(Joining):
                 ui = law_input(t, s, rel, received)
             except (OverflowError, ZeroDivisionError):
                 ui = math.nan
-            if frozen:  # the guards of Agent.guarded
-                ui = 0.0
-            elif limit is not None and not math.isnan(ui):
-                ui = min(max(ui, -limit), limit)
+            ui = guarded(t, ui)
             xi = xt[i]
             if not (isfinite(ui) and isfinite(xi) and abs(xi) <= blowup):
                 sim.diverge(t, f"agent {i}: u = {ui:.6g}, x = {xi:.6g}")
