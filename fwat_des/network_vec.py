@@ -346,7 +346,7 @@ class VectorNetwork:
         if len(parts) > 1:  # links with several messages due: their arrival order matters
             several = np.flatnonzero(np.bincount(link, minlength=self.n_links)[link] > 1)
             if len(several):
-                d, lst = self._arrival_order(
+                d, lst = arrival_order(
                     link[several], sent[several], arrives[several], prior[several]
                 )
                 last = delivered.copy()
@@ -358,53 +358,6 @@ class VectorNetwork:
             self.log.settle(msg_id, new, len(link))
         else:
             self.log.arrived(len(link), int(np.count_nonzero(delivered)))
-
-    def _arrival_order(self, link, sent, arrives, prior):
-        """Several messages may be due on one link. With a link's messages in send order, one
-        is delivered iff it is newer than all delivered before and no later-sent message of the
-        link arrived strictly before it (arrival order, ties by send time). Returns that, and
-        the message each link holds afterwards (its newest, if it beats ``prior``)."""
-        order = np.argsort(link, kind="stable")  # by link, in send order within each
-        lk, ar = link[order], arrives[order]
-        m = len(lk)
-        end = np.empty(m, dtype=bool)  # the last (newest) message of each link
-        np.not_equal(lk[1:], lk[:-1], out=end[:-1])
-        end[-1] = True
-        start = np.empty(m, dtype=bool)
-        start[0] = True
-        start[1:] = end[:-1]
-        # suffix minimum of arrival within each link, excluding the message itself
-        group = np.cumsum(start) - 1
-        base = int(ar.min())
-        span = int(ar.max()) - base + 1
-        if span * (int(group[-1]) + 1) >= OFFSET_LIMIT:  # too wide to offset: one by one
-            return self._arrival_order_slow(order, lk, sent[order], ar, prior[order])
-        key = (ar - base) + group * span  # each link's keys lie above all earlier links'
-        run = np.minimum.accumulate(key[::-1])[::-1]
-        later = np.empty(m, dtype=np.int64)
-        later[:-1] = run[1:]
-        later[end] = 2**62
-        ok = (sent[order] > prior[order]) & (key <= later)
-        delivered = np.empty(m, dtype=bool)
-        delivered[order] = ok
-        last = np.zeros(m, dtype=bool)
-        last[order[end]] = ok[end]
-        return delivered, last
-
-    @staticmethod
-    def _arrival_order_slow(order, lk, st, ar, prior):
-        m = len(lk)
-        delivered = np.zeros(m, dtype=bool)
-        last = np.zeros(m, dtype=bool)
-        newest: dict[int, tuple[int, int]] = {}
-        for k in np.lexsort((st, ar, lk)).tolist():
-            link, sent = int(lk[k]), int(st[k])
-            if sent > max(int(prior[k]), newest.get(link, (_NEVER, -1))[0]):
-                delivered[order[k]] = True
-                newest[link] = (sent, k)
-        for _sent, k in newest.values():
-            last[order[k]] = True
-        return delivered, last
 
     def _hold(self, links, sent, pay) -> None:
         self.held[links] = True
@@ -449,3 +402,51 @@ class VectorNetwork:
 
     def counts(self) -> dict[str, int]:
         return message_counts(self.log)
+
+
+def arrival_order(link, sent, arrives, prior):
+    """Several messages may be due on one link. With a link's messages in send order, one
+    is delivered iff it is newer than all delivered before and no later-sent message of the
+    link arrived strictly before it (arrival order, ties by send time). Returns that, and
+    the message each link holds afterwards (its newest, if it beats ``prior``)."""
+    order = np.argsort(link, kind="stable")  # by link, in send order within each
+    lk, ar = link[order], arrives[order]
+    m = len(lk)
+    end = np.empty(m, dtype=bool)  # the last (newest) message of each link
+    np.not_equal(lk[1:], lk[:-1], out=end[:-1])
+    end[-1] = True
+    start = np.empty(m, dtype=bool)
+    start[0] = True
+    start[1:] = end[:-1]
+    # suffix minimum of arrival within each link, excluding the message itself
+    group = np.cumsum(start) - 1
+    base = int(ar.min())
+    span = int(ar.max()) - base + 1
+    if span * (int(group[-1]) + 1) >= OFFSET_LIMIT:  # too wide to offset: one by one
+        return _arrival_order_slow(order, lk, sent[order], ar, prior[order])
+    key = (ar - base) + group * span  # each link's keys lie above all earlier links'
+    run = np.minimum.accumulate(key[::-1])[::-1]
+    later = np.empty(m, dtype=np.int64)
+    later[:-1] = run[1:]
+    later[end] = 2**62
+    ok = (sent[order] > prior[order]) & (key <= later)
+    delivered = np.empty(m, dtype=bool)
+    delivered[order] = ok
+    last = np.zeros(m, dtype=bool)
+    last[order[end]] = ok[end]
+    return delivered, last
+
+
+def _arrival_order_slow(order, lk, st, ar, prior):
+    m = len(lk)
+    delivered = np.zeros(m, dtype=bool)
+    last = np.zeros(m, dtype=bool)
+    newest: dict[int, tuple[int, int]] = {}
+    for k in np.lexsort((st, ar, lk)).tolist():
+        link, sent = int(lk[k]), int(st[k])
+        if sent > max(int(prior[k]), newest.get(link, (_NEVER, -1))[0]):
+            delivered[order[k]] = True
+            newest[link] = (sent, k)
+    for _sent, k in newest.values():
+        last[order[k]] = True
+    return delivered, last

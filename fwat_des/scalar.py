@@ -29,6 +29,7 @@ from .clock import NS_PER_S
 from .cohort import Joining
 from .dynamics import SingleIntegrator
 from .network import Network
+from .schedule import ScheduledNetwork
 
 if TYPE_CHECKING:
     from .engine import Simulation
@@ -47,7 +48,12 @@ class ScalarCohorts(Joining):
         self.sim = sim
         n = sc.agents.n
         self.n = n
-        self.network = Network(sc)
+        # a synchronous run's network is worked out ahead (fwat_des.schedule); a partial
+        # cohort's (offsets, jitter) message by message (fwat_des.network)
+        if sim.synchronous:
+            self.network = ScheduledNetwork(sc, sim.topology, sim.t0_ns, sim.h_ns, sim.end_ns)
+        else:
+            self.network = Network(sc)
         self.law = sim.law
         self.by_messages = sc.sensing.mode == "messages"
         self.sends = self.law.sends or self.by_messages

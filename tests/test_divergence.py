@@ -124,18 +124,19 @@ def test_nan_in_a_neighbours_message_ends_the_run_as_diverged(make, monkeypatch,
     diverged already), so it is injected: from t = 0.5 s agent 0's messages carry s = NaN.
     They arrive 1 ms later; its neighbours' inputs are then not finite and the run ends there,
     with finite tables up to that instant and no warning."""
-    from fwat_des import network, network_vec
+    from fwat_des import network, network_vec, schedule
 
     at = 500_000_000  # ns
-    if engine in ("agents", "scalar"):  # the same network
-        orig = network.Network.broadcast
+    if engine in ("agents", "scalar"):  # the same broadcast(src, dsts, seq, t, payload)
+        cls = network.Network if engine == "agents" else schedule.ScheduledNetwork
+        orig = cls.broadcast
 
         def corrupt(self, src, dsts, seq, t_ns, payload):
             if src == 0 and t_ns >= at:
                 payload = (float("nan"), *payload[1:])
             return orig(self, src, dsts, seq, t_ns, payload)
 
-        monkeypatch.setattr(network.Network, "broadcast", corrupt)
+        monkeypatch.setattr(cls, "broadcast", corrupt)
     else:
         orig_v = network_vec.VectorNetwork.broadcast
 

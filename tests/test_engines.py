@@ -23,7 +23,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import fwat_des as fd
-from fwat_des import cohort, network_vec, scalar
+from fwat_des import cohort, network_vec, scalar, schedule
 from fwat_des.engine import VECTOR_MIN_AGENTS, choose_engine
 from fwat_des.laws import make_law
 
@@ -115,6 +115,14 @@ CASES: dict[str, dict[str, Any]] = {
         "topology": {"graphs": {"c": {"generator": "complete"}}, "schedule": [[0.25, "c"]]},
     },
     "diverges": {"agents": {"n": 4, "x0": [0.0, 10.0, 30.0, 5.0]}},
+    # stopped with messages in flight, some of them due before the end of their block
+    "diverges-delay-loss": {
+        "agents": {"n": 4, "x0": [0.0, 10.0, 30.0, 5.0]},
+        "network": {
+            "delay": {"model": "uniform", "low": 0.0, "high": 0.005},
+            "loss": {"model": "bernoulli", "p": 0.2},
+        },
+    },
     "guards": {
         "protocol": {
             "law": "fwat",
@@ -160,25 +168,38 @@ def test_the_cases_reach_what_they_are_named_for():
     m = {
         c: assert_same_results(make_scenario(**CASES[c])).metrics
         for c in ("example1-delay-loss-drop", "example1-deliver-policy", "diverges")
+        + ("diverges-delay-loss",)
     }
     assert m["example1-delay-loss-drop"]["messages_stale"] > 0
     assert m["example1-delay-loss-drop"]["messages_link_down"] > 0
     assert m["example1-delay-loss-drop"]["messages_lost"] > 0
     assert m["example1-deliver-policy"]["messages_link_down"] == 0
     assert m["diverges"]["status"] == "diverged"
+    assert m["diverges-delay-loss"]["status"] == "diverged"
+    assert m["diverges-delay-loss"]["messages_in_flight"] > 0
+
+
+@pytest.mark.parametrize(
+    "case", ["example1-delay-loss-drop", "switching-ge-overrides-max-age", "diverges-delay-loss"]
+)
+def test_short_blocks_give_the_same_results(monkeypatch, case):
+    """The scalar engine's network worked out 16 instants at a time (many more block edges,
+    messages arriving in a later block than they were sent in): still the agents engine's."""
+    monkeypatch.setattr(schedule.ScheduledNetwork, "BLOCK_MESSAGES", 1)
+    assert_same_results(make_scenario(**CASES[case]))
 
 
 def test_wide_arrival_spread_takes_the_one_by_one_path(monkeypatch):
     """Messages due together whose arrival times are too far apart to offset in int64 are
     ordered one by one; forced here, with the same results."""
     calls = []
-    slow = network_vec.VectorNetwork._arrival_order_slow
+    slow = network_vec._arrival_order_slow
 
     def spy(*args):
         calls.append(1)
         return slow(*args)
 
-    monkeypatch.setattr(network_vec.VectorNetwork, "_arrival_order_slow", staticmethod(spy))
+    monkeypatch.setattr(network_vec, "_arrival_order_slow", spy)
     monkeypatch.setattr(network_vec, "OFFSET_LIMIT", 0)
     assert_same_results(make_scenario(**CASES["example1-delay-loss-drop"]))
     assert calls
