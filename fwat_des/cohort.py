@@ -35,6 +35,7 @@ from .agent import sample_times
 from .dynamics import SingleIntegratorArrays
 from .laws import exps
 from .network_vec import VectorNetwork, bank_block
+from .schedule import ScheduledVectorNetwork, directed_pairs
 from .streams import StreamBank
 
 if TYPE_CHECKING:
@@ -165,15 +166,20 @@ class Cohorts(Joining):
         self.sim = sim
         n = sc.agents.n
         topo = sim.topology
-        pairs = sorted(
-            {p for g in topo.used_graphs for i, j in topo.graphs[g] for p in ((i, j), (j, i))}
-        )
+        pairs = directed_pairs(topo)
         h = sim.h_ns
         samples = (sim.end_ns - sim.t0_ns) // h + 2
-        self.network = VectorNetwork(sc, pairs, samples)
         self.law = sim.law
         self.by_messages = sc.sensing.mode == "messages"
         self.sends = self.law.sends or self.by_messages
+        # a synchronous run's network is worked out ahead (fwat_des.schedule); a partial
+        # cohort's (offsets, jitter) instant by instant (fwat_des.network_vec)
+        if sim.synchronous:
+            self.network = ScheduledVectorNetwork(
+                sc, topo, sim.t0_ns, h, sim.end_ns, sends=self.sends
+            )
+        else:
+            self.network = VectorNetwork(sc, pairs, samples)
         self.noise = sc.sensing.noise
         self.noise_bank = None
         if self.noise > 0:

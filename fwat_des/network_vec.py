@@ -153,8 +153,9 @@ class VectorMessageLog:
         )
 
 
-class VectorNetwork:
-    """Every directed link of the schedule's graphs, numbered, with its state in arrays."""
+class LinkBanks:
+    """Every directed link of the schedule's graphs, numbered, with its delay and loss models
+    (banks of its streams' draws, :class:`fwat_des.streams.StreamBank`) and its outages."""
 
     def __init__(self, sc: Scenario, pairs: list[tuple[int, int]], samples_per_agent: int):
         self.n_links = L = len(pairs)
@@ -163,10 +164,6 @@ class VectorNetwork:
         self.index = {p: k for k, p in enumerate(pairs)}
         net = sc.network
         overrides = {(lk.src, lk.dst): lk for lk in net.links}
-        self.drop_on_removal = net.on_link_removed == "drop"
-        self.max_age_ns = math.inf if math.isinf(net.max_age) else to_ns(net.max_age)
-        # at most every link sends at every sample (exactly so for a fixed graph)
-        self.log = VectorMessageLog(sc.log.messages, L * samples_per_agent)
         specs = [link_specs(net, overrides.get(p)) for p in pairs]
         delay_spec, loss_spec = [d for d, _ in specs], [lo for _, lo in specs]
         # outages: (start, end, links or None for all)
@@ -177,12 +174,6 @@ class VectorNetwork:
         ]
         self._setup_delays(sc.seed, arr, delay_spec, samples_per_agent)
         self._setup_losses(sc.seed, arr, loss_spec, samples_per_agent)
-        # per link: whether the receiver holds a message, the send time of the newest message
-        # ever delivered (the held one's, while one is held), and the held payload s, x, e^s
-        self.held = np.zeros(L, dtype=bool)
-        self.newest_sent = np.full(L, _NEVER, dtype=np.int64)
-        self.held_s, self.held_x, self.held_e = np.zeros(L), np.zeros(L), np.zeros(L)
-        self.chunks: list[_Chunk] = []
 
     # models: links grouped by their (shared) spec object -----------------------------------
     @staticmethod
@@ -273,6 +264,13 @@ class VectorNetwork:
                 lost = out
             else:
                 lost[sel] = out
+        if self.ge_groups:
+            lost |= self._lost_ge(links)
+        return lost
+
+    def _lost_ge(self, links: np.ndarray) -> np.ndarray:
+        """The Gilbert–Elliott links' next message each: lost? (the others: False)."""
+        lost = np.zeros(len(links), dtype=bool)
         for g, (group_links, bank, good, bad_p, p_gb, p_bg, bad) in enumerate(self.ge_groups):
             sel, rows = self._select(links, self._ge_rows, g, group_links)
             u = bank.take(rows, 2)
@@ -284,6 +282,55 @@ class VectorNetwork:
             else:
                 lost[sel] = out
         return lost
+
+    def fates(self, links: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
+        """The next ``count`` messages' delays (ns) and losses on each of ``links`` (distinct),
+        shape (count, len(links)): the values :meth:`_delays_ns` and :meth:`_lost` would give
+        over ``count`` calls, drawn a bank block at a time. Outages are not applied."""
+        d = np.repeat(self.delay_const[links][None, :], count, axis=0)
+        lost = np.zeros((count, len(links)), dtype=bool)
+        step = min(
+            [bank.block for _l, bank, *_r in self.delay_groups + self.bern_groups] or [count]
+        )
+        for c0 in range(0, count, step):
+            c = min(step, count - c0)
+            for g, (group_links, bank) in enumerate(self.delay_groups):
+                sel, rows = self._select(links, self._delay_rows, g, group_links)
+                draw = np.rint(bank.take_block(rows, c) * NS_PER_S).astype(np.int64)
+                if sel is None:
+                    d[c0 : c0 + c] += draw
+                else:
+                    d[c0 : c0 + c, sel] += draw
+            for g, (group_links, bank, p) in enumerate(self.bern_groups):
+                sel, rows = self._select(links, self._bern_rows, g, group_links)
+                out = bank.take_block(rows, c) < p
+                if sel is None:
+                    lost[c0 : c0 + c] = out
+                else:
+                    lost[c0 : c0 + c, sel] = out
+        if self.ge_groups:  # a Markov chain: message by message
+            for c in range(count):
+                lost[c] |= self._lost_ge(links)
+        return d, lost
+
+
+class VectorNetwork(LinkBanks):
+    """:class:`LinkBanks`, with every link's state in arrays and its messages in chunks."""
+
+    def __init__(self, sc: Scenario, pairs: list[tuple[int, int]], samples_per_agent: int):
+        super().__init__(sc, pairs, samples_per_agent)
+        L = self.n_links
+        net = sc.network
+        self.drop_on_removal = net.on_link_removed == "drop"
+        self.max_age_ns = math.inf if math.isinf(net.max_age) else to_ns(net.max_age)
+        # at most every link sends at every sample (exactly so for a fixed graph)
+        self.log = VectorMessageLog(sc.log.messages, L * samples_per_agent)
+        # per link: whether the receiver holds a message, the send time of the newest message
+        # ever delivered (the held one's, while one is held), and the held payload s, x, e^s
+        self.held = np.zeros(L, dtype=bool)
+        self.newest_sent = np.full(L, _NEVER, dtype=np.int64)
+        self.held_s, self.held_x, self.held_e = np.zeros(L), np.zeros(L), np.zeros(L)
+        self.chunks: list[_Chunk] = []
 
     # the life of a message --------------------------------------------------------------
     def broadcast(self, links, seq, t_ns: int, s, x, e) -> None:
@@ -404,12 +451,14 @@ class VectorNetwork:
         return message_counts(self.log)
 
 
-def arrival_order(link, sent, arrives, prior):
+def arrival_order(link, sent, arrives, prior, *, by_link: bool = False):
     """Several messages may be due on one link. With a link's messages in send order, one
     is delivered iff it is newer than all delivered before and no later-sent message of the
     link arrived strictly before it (arrival order, ties by send time). Returns that, and
-    the message each link holds afterwards (its newest, if it beats ``prior``)."""
-    order = np.argsort(link, kind="stable")  # by link, in send order within each
+    the message each link holds afterwards (its newest, if it beats ``prior``). ``by_link``:
+    the messages are sorted by link already."""
+    # by link, in send order within each
+    order = np.arange(len(link)) if by_link else np.argsort(link, kind="stable")
     lk, ar = link[order], arrives[order]
     m = len(lk)
     end = np.empty(m, dtype=bool)  # the last (newest) message of each link

@@ -50,13 +50,15 @@ class ScalarCohorts(Joining):
         self.n = n
         # a synchronous run's network is worked out ahead (fwat_des.schedule); a partial
         # cohort's (offsets, jitter) message by message (fwat_des.network)
-        if sim.synchronous:
-            self.network = ScheduledNetwork(sc, sim.topology, sim.t0_ns, sim.h_ns, sim.end_ns)
-        else:
-            self.network = Network(sc)
         self.law = sim.law
         self.by_messages = sc.sensing.mode == "messages"
         self.sends = self.law.sends or self.by_messages
+        if sim.synchronous:
+            self.network = ScheduledNetwork(
+                sc, sim.topology, sim.t0_ns, sim.h_ns, sim.end_ns, sends=self.sends
+            )
+        else:
+            self.network = Network(sc)
         self.noise = sc.sensing.noise
         self.noise_draws = [noise_draws(sc, i) for i in range(n)] if self.noise > 0 else None
         self.seq = [0] * n

@@ -38,39 +38,45 @@ from typing import Any
 import numpy as np
 
 from .clock import to_ns
-from .network import DELIVERED, IN_FLIGHT, LINK_DOWN, LOST, STALE, Network, message_counts
-from .network_vec import VectorMessageLog, arrival_order
+from .network import DELIVERED, IN_FLIGHT, LINK_DOWN, LOST, STALE, message_counts
+from .network_vec import LinkBanks, VectorMessageLog, arrival_order
 
 _NEVER = -(2**62)
 _EMPTY = np.zeros(0, dtype=np.int64)
 
 
-class ScheduledNetwork:
-    """The network of a synchronous run: links numbered as they first carry a message, their
-    messages in flight as arrays, and what the current block's reads will find."""
+class Schedule:
+    """The network of a synchronous run worked out ahead: every directed link of the used
+    graphs numbered (:func:`directed_pairs`), messages in flight as arrays, the current block.
+
+    The engines' side of it, the payloads and what each receiver holds, is a front end's:
+    :class:`ScheduledNetwork` (the scalar engine's, in lists) or :class:`ScheduledVectorNetwork`
+    (the vector engine's, in arrays). A front end applies the block's *hold changes*
+    (``upd_link``, ``upd_sent``, ``upd_id``: link ℓ now holds message ``id``, sent then) up to
+    ``upd_end[r]`` before read ``r`` of the block: ``r = 2·b`` is phase 1 of the block's instant
+    b (arrivals strictly before it), ``2·b + 1`` its phase 2 (arrivals up to it).
+    """
 
     #: messages worked out at a time, about (a block has 16 to 1024 instants; fewer at a
     #: topology switch and at the end)
     BLOCK_MESSAGES = 2**18
 
-    def __init__(self, sc, topology, t0_ns: int, h_ns: int, end_ns: int):
+    def __init__(self, sc, topology, t0_ns: int, h_ns: int, end_ns: int, *, sends: bool):
         self.topology = topology
         self.t0, self.h = t0_ns, h_ns
         self.instants = len(range(t0_ns, end_ns + 1, h_ns))
-        self.models = Network(sc)  # the links' delay and loss models and outages
+        self.sends = sends  # whether agents send at all (the law's messages, or sensing)
+        # every directed link of the used graphs, numbered: its models, streams, outages
+        self.banks = LinkBanks(sc, directed_pairs(topology), self.instants)
+        self.link_id = self.banks.index
+        self.src_of, self.dst_of = self.banks.src.tolist(), self.banks.dst.tolist()
+        self.n_links = L = self.banks.n_links
+        self.newest_sent = np.full(L, _NEVER, dtype=np.int64)  # per link, ever delivered
         self.drop_on_removal = sc.network.on_link_removed == "drop"
         self.max_age_ns = math.inf if math.isinf(sc.network.max_age) else to_ns(sc.network.max_age)
         self.n = sc.agents.n
-        self.log = VectorMessageLog(sc.log.messages, self._expected_messages())
-        # links: ids in order of first use
-        self.link_id: dict[tuple[int, int], int] = {}
-        self.src_of: list[int] = []
-        self.dst_of: list[int] = []
-        self.held: list[Any] = []  # per link: the held payload, or None
-        self.held_k: list[int] = []  # per link: the held message's send instant
-        self.newest_sent = np.zeros(0, dtype=np.int64)  # per link, ever delivered
+        self.log = VectorMessageLog(sc.log.messages, self._expected_messages() if sends else 0)
         self._sends: dict[int, np.ndarray] = {}  # id(neighbour lists) -> links in send order
-        self._in: list[tuple[list[int], list[int]] | None] = [None] * self.n
         # messages in flight not yet arrived: arrival, send time, link, id
         self.fl = (_EMPTY, _EMPTY, _EMPTY, _EMPTY)
         self.next_id = 0
@@ -79,17 +85,10 @@ class ScheduledNetwork:
         self.block_lost: np.ndarray | None = None  # (instants, links) of the block's messages
         self.block_first_id = 0
         self.verdicts = (_EMPTY, _EMPTY, np.zeros(0, dtype=bool))  # ids, arrivals, delivered
-        # the block's hold changes, applied in order: link, send instant; and how many are due
-        # by each read (2·b: phase 1 of the block's instant b, 2·b + 1: its phase 2)
-        self.upd_link: list[int] = []
-        self.upd_k: list[int] = []
+        self.upd_link = self.upd_sent = self.upd_id = _EMPTY
         self.upd_end: list[int] = []
         self.applied = 0
-        # payloads by send instant, kept while a message sent then may still arrive
-        self.pay: dict[int, list[Any]] = {}
-        self._pay_lo = 0
-        self.cur_t = -1  # the instant of the last call, its payload list and first read
-        self.cur: list[Any] = []
+        self.cur_t = -1  # the instant of the last call, and its first read
         self.rp0 = 0
 
     def _expected_messages(self) -> int:
@@ -102,33 +101,22 @@ class ScheduledNetwork:
                 total += (last - first) * sum(map(len, topo.neighbours_of_segment(k)))
         return total
 
+    # a front end's part -------------------------------------------------------------------
+    def _instant(self, k: int) -> None:
+        """Instant k begins (after its block is worked out)."""
+
+    def _prepare(self, carried: np.ndarray) -> None:
+        """The block's hold changes are ready; ``carried``: the ids in flight at its start."""
+
+    def _apply(self, upto: int) -> None:
+        """Apply the hold changes up to ``upto``."""
+        raise NotImplementedError
+
+    def _forget(self, links: list[int]) -> None:
+        """The receivers on ``links`` forget the held messages."""
+        raise NotImplementedError
+
     # the engine's calls -------------------------------------------------------------------
-    def broadcast(self, src: int, dsts: list[int], seq: int, t_ns: int, payload: Any) -> None:
-        """Agent ``src`` sends ``payload`` to its neighbours at ``t_ns``: the block already has
-        the messages; the payload is stored for their reads."""
-        if t_ns != self.cur_t:
-            self._instant(t_ns)
-        self.cur[src] = payload
-
-    def held_all(self, dst: int, srcs: list[int], t_ns: int, *, inclusive: bool = True):
-        """The payloads ``dst`` holds from each of ``srcs`` at ``t_ns`` (arrivals up to ``t_ns``,
-        or strictly before it), in order, skipping those it holds none from (never heard, or
-        heard longer ago than ``max_age``): :meth:`fwat_des.network.Network.held_all`."""
-        if t_ns != self.cur_t:
-            self._instant(t_ns)
-        upto = self.upd_end[self.rp0 + inclusive]
-        if self.applied < upto:
-            self._apply(upto)
-        c = self._in[dst]
-        if c is None or c[0] is not srcs:
-            c = self._in[dst] = (srcs, [self.link_id[(s, dst)] for s in srcs])
-        held = self.held
-        if self.max_age_ns == math.inf:
-            return [p for p in map(held.__getitem__, c[1]) if p is not None]
-        oldest = t_ns - self.max_age_ns
-        t0, h, held_k = self.t0, self.h, self.held_k
-        return [held[k] for k in c[1] if held[k] is not None and t0 + held_k[k] * h >= oldest]
-
     def remove_edges(self, edges: list[tuple[int, int]], t_ns: int) -> None:
         """The undirected edges ``edges`` disappear at ``t_ns`` (between two blocks)."""
         self._settle()
@@ -139,8 +127,7 @@ class ScheduledNetwork:
         gone_a = np.array(gone, dtype=np.int64)
         on_gone = np.isin(self.fl[2], gone_a)
         self._commit(_verdicts(self._arrive(on_gone & (self.fl[0] < t_ns))))
-        for k in gone:
-            self.held[k] = None
+        self._forget(gone)
         if self.drop_on_removal:
             down = np.isin(self.fl[2], gone_a)
             if down.any():
@@ -156,8 +143,7 @@ class ScheduledNetwork:
             self._unsend(max(last + 1, self.k0))
         ids, arr, delivered = self.verdicts
         due = arr <= t_ns
-        self.verdicts = (ids[due], arr[due], delivered[due])
-        self._commit(self.verdicts)
+        self._commit((ids[due], arr[due], delivered[due]))
         self.verdicts = (_EMPTY, _EMPTY, np.zeros(0, dtype=bool))
         self._commit(_verdicts(self._arrive(self.fl[0] <= t_ns)))
 
@@ -165,23 +151,16 @@ class ScheduledNetwork:
         return message_counts(self.log)
 
     # instants and blocks --------------------------------------------------------------------
-    def _instant(self, t_ns: int) -> None:
+    def _at(self, t_ns: int) -> None:
+        """The engine's first call at ``t_ns``: the block worked out, the instant begun."""
         k, r = divmod(t_ns - self.t0, self.h)
         if r:
             raise RuntimeError(f"a synchronous run's network called at {t_ns} ns, not an instant")
         while k >= self.k1:
             self._block()
-        self.cur = self.pay[k] = [None] * self.n
         self.cur_t = t_ns
         self.rp0 = 2 * (k - self.k0)
-
-    def _apply(self, upto: int) -> None:
-        held, held_k, pay, src_of = self.held, self.held_k, self.pay, self.src_of
-        for m in range(self.applied, upto):
-            link, k = self.upd_link[m], self.upd_k[m]
-            held[link] = pay[k][src_of[link]]
-            held_k[link] = k
-        self.applied = upto
+        self._instant(k)
 
     def _settle(self) -> None:
         """The block's hold changes all applied and its arrivals' statuses logged."""
@@ -190,67 +169,61 @@ class ScheduledNetwork:
         self.verdicts = (_EMPTY, _EMPTY, np.zeros(0, dtype=bool))
 
     def _block(self) -> None:
-        """Work out the next block: instants from ``k1`` to the next topology switch, at most
-        :attr:`BLOCK_MESSAGES` messages or so."""
+        """Work out the next block: instants from ``k1`` to the next topology switch, about
+        :attr:`BLOCK_MESSAGES` messages."""
         self._settle()
         topo, t0, h = self.topology, self.t0, self.h
         k0 = self.k1
         t_first = t0 + k0 * h
         seg_k = topo.segment_index(t_first)
         stop = topo.segments[seg_k].stop_ns
-        links = self._send_order(topo.neighbours_of_segment(seg_k))
+        links = self._send_order(topo.neighbours_of_segment(seg_k)) if self.sends else _EMPTY
         size = max(16, min(1024, self.BLOCK_MESSAGES // max(len(links), 1)))
         k1 = max(min(self.instants, k0 + size, -((t0 - stop) // h)), k0 + 1)
         self.k0, self.k1 = k0, k1
-        self._prune(min(k0, int(self.fl[1].min() - t0) // h if len(self.fl[1]) else k0))
         B = k1 - k0
         t = t0 + h * np.arange(k0, k1, dtype=np.int64)
+        carried = self.fl[3]
         self.block_first_id = self.next_id
         self.block_lost = self._send(links, k0, t) if len(links) else None
         ids, arr, sent, link, delivered = self._arrive(self.fl[0] <= int(t[-1]))
         self.verdicts = (ids, arr, delivered)
         # hold changes: each delivered message, for the reads from the first instant at or
-        # after its arrival (phase 1 only if it arrived strictly before that instant)
-        a, s, lk = arr[delivered], sent[delivered], link[delivered]
+        # after its arrival (phase 1 only if it arrived strictly before that instant); of a
+        # link's changes due by the same read, only the last (its newest) is kept. The due
+        # messages are in ``fl``'s order (by link, in send order on each), so the changes of
+        # one link come in arrival order (delivered ones arrive in send order)
+        a, s, lk, mid = arr[delivered], sent[delivered], link[delivered], ids[delivered]
         b = np.maximum(-((t_first - a) // h), 0)
         window = 2 * b + (t_first + b * h == a)
-        order = np.argsort(window, kind="stable")  # per link, arrival order is kept
-        self.upd_link = lk[order].tolist()
-        self.upd_k = ((s[order] - t0) // h).tolist()
-        self.upd_end = np.searchsorted(window[order], np.arange(2 * B), side="right").tolist()
+        last = np.ones(len(lk), dtype=bool)
+        last[:-1] = (lk[1:] != lk[:-1]) | (window[1:] != window[:-1])
+        window = window[last]
+        by_window = np.argsort(window.astype(np.int16 if B < 2**14 else np.int32), kind="stable")
+        order = np.flatnonzero(last)[by_window]
+        self.upd_link, self.upd_sent, self.upd_id = lk[order], s[order], mid[order]
+        self.upd_end = np.searchsorted(window[by_window], np.arange(2 * B), side="right").tolist()
         self.applied = 0
+        self._prepare(carried)
 
     def _send_order(self, adj: list[list[int]]) -> np.ndarray:
         """The links of one graph's neighbour lists in send order (sender, then neighbour)."""
         links = self._sends.get(id(adj))
         if links is None:
-            ids = [self._link(i, j) for i, nbrs in enumerate(adj) for j in nbrs]
-            links = self._sends[id(adj)] = np.array(ids, dtype=np.int64)
+            ids = self.link_id
+            links = np.array([ids[(i, j)] for i, nbrs in enumerate(adj) for j in nbrs], np.int64)
+            self._sends[id(adj)] = links
         return links
-
-    def _link(self, src: int, dst: int) -> int:
-        k = self.link_id.get((src, dst))
-        if k is None:
-            k = self.link_id[(src, dst)] = len(self.src_of)
-            self.src_of.append(src)
-            self.dst_of.append(dst)
-            self.held.append(None)
-            self.held_k.append(0)
-            self.newest_sent = np.append(self.newest_sent, _NEVER)
-        return k
 
     def _send(self, links: np.ndarray, k0: int, t: np.ndarray) -> np.ndarray:
         """The block's messages on ``links`` at instants ``t``: fates, log rows, in flight."""
         B, A = len(t), len(links)
-        fates = np.empty((B, A), dtype=np.int64)
-        lost = np.empty((B, A), dtype=bool)
-        for a, k in enumerate(links.tolist()):
-            src, dst = self.src_of[k], self.dst_of[k]
-            link = self.models.links.get((src, dst)) or self.models.link(src, dst)
-            fates[:, a] = link.delay.block_ns(B)
-            lost[:, a] = link.loss.block(B)  # drawn even in an outage: streams never shift
-            for lo, hi in link.outages:
-                lost[:, a] |= (t >= lo) & (t < hi)
+        fates, lost = self.banks.fates(links, B)  # drawn even in an outage: streams never shift
+        for lo, hi, jammed in self.banks.outages:
+            during = (t >= lo) & (t < hi)
+            if during.any():
+                on = slice(None) if jammed is None else np.isin(links, jammed)
+                lost[np.ix_(during, np.arange(A)[on])] = True
         arrives = t[:, None] + fates
         m = B * A
         ids = np.arange(self.next_id, self.next_id + m, dtype=np.int64)
@@ -293,24 +266,19 @@ class ScheduledNetwork:
         sent = ids < cut
         self.verdicts = (ids[sent], arr[sent], delivered[sent])
 
-    def _prune(self, k: int) -> None:
-        """Forget the payloads sent before instant ``k``: no message sent then is in flight."""
-        for old in range(self._pay_lo, k):
-            self.pay.pop(old, None)
-        self._pay_lo = max(self._pay_lo, k)
-
     # arrivals ---------------------------------------------------------------------------
     def _arrive(self, due: np.ndarray):
         """The in-flight messages ``due``, taken out: ids, arrivals, send times, links, and
         whether each is delivered (:func:`fwat_des.network_vec.arrival_order`: per link in
-        arrival order, newer by send time than all delivered before). ``fl`` is in send order
-        on every link (older messages first, a block's in instant order), and so is this."""
+        arrival order, newer by send time than all delivered before), by link and in send
+        order on each (as ``fl`` has them on each link: older messages first)."""
         sel = np.flatnonzero(due)
         if not len(sel):
             return _EMPTY, _EMPTY, _EMPTY, _EMPTY, np.zeros(0, dtype=bool)
-        arr, sent, link, ids = (a[sel] for a in self.fl)
+        by_link = sel[np.argsort(self.fl[2][sel], kind="stable")]
+        arr, sent, link, ids = (a[by_link] for a in self.fl)
         self.fl = tuple(a[~due] for a in self.fl)
-        delivered, last = arrival_order(link, sent, arr, self.newest_sent[link])
+        delivered, last = arrival_order(link, sent, arr, self.newest_sent[link], by_link=True)
         held = np.flatnonzero(last)
         self.newest_sent[link[held]] = sent[held]
         return ids, arr, sent, link, delivered
@@ -323,7 +291,166 @@ class ScheduledNetwork:
             self.log.settle(ids if self.log.record else None, new, len(ids))
 
 
+def directed_pairs(topology) -> list[tuple[int, int]]:
+    """Every directed link of the graphs the schedule uses, sorted: the links' numbering."""
+    return sorted(
+        {p for g in topology.used_graphs for i, j in topology.graphs[g] for p in ((i, j), (j, i))}
+    )
+
+
 def _verdicts(arrived):
     """``(ids, arrivals, delivered)`` of :meth:`ScheduledNetwork._arrive`'s answer."""
     ids, arr, _sent, _link, delivered = arrived
     return ids, arr, delivered
+
+
+class ScheduledNetwork(Schedule):
+    """The scalar engine's front end (:mod:`fwat_des.scalar`): :class:`fwat_des.network.Network`'s
+    calls, with payloads as they are sent (one per sender and instant) and, per link, the held
+    payload in a list."""
+
+    def __init__(self, sc, topology, t0_ns: int, h_ns: int, end_ns: int, *, sends: bool):
+        super().__init__(sc, topology, t0_ns, h_ns, end_ns, sends=sends)
+        self.held: list[Any] = [None] * self.n_links  # per link: the held payload, or None
+        self.held_k: list[int] = [0] * self.n_links  # per link: the held message's send instant
+        # payloads by send instant, kept while a message sent then may still be read
+        self.pay: dict[int, list[Any]] = {}
+        self._pay_lo = 0
+        self.cur: list[Any] = []
+        self._ul: list[int] = []
+        self._uk: list[int] = []
+        self._in: list[tuple[list[int], list[int]] | None] = [None] * self.n
+
+    def broadcast(self, src: int, dsts: list[int], seq: int, t_ns: int, payload: Any) -> None:
+        """Agent ``src`` sends ``payload`` to its neighbours at ``t_ns``: the block has the
+        messages already; the payload is kept for their reads."""
+        if t_ns != self.cur_t:
+            self._at(t_ns)
+        self.cur[src] = payload
+
+    def held_all(self, dst: int, srcs: list[int], t_ns: int, *, inclusive: bool = True):
+        """The payloads ``dst`` holds from each of ``srcs`` at ``t_ns`` (arrivals up to ``t_ns``,
+        or strictly before it), in order, skipping those it holds none from (never heard, or
+        heard longer ago than ``max_age``): :meth:`fwat_des.network.Network.held_all`."""
+        if t_ns != self.cur_t:
+            self._at(t_ns)
+        upto = self.upd_end[self.rp0 + inclusive]
+        if self.applied < upto:
+            self._apply(upto)
+        c = self._in[dst]
+        if c is None or c[0] is not srcs:
+            c = self._in[dst] = (srcs, [self.link_id[(s, dst)] for s in srcs])
+        held = self.held
+        if self.max_age_ns == math.inf:
+            return [p for p in map(held.__getitem__, c[1]) if p is not None]
+        oldest = t_ns - self.max_age_ns
+        t0, h, held_k = self.t0, self.h, self.held_k
+        return [held[k] for k in c[1] if held[k] is not None and t0 + held_k[k] * h >= oldest]
+
+    def _instant(self, k: int) -> None:
+        self.cur = self.pay[k] = [None] * self.n
+
+    def _prepare(self, carried: np.ndarray) -> None:
+        t0, h = self.t0, self.h
+        self._ul = self.upd_link.tolist()
+        self._uk = ((self.upd_sent - t0) // h).tolist()
+        # forget the payloads no message still to be read was sent with
+        keep = min(self._uk, default=self.k0)
+        if len(self.fl[1]):
+            keep = min(keep, int(self.fl[1].min() - t0) // h)
+        keep = min(keep, self.k0)
+        for old in range(self._pay_lo, keep):
+            self.pay.pop(old, None)
+        self._pay_lo = max(self._pay_lo, keep)
+
+    def _apply(self, upto: int) -> None:
+        held, held_k, pay, src_of = self.held, self.held_k, self.pay, self.src_of
+        ul, uk = self._ul, self._uk
+        for m in range(self.applied, upto):
+            link, k = ul[m], uk[m]
+            held[link] = pay[k][src_of[link]]
+            held_k[link] = k
+        self.applied = upto
+
+    def _forget(self, links: list[int]) -> None:
+        for k in links:
+            self.held[k] = None
+
+
+class ScheduledVectorNetwork(Schedule):
+    """The vector engine's front end (:mod:`fwat_des.cohort`): :class:`fwat_des.network_vec.
+    VectorNetwork`'s calls and arrays (``index``, ``held_x``, ``held_e``, :meth:`usable`), with
+    the block's payloads in arrays, one row per message."""
+
+    def __init__(self, sc, topology, t0_ns, h_ns, end_ns, *, sends: bool):
+        super().__init__(sc, topology, t0_ns, h_ns, end_ns, sends=sends)
+        self.index = self.link_id
+        self.src = self.banks.src
+        L = self.n_links
+        self.held = np.zeros(L, dtype=bool)
+        self.held_sent = np.zeros(L, dtype=np.int64)
+        self.held_x, self.held_e = np.zeros(L), np.zeros(L)
+        # the block's payloads (x, e^s), one row per message: first those in flight at its
+        # start (``_carried``, their ids in order), then its own, in send order
+        self._px, self._pe = np.zeros(0), np.zeros(0)
+        self._carried = _EMPTY
+        self._first = 0  # the block's first message id
+        self._rows = _EMPTY  # the hold changes' payload rows
+        self._width = 0
+
+    def broadcast(self, links, seq, t_ns: int, s, x, e) -> None:
+        """Messages on ``links`` (the instant's, in send order) sent at ``t_ns``, carrying the
+        senders' ``x`` and ``e`` (one entry per link): kept for their reads."""
+        if t_ns != self.cur_t:
+            self._at(t_ns)
+        A = self._width
+        if len(links) != A:
+            raise RuntimeError(f"{len(links)} messages sent at {t_ns} ns, the block has {A}")
+        r = len(self._carried) + (self.rp0 // 2) * A
+        self._px[r : r + A] = x
+        self._pe[r : r + A] = e
+
+    def deliver(self, t_ns: int, *, inclusive: bool = True) -> None:
+        """The hold changes due by the read at ``t_ns`` (phase 2; phase 1 if not inclusive)."""
+        if t_ns != self.cur_t:
+            self._at(t_ns)
+        self._apply(self.upd_end[self.rp0 + inclusive])
+
+    def usable(self, links: np.ndarray, t_ns: int) -> np.ndarray:
+        """Whether the receiver holds a message on each of ``links`` young enough to use."""
+        ok = self.held[links]
+        if not math.isinf(self.max_age_ns):
+            ok &= (t_ns - self.held_sent[links]) <= self.max_age_ns
+        return ok
+
+    def _prepare(self, carried: np.ndarray) -> None:
+        carried = np.sort(carried)
+        C, first = len(carried), self.block_first_id
+        # the carried messages' payloads, from the previous block's rows
+        prev_first, prev_carried = self._first, self._carried
+        rows = np.where(
+            carried >= prev_first,
+            len(prev_carried) + carried - prev_first,
+            np.searchsorted(prev_carried, carried),
+        )
+        self._width = A = 0 if self.block_lost is None else self.block_lost.shape[1]
+        size = C + (self.k1 - self.k0) * A
+        px, pe = np.empty(size), np.empty(size)
+        px[:C], pe[:C] = self._px[rows], self._pe[rows]
+        self._px, self._pe, self._carried, self._first = px, pe, carried, first
+        ids = self.upd_id
+        self._rows = np.where(ids >= first, C + ids - first, np.searchsorted(carried, ids))
+
+    def _apply(self, upto: int) -> None:
+        lo = self.applied
+        if upto <= lo:
+            return
+        links, rows = self.upd_link[lo:upto], self._rows[lo:upto]
+        self.held[links] = True
+        self.held_sent[links] = self.upd_sent[lo:upto]
+        self.held_x[links] = self._px[rows]
+        self.held_e[links] = self._pe[rows]
+        self.applied = upto
+
+    def _forget(self, links: list[int]) -> None:
+        self.held[np.array(links, dtype=np.int64)] = False

@@ -229,3 +229,16 @@ class StreamBank:
             out = self.buf[idx, rows[:, None]]
         np.put(pos, rows, p + k)
         return out
+
+    def take_block(self, rows: np.ndarray, k: int) -> np.ndarray:
+        """:meth:`take` of ``k`` draws for each of ``rows``, transposed: shape (k, len(rows))."""
+        if not len(rows):
+            return np.empty((k, 0))
+        p = np.take(self.pos, rows)
+        p0 = int(p[0])
+        if p0 + k > self.block or not (p == p0).all():
+            return self.take(rows, k).T
+        # every row at one position (rows sent together): a slice of values, then the rows
+        out = np.take(self.buf[p0 : p0 + k], rows, axis=1)
+        np.put(self.pos, rows, p0 + k)
+        return out

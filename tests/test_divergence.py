@@ -124,7 +124,7 @@ def test_nan_in_a_neighbours_message_ends_the_run_as_diverged(make, monkeypatch,
     diverged already), so it is injected: from t = 0.5 s agent 0's messages carry s = NaN.
     They arrive 1 ms later; its neighbours' inputs are then not finite and the run ends there,
     with finite tables up to that instant and no warning."""
-    from fwat_des import network, network_vec, schedule
+    from fwat_des import network, schedule
 
     at = 500_000_000  # ns
     if engine in ("agents", "scalar"):  # the same broadcast(src, dsts, seq, t, payload)
@@ -137,8 +137,9 @@ def test_nan_in_a_neighbours_message_ends_the_run_as_diverged(make, monkeypatch,
             return orig(self, src, dsts, seq, t_ns, payload)
 
         monkeypatch.setattr(cls, "broadcast", corrupt)
-    else:
-        orig_v = network_vec.VectorNetwork.broadcast
+    else:  # the vector engine's broadcast(links, seq, t, s, x, e); synchronous: scheduled
+        vcls = schedule.ScheduledVectorNetwork
+        orig_v = vcls.broadcast
 
         def corrupt(self, links, seq, t_ns, s, x, e):
             if t_ns >= at:
@@ -146,7 +147,7 @@ def test_nan_in_a_neighbours_message_ends_the_run_as_diverged(make, monkeypatch,
                 s, e = np.where(bad, np.nan, s), np.where(bad, np.inf, e)  # e^NaN as exp() says
             return orig_v(self, links, seq, t_ns, s, x, e)
 
-        monkeypatch.setattr(network_vec.VectorNetwork, "broadcast", corrupt)
+        monkeypatch.setattr(vcls, "broadcast", corrupt)
     sc = make(
         {
             "agents.n": 6,

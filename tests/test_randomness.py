@@ -164,3 +164,19 @@ def test_stream_bank_scales_raw_draws_like_the_scalar_model():
     want = model.sample(model.rng, 12).tolist()
     assert got == want
     assert all(0.001 <= v < 0.004 for v in got)
+
+
+@pytest.mark.parametrize("block", [3, 16])
+def test_stream_bank_block_takes_are_the_streams_draws(block):
+    """``take_block`` (k draws of many rows, rows side by side) hands out each row's next
+    draws, at equal positions (its slice path) and unequal ones (its fallback)."""
+    ids = np.array([[0, 1], [1, 0], [4, 2], [2, 4]])
+    uniforms = lambda r, out: r.random(out=out)  # noqa: E731
+    bank = StreamBank(5, "delay", ids, uniforms, block=block)
+    refs = [BufferedDraws(stream(5, "delay", *row), lambda r, n: r.random(n)) for row in ids]
+    order = np.array([2, 0, 3, 1])  # the rows in another order than the bank's
+    for k, rows in [(2, order), (1, order[:2]), (block, order), (1, order), (block - 1, order)]:
+        out = bank.take_block(rows, k)
+        assert out.shape == (k, len(rows))
+        for col, r in enumerate(rows.tolist()):
+            assert out[:, col].tolist() == [refs[r].next() for _ in range(k)]
