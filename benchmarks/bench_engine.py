@@ -134,6 +134,7 @@ def bench_p3(sizes, samples_total, repeats):
     for n in sizes:
         samples = max(100, samples_total // n)
         sc = p1_scenario(n, samples, messages=False)
+        fd.simulate(p1_scenario(n, 10, messages=False))  # warm up: first-call imports
         e = statistics.median(engine_seconds(sc) for _ in range(repeats))
         per[n] = 1e6 * e / (n * samples)
     lo, hi = min(per.values()), max(per.values())

@@ -11,9 +11,10 @@ as the last agent has joined: :class:`Joining`), as numpy operations over them
    :class:`~fwat_des.dynamics.SingleIntegratorArrays`); the relative measurements (exact, with
    noise, or from messages that arrived before t) and their sums s_i, added neighbour by
    neighbour in neighbour order as ``agent.py`` adds them; the messages, in the order the
-   per-agent engine sends them (:meth:`~fwat_des.network_vec.VectorNetwork.broadcast`);
-2. the arrivals due at t, zero-delay messages of this instant included
-   (:meth:`~fwat_des.network_vec.VectorNetwork.deliver`);
+   per-agent engine sends them (``network.broadcast``:
+   :class:`~fwat_des.schedule.ScheduledVectorNetwork` in a synchronous run,
+   :class:`~fwat_des.network_vec.VectorNetwork` with offsets or jitter);
+2. the arrivals due at t, zero-delay messages of this instant included (``network.deliver``);
 3. *phase 2*: the law for all members (``Law.inputs``), the guards, the divergence check,
    and the commit of the held inputs.
 

@@ -20,11 +20,15 @@ Three engines live the same life of a sample (SPEC §2) and give the same number
 * ``"agents"`` — each agent's process does its own sample's work (:mod:`fwat_des.agent`,
   :mod:`fwat_des.network`): any dynamics, any law;
 * ``"scalar"`` — each agent's process keeps its clock and joins its instant's cohort, whose
-  samples are computed together in plain Python (:mod:`fwat_des.scalar`, over the same
-  :mod:`fwat_des.network`): single integrators with any first-order law;
-* ``"vector"`` — the same cohorts, computed together in numpy (:mod:`fwat_des.cohort`,
-  :mod:`fwat_des.network_vec`): single integrators with the fwat, pal, pt-linear and linear
-  laws.
+  samples are computed together in plain Python (:mod:`fwat_des.scalar`): single integrators
+  with any first-order law;
+* ``"vector"`` — the same cohorts, computed together in numpy (:mod:`fwat_des.cohort`):
+  single integrators with the fwat, pal, pt-linear and linear laws.
+
+In a synchronous run both cohort engines get their network worked out ahead, a block of
+instants at a time (:mod:`fwat_des.schedule`: what the network does never depends on the
+states); with offsets or jitter the scalar engine takes :mod:`fwat_des.network` and the vector
+engine :mod:`fwat_des.network_vec`, message by message and instant by instant.
 
 ``engine="auto"`` (the default) takes, for synchronous sampling (no offsets, no jitter), the
 vector engine from :data:`VECTOR_MIN_AGENTS` agents on and the scalar engine below (or for the

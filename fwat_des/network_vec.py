@@ -1,5 +1,7 @@
-"""The network of the vector engine (:mod:`fwat_des.cohort`): :mod:`fwat_des.network`'s
-semantics, with every directed link's state in arrays and messages travelling in chunks.
+"""The network of the vector engine (:mod:`fwat_des.cohort`) for partial cohorts (offsets,
+jitter): :mod:`fwat_des.network`'s semantics, with every directed link's state in arrays and
+messages travelling in chunks, an instant at a time. (A synchronous run's network is worked
+out ahead instead, :mod:`fwat_des.schedule`; both draw from :class:`LinkBanks`.)
 
 The life of one message here is the life of one message there (read that module's docstring
 first); what differs is only how it is stored:

@@ -9,7 +9,9 @@ for its members, single integrators with any first-order law (:meth:`ScalarCohor
    events): its state and its neighbours' (closed forms, the same expression as
    :meth:`fwat_des.dynamics.SingleIntegrator.value`), the relative measurements (exact, with
    noise, or from messages that arrived before t) and their sum s_i, and its broadcast
-   (:meth:`fwat_des.network.Network.broadcast`: the per-agent engine's network, unchanged);
+   (``network.broadcast``: in a synchronous run the network worked out ahead,
+   :class:`fwat_des.schedule.ScheduledNetwork`; with offsets or jitter the per-agent engine's,
+   :class:`fwat_des.network.Network`: the same calls);
 2. *phase 2*, member by member in the same order: the freshest message held from each
    neighbour (arrivals up to t, zero-delay messages of this instant included), ``Law.input``,
    the guards, the divergence check and the commit.

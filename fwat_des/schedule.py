@@ -4,30 +4,32 @@ In a synchronous run (no offsets, no jitter) every agent samples at t0 + k·h, a
 with neighbours sends to each of them at every instant. Everything the network does with those
 messages — their fates, when they arrive, which are delivered and which stale, which one each
 receiver holds at each read — depends on the sample instants, the topology schedule and the
-links' streams, never on the agents' states. Only the payloads do. So this module computes the
-network's part for a block of instants at once (:meth:`ScheduledNetwork._block`), and the
-scalar engine's cohort step (:mod:`fwat_des.scalar`) only moves payloads:
+links' streams, never on the agents' states. Only the payloads do. So :class:`Schedule` works
+out the network's part for a block of instants at once (:meth:`Schedule._block`), and the
+cohort engines' steps (:mod:`fwat_des.scalar`, :mod:`fwat_des.cohort`) only move payloads,
+through a front end (:class:`ScheduledNetwork` in lists, :class:`ScheduledVectorNetwork` in
+arrays):
 
-* a **broadcast** stores the sender's payload for the instant (one payload for all its links);
-* a **read** (:meth:`ScheduledNetwork.held_all`) first applies the block's *hold changes* due
-  by then ("link ℓ now holds the message sent at instant k"), then returns the held payloads.
+* a **broadcast** stores the senders' payloads for the instant;
+* a **read** first applies the block's *hold changes* due by then ("link ℓ now holds the
+  message sent at instant k"), then reads the held payloads.
 
 The semantics are :mod:`fwat_des.network`'s, message by message (read its docstring first);
-``tests/test_engines.py`` holds the two to the same tables, bit for bit:
+``tests/test_engines.py`` holds the engines to the same tables, bit for bit:
 
 1. **send**: each link draws its messages' fates (delay, loss) from its own streams, in send
-   order: the block's draws are the stream's next ones (:class:`fwat_des.network.Link`'s
-   models, :meth:`~fwat_des.network.Network.link`); a message sent in an outage is lost.
-   A block's messages are logged in send order (instant, sender, neighbour) as it is worked out.
+   order (:class:`fwat_des.network_vec.LinkBanks`: the values :class:`fwat_des.network.Link`
+   draws); a message sent in an outage is lost. A block's messages are logged in send order
+   (instant, sender, neighbour) as the block is worked out.
 2. **arrival**: per link in arrival order (ties by send time), a message newer by send time than
    all delivered before is ``delivered`` and becomes the held one, else ``stale``. A message
    arriving strictly between two instants is seen by both phases of the next; one arriving at
    an instant only by its phase 2. Arrivals after a block's last instant wait for the next.
-3. **link removed** (:meth:`ScheduledNetwork.remove_edges`, between blocks: a block never
-   crosses a topology switch): arrivals before the removal are delivered, the receiver forgets
-   the held message, what is in flight is dropped (``link_down``) or left to arrive.
-4. **end of run** (:meth:`ScheduledNetwork.finish`): a run that stops early (divergence) never
-   sent the block's later messages, and its messages arriving after the stop are in flight.
+3. **link removed** (:meth:`Schedule.remove_edges`, between blocks: a block never crosses a
+   topology switch): arrivals before the removal are delivered, the receiver forgets the held
+   message, what is in flight is dropped (``link_down``) or left to arrive.
+4. **end of run** (:meth:`Schedule.finish`): a run that stops early (divergence) never sent the
+   block's later messages, and its messages arriving after the stop are in flight.
 """
 
 from __future__ import annotations
@@ -57,9 +59,10 @@ class Schedule:
     b (arrivals strictly before it), ``2·b + 1`` its phase 2 (arrivals up to it).
     """
 
-    #: messages worked out at a time, about (a block has 16 to 1024 instants; fewer at a
-    #: topology switch and at the end)
-    BLOCK_MESSAGES = 2**18
+    #: messages worked out at a time, about: a block has BLOCK_MIN to 1024 instants (fewer
+    #: at a topology switch and at the end). Speed only; small blocks stay in cache
+    BLOCK_MESSAGES = 2**14
+    BLOCK_MIN = 16
 
     def __init__(self, sc, topology, t0_ns: int, h_ns: int, end_ns: int, *, sends: bool):
         self.topology = topology
@@ -178,7 +181,7 @@ class Schedule:
         seg_k = topo.segment_index(t_first)
         stop = topo.segments[seg_k].stop_ns
         links = self._send_order(topo.neighbours_of_segment(seg_k)) if self.sends else _EMPTY
-        size = max(16, min(1024, self.BLOCK_MESSAGES // max(len(links), 1)))
+        size = max(self.BLOCK_MIN, min(1024, self.BLOCK_MESSAGES // max(len(links), 1)))
         k1 = max(min(self.instants, k0 + size, -((t0 - stop) // h)), k0 + 1)
         self.k0, self.k1 = k0, k1
         B = k1 - k0
