@@ -129,13 +129,15 @@ def bench_p1_p2(n, samples, repeats):
     return out
 
 
-def bench_p3(sizes, samples_total, repeats):
+def bench_p3(sizes, samples, repeats):
+    """Every n runs ``samples`` samples per agent (the same run length: total cost linear in
+    n means flat µs per agent-sample); small runs repeat more, up to 10⁶ agent-samples."""
     per = {}
     for n in sizes:
-        samples = max(100, samples_total // n)
         sc = p1_scenario(n, samples, messages=False)
         fd.simulate(p1_scenario(n, 10, messages=False))  # warm up: first-call imports
-        e = statistics.median(engine_seconds(sc) for _ in range(repeats))
+        reps = min(25, max(repeats, 1_000_000 // (n * samples)))
+        e = statistics.median(engine_seconds(sc) for _ in range(reps))
         per[n] = 1e6 * e / (n * samples)
     lo, hi = min(per.values()), max(per.values())
     mid = statistics.median(per.values())
@@ -144,7 +146,7 @@ def bench_p3(sizes, samples_total, repeats):
     return [
         row(
             "P3",
-            "µs per agent-sample across n (6-regular)",
+            f"µs per agent-sample across n (6-regular, {samples} samples each)",
             figure,
             "flat within ±30%",
             spread <= 0.30,
@@ -283,9 +285,7 @@ def main(argv=None) -> int:
     plan = {
         "P1": lambda: bench_p1_p2(1000, 300 if q else 4000, 3),
         "P3": lambda: bench_p3(
-            [10, 100, 1000] if q else [10, 100, 1000, 10000],
-            200_000 if q else 1_000_000,
-            1 if q else 2,
+            [10, 100, 1000] if q else [10, 100, 1000, 10000], 200 if q else 1000, 1 if q else 3
         ),
         "P4": lambda: bench_p4(3 if q else 5),
         "P5": lambda: bench_p5(8 if q else 40, samples=300 if q else 1000),

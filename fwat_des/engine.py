@@ -134,6 +134,15 @@ class Simulation:
             return min(max(u, -limit), limit)
         return u
 
+    def guarded_many(self, t_ns: int, us: list[float]) -> list[float]:
+        """:meth:`guarded` of each of ``us``, inputs at ``t_ns``."""
+        if t_ns >= self.freeze_ns:
+            return [0.0] * len(us)
+        limit = self.input_limit
+        if limit is None:
+            return us
+        return [u if math.isnan(u) else min(max(u, -limit), limit) for u in us]
+
     # shared events ---------------------------------------------------------------------
     def sample(self, t_ns: int) -> Event:
         """The sample event at ``t_ns``, shared by every agent sampling then.

@@ -88,6 +88,11 @@ class Law:
     def input(self, t_ns: int, s: float, rel: list[float], received: list[float]) -> float:
         raise NotImplementedError
 
+    def input_many(self, t_ns: int, sums, rels, receiveds) -> list[float]:
+        """:meth:`input` for many agents at ``t_ns`` (the scalar engine's cohorts): the same
+        numbers, agent by agent; a law may do its per-instant part once."""
+        return [self.input(t_ns, s, r, rc) for s, r, rc in zip(sums, rels, receiveds, strict=True)]
+
 
 class FwAT(Law):
     """``u_i = g(t) Σ_{j∈N_i} (e^{s_i} − e^{s_j})`` — the paper's eq. (our_consensus_law)."""
@@ -104,6 +109,22 @@ class FwAT(Law):
         for sj in received:
             total += es - (math.exp(sj) if sj < EXP_MAX else math.inf)  # exp(sj), inline
         return self.gain(t_ns) * total
+
+    def input_many(self, t_ns, sums, rels, receiveds):
+        if t_ns >= self.tf_ns:
+            return [0.0] * len(sums)
+        g = self.gain(t_ns)
+        out = []
+        for s, received in zip(sums, receiveds, strict=True):
+            if not received:
+                out.append(0.0)
+                continue
+            es = exp(s)
+            total = 0.0
+            for sj in received:
+                total += es - (math.exp(sj) if sj < EXP_MAX else math.inf)
+            out.append(g * total)
+        return out
 
     def inputs(self, t_ns, s, es, count, ok, esj):
         if t_ns >= self.tf_ns:

@@ -410,6 +410,17 @@ class Network:
             else:
                 insort(pending, msg, key=_arrival_order)
 
+    def broadcast_many(self, srcs, adj, seq, t_ns: int, payloads) -> None:
+        """:meth:`broadcast` of each of ``srcs`` with neighbours, in order: ``adj[i]``,
+        ``seq[i]`` and its payload (the scalar engine's cohorts)."""
+        for i, payload in zip(srcs, payloads, strict=True):
+            if adj[i]:
+                self.broadcast(i, adj[i], seq[i], t_ns, payload)
+
+    def held_many(self, dsts, adj, t_ns: int, *, inclusive: bool = True) -> list[list[Any]]:
+        """:meth:`held_all` of each of ``dsts`` from its neighbours ``adj[i]``, in order."""
+        return [self.held_all(i, adj[i], t_ns, inclusive=inclusive) for i in dsts]
+
     def held_all(self, dst: int, srcs, t_ns: int, *, inclusive: bool = True) -> list[Any]:
         """The payloads ``dst`` holds from each of ``srcs`` at ``t_ns``, in order, skipping
         those it holds none from (never heard, or heard longer ago than ``max_age``)."""

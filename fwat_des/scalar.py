@@ -80,41 +80,49 @@ class ScalarCohorts(Joining):
             xt = [x[j] + u[j] * ((t - tk[j]) / NS_PER_S) for j in range(self.n)]
         else:  # a partial cohort (offsets, jitter): the states it reads, as it reads them
             xt = _States(x, u, tk, t)
-        seq, noise, noise_draws = self.seq, self.noise, self.noise_draws
-        by_messages, sends = self.by_messages, self.sends
-        held_all, broadcast = net.held_all, net.broadcast
-        # phase 1: sense and send, member by member -------------------------------------
-        sensed = []
-        for i in members:
-            nbrs = adj[i]
-            xi = xt[i]
-            if by_messages:
-                rel = [msg[1] - xi for msg in held_all(i, nbrs, t, inclusive=False)]
-            else:
-                rel = [xt[j] - xi for j in nbrs]
-            if noise_draws is not None:
-                draw = noise_draws[i].next
-                rel = [r + noise * draw() for r in rel]
+        # phase 1: sense and send, member by member (each member's reads come before any
+        # member's sends: they see arrivals strictly before t, and no message sent at t is one)
+        if self.by_messages:
+            held = net.held_many(members, adj, t, inclusive=False)
+            rels = [[msg[1] - xt[i] for msg in h] for i, h in zip(members, held, strict=True)]
+        else:
+            rels = []
+            for i in members:
+                xi = xt[i]
+                rels.append([xt[j] - xi for j in adj[i]])
+        if self.noise_draws is not None:
+            noise = self.noise
+            for k, i in enumerate(members):
+                draw = self.noise_draws[i].next
+                rels[k] = [r + noise * draw() for r in rels[k]]
+        sums = []
+        for rel in rels:
             s = 0.0
             for r in rel:
                 s += r
-            sensed.append((s, rel))
-            if sends and nbrs:
-                broadcast(i, nbrs, seq[i], t, (s, xi))
+            sums.append(s)
+        if self.sends:
+            net.broadcast_many(
+                members, adj, self.seq, t, [(s, xt[i]) for i, s in zip(members, sums, strict=True)]
+            )
+        seq = self.seq
+        for i in members:
             seq[i] += 1
-        # phase 2: read what is held, compute, hold, member by member --------------------
-        law_input = law.input
-        receives = law.sends
-        guarded, blowup = sim.guarded, sim.blowup
-        isfinite = math.isfinite
-        max_abs = self.max_abs
-        for i, (s, rel) in zip(members, sensed, strict=True):
-            received = [msg[0] for msg in held_all(i, adj[i], t)] if receives else []
-            try:
-                ui = law_input(t, s, rel, received)
-            except (OverflowError, ZeroDivisionError):
-                ui = math.nan
-            ui = guarded(t, ui)
+        # phase 2: read what is held, compute, hold ---------------------------------------
+        if law.sends:
+            received = [[msg[0] for msg in h] for h in net.held_many(members, adj, t)]
+        else:
+            received = [[]] * len(members)
+        try:
+            us = law.input_many(t, sums, rels, received)
+        except (OverflowError, ZeroDivisionError):  # find whose, and give it NaN
+            us = [
+                _input_or_nan(law, t, s, r, rc)
+                for s, r, rc in zip(sums, rels, received, strict=True)
+            ]
+        us = sim.guarded_many(t, us)
+        isfinite, blowup, max_abs = math.isfinite, sim.blowup, self.max_abs
+        for i, ui in zip(members, us, strict=True):
             xi = xt[i]
             if not (isfinite(ui) and isfinite(xi) and abs(xi) <= blowup):
                 sim.diverge(t, f"agent {i}: u = {ui:.6g}, x = {xi:.6g}")
@@ -124,6 +132,13 @@ class ScalarCohorts(Joining):
             x[i] = xi  # SingleIntegrator.commit, with the state at t already in hand
             tk[i] = t
             u[i] = ui
+
+
+def _input_or_nan(law, t: int, s: float, rel: list[float], received: list[float]) -> float:
+    try:
+        return law.input(t, s, rel, received)
+    except (OverflowError, ZeroDivisionError):
+        return math.nan
 
 
 class _States(dict):

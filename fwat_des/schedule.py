@@ -59,10 +59,10 @@ class Schedule:
     b (arrivals strictly before it), ``2·b + 1`` its phase 2 (arrivals up to it).
     """
 
-    #: messages worked out at a time, about: a block has BLOCK_MIN to 1024 instants (fewer
-    #: at a topology switch and at the end). Speed only; small blocks stay in cache
+    #: messages worked out at a time, about: a block has BLOCK_MIN to BLOCK_MAX instants
+    #: (fewer at a topology switch and at the end). Speed only; small blocks stay in cache
     BLOCK_MESSAGES = 2**14
-    BLOCK_MIN = 16
+    BLOCK_MIN, BLOCK_MAX = 16, 1024
 
     def __init__(self, sc, topology, t0_ns: int, h_ns: int, end_ns: int, *, sends: bool):
         self.topology = topology
@@ -181,7 +181,8 @@ class Schedule:
         seg_k = topo.segment_index(t_first)
         stop = topo.segments[seg_k].stop_ns
         links = self._send_order(topo.neighbours_of_segment(seg_k)) if self.sends else _EMPTY
-        size = max(self.BLOCK_MIN, min(1024, self.BLOCK_MESSAGES // max(len(links), 1)))
+        size = self.BLOCK_MESSAGES // max(len(links), 1)
+        size = max(self.BLOCK_MIN, min(self.BLOCK_MAX, size))
         k1 = max(min(self.instants, k0 + size, -((t0 - stop) // h)), k0 + 1)
         self.k0, self.k1 = k0, k1
         B = k1 - k0
@@ -193,16 +194,17 @@ class Schedule:
         self.verdicts = (ids, arr, delivered)
         # hold changes: each delivered message, for the reads from the first instant at or
         # after its arrival (phase 1 only if it arrived strictly before that instant); of a
-        # link's changes due by the same read, only the last (its newest) is kept. The due
-        # messages are in ``fl``'s order (by link, in send order on each), so the changes of
-        # one link come in arrival order (delivered ones arrive in send order)
+        # link's changes due by the same read, only the last (its newest) is kept. ``_arrive``
+        # gives the due messages by link, in send order on each, so the changes of one link
+        # come in arrival order (delivered ones arrive in send order)
         a, s, lk, mid = arr[delivered], sent[delivered], link[delivered], ids[delivered]
         b = np.maximum(-((t_first - a) // h), 0)
         window = 2 * b + (t_first + b * h == a)
         last = np.ones(len(lk), dtype=bool)
         last[:-1] = (lk[1:] != lk[:-1]) | (window[1:] != window[:-1])
         window = window[last]
-        by_window = np.argsort(window.astype(np.int16 if B < 2**14 else np.int32), kind="stable")
+        # (windows < 2·BLOCK_MAX: a stable sort of int16 keys is a radix sort)
+        by_window = np.argsort(window.astype(np.int16), kind="stable")
         order = np.flatnonzero(last)[by_window]
         self.upd_link, self.upd_sent, self.upd_id = lk[order], s[order], mid[order]
         self.upd_end = np.searchsorted(window[by_window], np.arange(2 * B), side="right").tolist()
@@ -263,11 +265,11 @@ class Schedule:
         if log.record:
             log.size -= m
         self.next_id = cut
-        sent = self.fl[3] < cut
-        self.fl = tuple(a[sent] for a in self.fl)
+        kept = self.fl[3] < cut
+        self.fl = tuple(a[kept] for a in self.fl)
         ids, arr, delivered = self.verdicts
-        sent = ids < cut
-        self.verdicts = (ids[sent], arr[sent], delivered[sent])
+        kept = ids < cut
+        self.verdicts = (ids[kept], arr[kept], delivered[kept])
 
     # arrivals ---------------------------------------------------------------------------
     def _arrive(self, due: np.ndarray):
@@ -322,33 +324,41 @@ class ScheduledNetwork(Schedule):
         self.cur: list[Any] = []
         self._ul: list[int] = []
         self._uk: list[int] = []
-        self._in: list[tuple[list[int], list[int]] | None] = [None] * self.n
+        self._ins: dict[int, list[list[int]]] = {}  # id(neighbour lists) -> in-links
 
-    def broadcast(self, src: int, dsts: list[int], seq: int, t_ns: int, payload: Any) -> None:
-        """Agent ``src`` sends ``payload`` to its neighbours at ``t_ns``: the block has the
-        messages already; the payload is kept for their reads."""
+    def broadcast_many(self, srcs, adj, seq, t_ns: int, payloads) -> None:
+        """Agents ``srcs`` send their ``payloads`` to their neighbours at ``t_ns``
+        (:meth:`fwat_des.network.Network.broadcast_many`): the block has the messages
+        already; the payloads are kept for their reads."""
         if t_ns != self.cur_t:
             self._at(t_ns)
-        self.cur[src] = payload
+        cur = self.cur
+        for i, payload in zip(srcs, payloads, strict=True):
+            cur[i] = payload
 
-    def held_all(self, dst: int, srcs: list[int], t_ns: int, *, inclusive: bool = True):
-        """The payloads ``dst`` holds from each of ``srcs`` at ``t_ns`` (arrivals up to ``t_ns``,
-        or strictly before it), in order, skipping those it holds none from (never heard, or
-        heard longer ago than ``max_age``): :meth:`fwat_des.network.Network.held_all`."""
+    def held_many(self, dsts, adj, t_ns: int, *, inclusive: bool = True) -> list[list[Any]]:
+        """The payloads each of ``dsts`` holds from each of its neighbours ``adj[i]`` at
+        ``t_ns`` (arrivals up to ``t_ns``, or strictly before it), in order, skipping those it
+        holds none from (never heard, or heard longer ago than ``max_age``):
+        :meth:`fwat_des.network.Network.held_many`."""
         if t_ns != self.cur_t:
             self._at(t_ns)
         upto = self.upd_end[self.rp0 + inclusive]
         if self.applied < upto:
             self._apply(upto)
-        c = self._in[dst]
-        if c is None or c[0] is not srcs:
-            c = self._in[dst] = (srcs, [self.link_id[(s, dst)] for s in srcs])
+        ins = self._ins.get(id(adj))
+        if ins is None:  # per receiver, the links from its neighbours, in neighbour order
+            ids = self.link_id
+            ins = self._ins[id(adj)] = [[ids[(j, i)] for j in nbrs] for i, nbrs in enumerate(adj)]
         held = self.held
         if self.max_age_ns == math.inf:
-            return [p for p in map(held.__getitem__, c[1]) if p is not None]
+            return [[p for p in map(held.__getitem__, ins[i]) if p is not None] for i in dsts]
         oldest = t_ns - self.max_age_ns
         t0, h, held_k = self.t0, self.h, self.held_k
-        return [held[k] for k in c[1] if held[k] is not None and t0 + held_k[k] * h >= oldest]
+        return [
+            [held[k] for k in ins[i] if held[k] is not None and t0 + held_k[k] * h >= oldest]
+            for i in dsts
+        ]
 
     def _instant(self, k: int) -> None:
         self.cur = self.pay[k] = [None] * self.n

@@ -127,16 +127,27 @@ def test_nan_in_a_neighbours_message_ends_the_run_as_diverged(make, monkeypatch,
     from fwat_des import network, schedule
 
     at = 500_000_000  # ns
-    if engine in ("agents", "scalar"):  # the same broadcast(src, dsts, seq, t, payload)
-        cls = network.Network if engine == "agents" else schedule.ScheduledNetwork
-        orig = cls.broadcast
+    if engine == "agents":
+        orig = network.Network.broadcast
 
         def corrupt(self, src, dsts, seq, t_ns, payload):
             if src == 0 and t_ns >= at:
                 payload = (float("nan"), *payload[1:])
             return orig(self, src, dsts, seq, t_ns, payload)
 
-        monkeypatch.setattr(cls, "broadcast", corrupt)
+        monkeypatch.setattr(network.Network, "broadcast", corrupt)
+    elif engine == "scalar":  # synchronous: the network worked out ahead
+        orig_many = schedule.ScheduledNetwork.broadcast_many
+
+        def corrupt_many(self, srcs, adj, seq, t_ns, payloads):
+            if t_ns >= at:
+                payloads = [
+                    (float("nan"), *p[1:]) if i == 0 else p
+                    for i, p in zip(srcs, payloads, strict=True)
+                ]
+            return orig_many(self, srcs, adj, seq, t_ns, payloads)
+
+        monkeypatch.setattr(schedule.ScheduledNetwork, "broadcast_many", corrupt_many)
     else:  # the vector engine's broadcast(links, seq, t, s, x, e); synchronous: scheduled
         vcls = schedule.ScheduledVectorNetwork
         orig_v = vcls.broadcast

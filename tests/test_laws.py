@@ -162,3 +162,24 @@ def test_fwat_overflow_is_not_an_exception():
     law = law_of("fwat")
     u = law.input(0, 800.0, [800.0], [-800.0])
     assert math.isinf(u) and u > 0
+
+
+@pytest.mark.parametrize("name", sorted(PARAMS))
+def test_input_many_is_input_agent_by_agent(name):
+    """The scalar engine's ``input_many`` gives each agent exactly ``input``'s number: with
+    neighbours, without (an agent alone, no message heard), after tf, with a huge sum."""
+    law = law_of(name, gain_cap=30.0)
+    g = nx.gnp_random_graph(8, 0.4, seed=4)
+    adj = [sorted(g.neighbors(i)) for i in range(8)] + [[]]
+    x = np.random.default_rng(4).uniform(0, 1, 9)
+    rels = [[x[j] - x[i] for j in adj[i]] for i in range(9)]
+    sums = [sum(r) for r in rels]
+    received = [[sums[j] for j in adj[i]] for i in range(9)]
+    received[0] = []  # neighbours never heard from
+    sums[1], received[2] = 800.0, [800.0, *received[2]]  # e^s overflows to inf
+    for t in (0.0, 2.7, TF - 1e-6, TF, TF + 1.0):
+        t_ns = to_ns(t)
+        want = [law.input(t_ns, s, r, rc) for s, r, rc in zip(sums, rels, received, strict=True)]
+        got = law.input_many(t_ns, sums, rels, received)
+        assert len(got) == 9
+        assert [repr(v) for v in got] == [repr(v) for v in want]  # bit for bit, inf and NaN too
