@@ -37,6 +37,7 @@ other first-order laws); the agents engine otherwise.
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from collections.abc import Callable
@@ -218,7 +219,16 @@ class Simulation:
             env.process(agent.run())
         env.process(self.topology_process())
         env.process(self.log_process())
-        env.run(until=self.done)
+        # Python's cyclic collector would walk every live process, event and array at each
+        # of its passes. A run makes no cyclic garbage as it goes (its own structure is
+        # collected after it; tests/test_invariants.py), so the collector waits for the end.
+        collecting = gc.isenabled()
+        gc.disable()
+        try:
+            env.run(until=self.done)
+        finally:
+            if collecting:
+                gc.enable()
         self.network.finish(self.stop_ns)
 
 

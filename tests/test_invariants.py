@@ -322,3 +322,45 @@ def test_disagreement_is_the_same_whatever_the_row_order(make):
     uneven = disagreement(st.iloc[1:])  # one t with fewer rows: the groupby path
     assert uneven.iloc[0] == st[st.t == 0.0].x.iloc[1:].max() - st[st.t == 0.0].x.iloc[1:].min()
     assert uneven.iloc[1:].equals(fast.iloc[1:])
+
+
+@pytest.mark.parametrize("engine", ["agents", "scalar", "vector"])
+def test_a_run_makes_no_cyclic_garbage_as_it_goes(make, engine):
+    """The engine pauses Python's cyclic collector during a run, which is only sound if a run
+    makes no reference cycles per sample: what a collection finds right after a run must not
+    grow with its length (10× the samples here: one cycle per agent-sample would leave 16 000),
+    and the collector's state is given back as it was."""
+    import gc
+
+    from fwat_des.engine import Simulation
+
+    def cycles_after(end: float) -> int:
+        sc = make(
+            {
+                "agents.n": 8,
+                "time.end": end,
+                "network.delay": {"model": "uniform", "low": 0.0, "high": 0.002},
+            },
+            topology={"graphs": {"c": {"generator": "cycle"}}, "schedule": [[0.0, "c"]]},
+        )
+        gc.collect()
+        gc.disable()
+        try:
+            sim = Simulation(sc, engine=engine)
+            sim.run()
+            found = gc.collect()  # with the run itself alive: only what it threw away
+            del sim
+            return found
+        finally:
+            gc.enable()
+
+    short, long = cycles_after(0.2), cycles_after(2.0)
+    assert long <= short + 50
+    assert long < 1000
+    assert gc.isenabled()
+    gc.disable()
+    try:
+        fd.simulate(make({"time.end": 0.05}), engine=engine)
+        assert not gc.isenabled()  # a caller's disabled collector stays disabled
+    finally:
+        gc.enable()
