@@ -93,7 +93,7 @@ class _Operators:
         """``L @ x``; for a sparse L and one state vector, SciPy's own kernel called directly
         (the sampled reference's inner loop, twice per sample for fwat)."""
         L = self.L
-        if _csr_matvec is None or x.ndim != 1 or not sp.issparse(L):
+        if _csr_matvec is None or x.ndim != 1 or not isinstance(L, sp.csr_matrix):
             return L @ x
         y = np.zeros(len(x))
         _csr_matvec(L.shape[0], L.shape[1], L.indptr, L.indices, L.data, x, y)
@@ -267,8 +267,16 @@ def sampled(scenario: Scenario) -> pd.DataFrame:
     X = np.empty((len(log_ns), n))
     U = np.empty((len(log_ns), n))
     zeros = np.zeros(n)
+    step = np.empty(n)
     x = np.array(initial_states(sc)["x"], dtype=float)
     row, diverged_at = 0, None
+    # the samples of the log rows as Python ints (one comparison per sample), and the first
+    # sample whose input is 0 (freeze_before, tf)
+    log_k, log_t = sample_of_log.tolist() + [-1], log_ns.tolist()
+    quiet_ns = min(
+        freeze_ns if freeze_ns is not None else math.inf, tf_ns if law.has_tf else math.inf
+    )
+    drift, clip, cap = law.drift, law.input_limit is not None, law.gain_cap
     # the operators of the current topology segment, looked up again only past its end
     ops, seg_stop = None, t0_ns  # (t0 ≥ seg_stop: the first sample looks it up)
     stops = [seg.stop_ns for seg in topo.segments]
@@ -280,29 +288,30 @@ def sampled(scenario: Scenario) -> pd.DataFrame:
             if not x.dot(x) <= half2 and not np.abs(x).max() <= blowup:
                 diverged_at = to_s(t_k)
                 break
-            if (freeze_ns is not None and t_k >= freeze_ns) or (law.has_tf and t_k >= tf_ns):
+            if t_k >= quiet_ns:
                 u = zeros
             else:
                 if t_k >= seg_stop:
                     seg = topo.segment_index(t_k)
                     ops, seg_stop = ops_cache.of_segment(seg), stops[seg]
-                u = law.drift(x, ops)
+                u = drift(x, ops)
                 if law.has_tf:
                     g = law.c / ((tf_ns - t_k) / NS_PER_S)
-                    if law.gain_cap is not None:
-                        g = min(g, law.gain_cap)
+                    if cap is not None:
+                        g = min(g, cap)
                     u *= g
-                u = law.clip(u)
+                if clip:
+                    u = law.clip(u)
                 # u·u is non-finite if an element is (and, rarely, if it overflows)
                 if not math.isfinite(u.dot(u)) and not np.isfinite(u).all():
                     diverged_at = to_s(t_k)
                     break
-            while row < len(log_ns) and sample_of_log[row] == k:
-                X[row] = x + u * ((int(log_ns[row]) - t_k) / NS_PER_S)
+            while log_k[row] == k:
+                X[row] = x + u * ((log_t[row] - t_k) / NS_PER_S)
                 U[row] = u
                 row += 1
             if k < last_sample:
-                x = x + u * dt
+                x += np.multiply(u, dt, out=step)  # x + u·dt, in place
         bad = ~np.all(np.isfinite(X[:row]), axis=1)  # a held input overflowing before t_{k+1}
         if bad.any():
             row = int(np.argmax(bad))
