@@ -1,6 +1,6 @@
 """Engine benchmark: every row of the performance issue, measured side by side in one run.
 
-    python benchmarks/bench_engine.py            # full size (about 10 minutes)
+    python benchmarks/bench_engine.py            # full size (about 12 minutes)
     python benchmarks/bench_engine.py --quick    # a fast look (about 2 minutes)
     python benchmarks/bench_engine.py --json out.json
 
