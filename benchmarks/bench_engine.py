@@ -223,13 +223,13 @@ def bench_p6(n, samples):
         {**sc.to_dict(), "network": {"delay": {"model": "constant", "value": 0.0}}}, warn=False
     )
     fd.reference.sampled(sync)  # warm up: the first call imports scipy
-    e = engine_seconds(sync)
-    r = []
-    for _ in range(3):
+
+    def reference_seconds() -> float:
         t = time.perf_counter()
         fd.reference.sampled(sync)
-        r.append(time.perf_counter() - t)
-    r = statistics.median(r)
+        return time.perf_counter() - t
+
+    e, r = paired(lambda: engine_seconds(sync), reference_seconds, 3)
     return [
         row(
             "P6",
