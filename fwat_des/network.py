@@ -417,9 +417,12 @@ class Network:
             if adj[i]:
                 self.broadcast(i, adj[i], seq[i], t_ns, payload)
 
-    def held_many(self, dsts, adj, t_ns: int, *, inclusive: bool = True) -> list[list[Any]]:
-        """:meth:`held_all` of each of ``dsts`` from its neighbours ``adj[i]``, in order."""
-        return [self.held_all(i, adj[i], t_ns, inclusive=inclusive) for i in dsts]
+    def held_many(self, dsts, adj, t_ns: int, *, inclusive: bool = True, field: int):
+        """Field ``field`` of the payloads of :meth:`held_all`, for each of ``dsts`` from its
+        neighbours ``adj[i]``, in order."""
+        return [
+            [p[field] for p in self.held_all(i, adj[i], t_ns, inclusive=inclusive)] for i in dsts
+        ]
 
     def held_all(self, dst: int, srcs, t_ns: int, *, inclusive: bool = True) -> list[Any]:
         """The payloads ``dst`` holds from each of ``srcs`` at ``t_ns``, in order, skipping

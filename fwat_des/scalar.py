@@ -83,8 +83,8 @@ class ScalarCohorts(Joining):
         # phase 1: sense and send, member by member (each member's reads come before any
         # member's sends: they see arrivals strictly before t, and no message sent at t is one)
         if self.by_messages:
-            held = net.held_many(members, adj, t, inclusive=False)
-            rels = [[msg[1] - xt[i] for msg in h] for i, h in zip(members, held, strict=True)]
+            held_x = net.held_many(members, adj, t, inclusive=False, field=1)
+            rels = [[xj - xt[i] for xj in h] for i, h in zip(members, held_x, strict=True)]
         else:
             rels = []
             for i in members:
@@ -110,7 +110,7 @@ class ScalarCohorts(Joining):
             seq[i] += 1
         # phase 2: read what is held, compute, hold ---------------------------------------
         if law.sends:
-            received = [[msg[0] for msg in h] for h in net.held_many(members, adj, t)]
+            received = net.held_many(members, adj, t, field=0)  # the neighbours' s_j
         else:
             received = [[]] * len(members)
         try:

@@ -322,8 +322,9 @@ class ScheduledNetwork(Schedule):
         self.pay: dict[int, list[Any]] = {}
         self._pay_lo = 0
         self.cur: list[Any] = []
-        self._ul: list[int] = []
+        self._ul: list[int] = []  # the block's hold changes: links, send instants, senders
         self._uk: list[int] = []
+        self._us: list[int] = []
         self._ins: dict[int, list[list[int]]] = {}  # id(neighbour lists) -> in-links
 
     def broadcast_many(self, srcs, adj, seq, t_ns: int, payloads) -> None:
@@ -336,10 +337,12 @@ class ScheduledNetwork(Schedule):
         for i, payload in zip(srcs, payloads, strict=True):
             cur[i] = payload
 
-    def held_many(self, dsts, adj, t_ns: int, *, inclusive: bool = True) -> list[list[Any]]:
-        """The payloads each of ``dsts`` holds from each of its neighbours ``adj[i]`` at
-        ``t_ns`` (arrivals up to ``t_ns``, or strictly before it), in order, skipping those it
-        holds none from (never heard, or heard longer ago than ``max_age``):
+    def held_many(
+        self, dsts, adj, t_ns: int, *, inclusive: bool = True, field: int
+    ) -> list[list[Any]]:
+        """Field ``field`` of the payloads each of ``dsts`` holds from each of its neighbours
+        ``adj[i]`` at ``t_ns`` (arrivals up to ``t_ns``, or strictly before it), in order,
+        skipping those it holds none from (never heard, or heard longer ago than ``max_age``):
         :meth:`fwat_des.network.Network.held_many`."""
         if t_ns != self.cur_t:
             self._at(t_ns)
@@ -350,13 +353,13 @@ class ScheduledNetwork(Schedule):
         if ins is None:  # per receiver, the links from its neighbours, in neighbour order
             ids = self.link_id
             ins = self._ins[id(adj)] = [[ids[(j, i)] for j in nbrs] for i, nbrs in enumerate(adj)]
-        held = self.held
+        held, f = self.held, field
         if self.max_age_ns == math.inf:
-            return [[p for p in map(held.__getitem__, ins[i]) if p is not None] for i in dsts]
+            return [[p[f] for p in map(held.__getitem__, ins[i]) if p is not None] for i in dsts]
         oldest = t_ns - self.max_age_ns
         t0, h, held_k = self.t0, self.h, self.held_k
         return [
-            [held[k] for k in ins[i] if held[k] is not None and t0 + held_k[k] * h >= oldest]
+            [held[k][f] for k in ins[i] if held[k] is not None and t0 + held_k[k] * h >= oldest]
             for i in dsts
         ]
 
@@ -367,6 +370,7 @@ class ScheduledNetwork(Schedule):
         t0, h = self.t0, self.h
         self._ul = self.upd_link.tolist()
         self._uk = ((self.upd_sent - t0) // h).tolist()
+        self._us = self.banks.src[self.upd_link].tolist()
         # forget the payloads no message still to be read was sent with
         keep = min(self._uk, default=self.k0)
         if len(self.fl[1]):
@@ -377,12 +381,17 @@ class ScheduledNetwork(Schedule):
         self._pay_lo = max(self._pay_lo, keep)
 
     def _apply(self, upto: int) -> None:
-        held, held_k, pay, src_of = self.held, self.held_k, self.pay, self.src_of
-        ul, uk = self._ul, self._uk
-        for m in range(self.applied, upto):
-            link, k = ul[m], uk[m]
-            held[link] = pay[k][src_of[link]]
-            held_k[link] = k
+        held, pay = self.held, self.pay
+        ul, uk, us = self._ul, self._uk, self._us
+        if self.max_age_ns == math.inf:  # (the held messages' ages are never asked)
+            for m in range(self.applied, upto):
+                held[ul[m]] = pay[uk[m]][us[m]]
+        else:
+            held_k = self.held_k
+            for m in range(self.applied, upto):
+                link, k = ul[m], uk[m]
+                held[link] = pay[k][us[m]]
+                held_k[link] = k
         self.applied = upto
 
     def _forget(self, links: list[int]) -> None:
