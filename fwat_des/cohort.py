@@ -167,7 +167,6 @@ class Cohorts(Joining):
         self.sim = sim
         n = sc.agents.n
         topo = sim.topology
-        pairs = directed_pairs(topo)
         h = sim.h_ns
         samples = (sim.end_ns - sim.t0_ns) // h + 2
         self.law = sim.law
@@ -180,7 +179,7 @@ class Cohorts(Joining):
                 sc, topo, sim.t0_ns, h, sim.end_ns, sends=self.sends
             )
         else:
-            self.network = VectorNetwork(sc, pairs, samples)
+            self.network = VectorNetwork(sc, directed_pairs(topo), samples)
         self.noise = sc.sensing.noise
         self.noise_bank = None
         if self.noise > 0:

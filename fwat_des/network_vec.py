@@ -246,30 +246,6 @@ class LinkBanks:
         sel = np.flatnonzero(group[links] == g)
         return sel, row[links[sel]]
 
-    def _delays_ns(self, links: np.ndarray) -> np.ndarray:
-        d = self.delay_const[links]
-        for g, (group_links, bank) in enumerate(self.delay_groups):
-            sel, rows = self._select(links, self._delay_rows, g, group_links)
-            draw = np.rint(bank.take(rows)[:, 0] * NS_PER_S).astype(np.int64)
-            if sel is None:
-                d += draw
-            else:
-                d[sel] += draw
-        return d
-
-    def _lost(self, links: np.ndarray) -> np.ndarray:
-        lost = np.zeros(len(links), dtype=bool)
-        for g, (group_links, bank, p) in enumerate(self.bern_groups):
-            sel, rows = self._select(links, self._bern_rows, g, group_links)
-            out = bank.take(rows)[:, 0] < p
-            if sel is None:
-                lost = out
-            else:
-                lost[sel] = out
-        if self.ge_groups:
-            lost |= self._lost_ge(links)
-        return lost
-
     def _lost_ge(self, links: np.ndarray) -> np.ndarray:
         """The Gilbert–Elliott links' next message each: lost? (the others: False)."""
         lost = np.zeros(len(links), dtype=bool)
@@ -285,10 +261,13 @@ class LinkBanks:
                 lost[sel] = out
         return lost
 
-    def fates(self, links: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
-        """The next ``count`` messages' delays (ns) and losses on each of ``links`` (distinct),
-        shape (count, len(links)): the values :meth:`_delays_ns` and :meth:`_lost` would give
-        over ``count`` calls, drawn a bank block at a time. Outages are not applied."""
+    def fates(self, links: np.ndarray, t_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The delays (ns) and losses of the messages on each of ``links`` (distinct) sent at
+        each of the instants ``t_ns`` (increasing), shape (len(t_ns), len(links)): each link's
+        next draws, a bank block at a time. Both are drawn for every message, so that neither
+        stream depends on the other; a message sent in one of its link's outages is lost
+        whatever its draw."""
+        count = len(t_ns)
         d = np.repeat(self.delay_const[links][None, :], count, axis=0)
         lost = np.zeros((count, len(links)), dtype=bool)
         step = min(
@@ -313,6 +292,11 @@ class LinkBanks:
         if self.ge_groups:  # a Markov chain: message by message
             for c in range(count):
                 lost[c] |= self._lost_ge(links)
+        for lo, hi, jammed in self.outages:
+            during = (t_ns >= lo) & (t_ns < hi)
+            if during.any():
+                on = slice(None) if jammed is None else np.isin(links, jammed)
+                lost[np.ix_(during, np.arange(len(links))[on])] = True
         return d, lost
 
 
@@ -338,11 +322,8 @@ class VectorNetwork(LinkBanks):
     def broadcast(self, links, seq, t_ns: int, s, x, e) -> None:
         """Messages on ``links`` (in send order) sent at ``t_ns``, carrying ``s``, ``x``, ``e``
         and the senders' ``seq`` numbers (one entry per link)."""
-        arrives = t_ns + self._delays_ns(links)
-        lost = self._lost(links)  # drawn even in an outage: the streams never shift
-        for a, b, jammed in self.outages:
-            if a <= t_ns < b:
-                lost = lost | (True if jammed is None else np.isin(links, jammed))
+        delays, lost = self.fates(links, np.array([t_ns], dtype=np.int64))
+        arrives, lost = t_ns + delays[0], lost[0]
         log = self.log
         n_lost = int(np.count_nonzero(lost))
         log.count(len(links), n_lost)

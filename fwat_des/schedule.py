@@ -72,7 +72,6 @@ class Schedule:
         # every directed link of the used graphs, numbered: its models, streams, outages
         self.banks = LinkBanks(sc, directed_pairs(topology), self.instants)
         self.link_id = self.banks.index
-        self.src_of, self.dst_of = self.banks.src.tolist(), self.banks.dst.tolist()
         self.n_links = L = self.banks.n_links
         self.newest_sent = np.full(L, _NEVER, dtype=np.int64)  # per link, ever delivered
         self.drop_on_removal = sc.network.on_link_removed == "drop"
@@ -223,12 +222,7 @@ class Schedule:
     def _send(self, links: np.ndarray, k0: int, t: np.ndarray) -> np.ndarray:
         """The block's messages on ``links`` at instants ``t``: fates, log rows, in flight."""
         B, A = len(t), len(links)
-        fates, lost = self.banks.fates(links, B)  # drawn even in an outage: streams never shift
-        for lo, hi, jammed in self.banks.outages:
-            during = (t >= lo) & (t < hi)
-            if during.any():
-                on = slice(None) if jammed is None else np.isin(links, jammed)
-                lost[np.ix_(during, np.arange(A)[on])] = True
+        fates, lost = self.banks.fates(links, t)  # (outages included)
         arrives = t[:, None] + fates
         m = B * A
         ids = np.arange(self.next_id, self.next_id + m, dtype=np.int64)
@@ -239,8 +233,8 @@ class Schedule:
         sent = np.repeat(t, A)
         if log.record:
             log.new(
-                np.tile(np.array(self.src_of, dtype=np.int64)[links], B),
-                np.tile(np.array(self.dst_of, dtype=np.int64)[links], B),
+                np.tile(self.banks.src[links], B),
+                np.tile(self.banks.dst[links], B),
                 np.repeat(np.arange(k0, k0 + B, dtype=np.int64), A),
                 sent,
                 arrives.ravel(),
@@ -304,7 +298,7 @@ def directed_pairs(topology) -> list[tuple[int, int]]:
 
 
 def _verdicts(arrived):
-    """``(ids, arrivals, delivered)`` of :meth:`ScheduledNetwork._arrive`'s answer."""
+    """``(ids, arrivals, delivered)`` of :meth:`Schedule._arrive`'s answer."""
     ids, arr, _sent, _link, delivered = arrived
     return ids, arr, delivered
 
@@ -372,10 +366,9 @@ class ScheduledNetwork(Schedule):
         self._uk = ((self.upd_sent - t0) // h).tolist()
         self._us = self.banks.src[self.upd_link].tolist()
         # forget the payloads no message still to be read was sent with
-        keep = min(self._uk, default=self.k0)
+        keep = min([self.k0, *self._uk])
         if len(self.fl[1]):
             keep = min(keep, int(self.fl[1].min() - t0) // h)
-        keep = min(keep, self.k0)
         for old in range(self._pay_lo, keep):
             self.pay.pop(old, None)
         self._pay_lo = max(self._pay_lo, keep)
@@ -469,7 +462,8 @@ class ScheduledVectorNetwork(Schedule):
             return
         links, rows = self.upd_link[lo:upto], self._rows[lo:upto]
         self.held[links] = True
-        self.held_sent[links] = self.upd_sent[lo:upto]
+        if self.max_age_ns != math.inf:  # (the held messages' ages are never asked)
+            self.held_sent[links] = self.upd_sent[lo:upto]
         self.held_x[links] = self._px[rows]
         self.held_e[links] = self._pe[rows]
         self.applied = upto
