@@ -64,12 +64,29 @@ class CohortAgent:
 
     def run(self):
         sim, i = self.sim, self.i
-        join = sim.cohorts.join
+        cohorts = sim.cohorts
         sample, samples = sim.sample, sim.samples
+        if not sim.synchronous:
+            join = cohorts.join
+            for t in sample_times(sim, i):
+                ev = samples.get(t)  # sim.sample(t), inline
+                yield ev if ev is not None else sample(t)
+                join(t, i)
+            return
+        # synchronous (Joining): every agent samples at every instant; the last steps them all
+        # and writes the log row of the instant, if there is one: the step has checked every
+        # state and input it committed (a run that diverged stops before its row)
+        last = i == len(cohorts.everyone) - 1
+        step, everyone = cohorts.step, cohorts.everyone
+        rows, log_row, snapshot = sim.rows_by_step, sim.log_row, sim.dynamics.snapshot
         for t in sample_times(sim, i):
-            ev = samples.get(t)  # sim.sample(t), inline
+            ev = samples.get(t)
             yield ev if ev is not None else sample(t)
-            join(t, i)
+            if last:
+                step(t, everyone)
+                row = rows.get(t)
+                if row is not None and sim.diverged_at is None:
+                    log_row(row, t, snapshot(t))
 
 
 class _Neighbourhood:
@@ -119,36 +136,24 @@ class Joining:
     """How agents join their instant's cohort, and when its step runs (both cohort engines).
 
     The step runs at the instant's phase-2 event, with the members in the order they joined.
-    In a synchronous run (no offsets, no jitter) every agent samples at every instant and the
-    agents join in index order — their processes start in that order, and each yields its
-    next sample event as it resumes — so the cohort is everyone once agent n − 1 has joined,
-    and steps there: nothing else is scheduled between the last sample of an instant and its
-    phase 2.
+    In a synchronous run (no offsets, no jitter) every agent samples at every instant, so the
+    cohort is everyone, in index order, and the step runs as soon as agent n − 1 resumes at the
+    instant's sample event (:meth:`CohortAgent.run`): the other agents' resumes at that event do
+    nothing, so their order does not matter, and nothing scheduled between the sample events
+    (priority 1) and phase 2 (priority 2) of an instant changes a state or a message.
     """
 
     sim: Simulation
 
     def init_joining(self, sim: Simulation, n: int) -> None:
         self.everyone = list(range(n))
-        self._synchronous = sim.synchronous
-        self._joined = 0
         self._members: dict[int, list[int]] = {}
 
     def step(self, t_ns: int, members: list[int]) -> None:
         raise NotImplementedError
 
     def join(self, t_ns: int, i: int) -> None:
-        """Agent i samples at ``t_ns``."""
-        if self._synchronous:
-            k = self._joined
-            if i != k:  # (the order argued above; a change that breaks it must not pass)
-                raise RuntimeError(f"agent {i} joined the cohort at {t_ns} ns as member {k}")
-            if k + 1 < len(self.everyone):
-                self._joined = k + 1
-            else:
-                self._joined = 0
-                self.step(t_ns, self.everyone)
-            return
+        """Agent i samples at ``t_ns`` (a run with offsets or jitter)."""
         members = self._members.get(t_ns)
         if members is None:
             members = self._members[t_ns] = [i]

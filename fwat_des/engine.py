@@ -14,6 +14,9 @@ end of run            4         last of all at ``end``
 ====================  ========  ======================================================
 
 Everything else is order-free: states are closed forms evaluated lazily, messages are data.
+(In a synchronous run a cohort engine steps every agent at the instant's last sample event and
+writes the instant's log row there itself: nothing between it and the LOG priority changes a
+state. The log process writes the rows between samples, at tf or end.)
 
 Three engines live the same life of a sample (SPEC §2) and give the same numbers, bit for bit:
 
@@ -125,6 +128,13 @@ class Simulation:
         cols = dyn.state_columns + dyn.input_columns + dyn.extra_columns
         self.rows = {c: np.empty((len(self.log_times), sc.agents.n)) for c in cols}
         self.rows_logged = 0
+        # the log rows a cohort engine's step writes itself (cohort.CohortAgent.run): in a
+        # synchronous run, those at sample instants, where it has just checked every state
+        self.rows_by_step: dict[int, int] = {}
+        if self.engine in ("scalar", "vector") and self.synchronous:
+            self.rows_by_step = {
+                t: row for row, t in enumerate(self.log_times) if (t - self.t0_ns) % self.h_ns == 0
+            }
 
     def guarded(self, t_ns: int, u: float) -> float:
         """The guards after the law (SPEC §2): ``freeze_before``, then ``input_limit``."""
@@ -188,11 +198,23 @@ class Simulation:
             if removed:
                 self.network.remove_edges(sorted(removed), seg.start_ns)
 
+    def log_row(self, row: int, t: int, snap: dict[str, np.ndarray]) -> None:
+        """Row ``row`` of the states table, at ``t``: ``snap`` (checked)."""
+        for c, v in snap.items():
+            self.rows[c][row] = v
+        self.rows_logged = row + 1
+        if self.progress is not None:
+            self.progress(to_s(t))
+
     def log_process(self):
+        """The log rows at their instants (priority LOG), each checked first; the end of
+        the run after the last. (Rows in :attr:`rows_by_step` are written by the step.)"""
         env = self.env
         dyn = self.dynamics
         positions, blowup = dyn.position_columns, self.blowup
         for row, t in enumerate(self.log_times):
+            if t in self.rows_by_step:
+                continue
             yield _At(env, t - env.now, LOG)
             snap = dyn.snapshot(t)
             # a cheap test per column first (NaN fails ≤): positions within blowup, the rest
@@ -206,11 +228,9 @@ class Simulation:
             if bad:
                 self.diverge(t, f"non-finite or blown-up {', '.join(bad)} at a log row")
                 return
-            for c, v in snap.items():
-                self.rows[c][row] = v
-            self.rows_logged = row + 1
-            if self.progress is not None:
-                self.progress(to_s(t))
+            self.log_row(row, t, snap)
+        if env.now < self.log_times[-1]:  # (the last rows were the step's)
+            yield _At(env, self.log_times[-1] - env.now, LOG)
         _At(env, 0, END).callbacks.append(lambda _ev: self.done.succeed())
 
     def run(self) -> None:

@@ -59,21 +59,21 @@ def consensus_values(states: pd.DataFrame, scenario: Scenario | None = None) -> 
     Single integrators: x. Double integrators: x − x* (``agents.offsets``). Unicycles: the hand
     minus its formation offset, h − h*, one column per coordinate.
     """
-    offsets = None
+    out = states[["t", "agent"]].copy()
+    values = _consensus(states, scenario)
+    for k in range(values.shape[1]):
+        out[f"c{k}"] = values[:, k]
+    return out
+
+
+def _consensus(states: pd.DataFrame, scenario: Scenario | None) -> np.ndarray:
+    """:func:`consensus_values`' columns c0[, c1] as one array (rows × coordinates)."""
+    cols = ["hx", "hy"] if "hx" in states.columns else ["x"]
+    values = states[cols].to_numpy(dtype=float)
     if scenario is not None and scenario.agents.offsets is not None:
         offsets = np.asarray(scenario.agents.offsets, dtype=float)
-    out = states[["t", "agent"]].copy()
-    if "hx" in states.columns:
-        cols = ["hx", "hy"]
-    else:
-        cols = ["x"]
-    for k, col in enumerate(cols):
-        values = states[col].to_numpy(dtype=float)
-        if offsets is not None:
-            off = offsets.reshape(len(offsets), -1)[:, k]
-            values = values - off[states["agent"].to_numpy()]
-        out[f"c{k}"] = values
-    return out
+        values = values - offsets.reshape(len(offsets), -1)[states["agent"].to_numpy()]
+    return values
 
 
 def disagreement(states: pd.DataFrame, scenario: Scenario | None = None) -> pd.Series:
@@ -81,12 +81,11 @@ def disagreement(states: pd.DataFrame, scenario: Scenario | None = None) -> pd.S
     formations when the scenario is given)."""
     if states.empty:
         return pd.Series(dtype=float, name="disagreement")
-    return _spread(consensus_values(states, scenario))
+    return _spread(states["t"].to_numpy(), _consensus(states, scenario))
 
 
-def _spread(values: pd.DataFrame) -> pd.Series:
-    cols = [c for c in values.columns if c.startswith("c")]
-    t = values["t"].to_numpy()
+def _spread(t: np.ndarray, values: np.ndarray) -> pd.Series:
+    """The disagreement of consensus values (rows × coordinates) logged at times ``t``."""
     starts = np.flatnonzero(np.r_[True, t[1:] != t[:-1]])
     size = len(t) // len(starts)
     if np.all(t[starts[1:]] > t[starts[:-1]]) and np.array_equal(
@@ -94,11 +93,12 @@ def _spread(values: pd.DataFrame) -> pd.Series:
     ):
         # rows grouped by t, in increasing t, equally many per t (the engine's own layout):
         # the groupby below, as one reshape (max and min are exact: the same numbers)
-        arr = values[cols].to_numpy().reshape(len(starts), size, len(cols))
+        arr = values.reshape(len(starts), size, values.shape[1])
         spread = (arr.max(axis=1) - arr.min(axis=1)).max(axis=1)
         return pd.Series(spread, index=pd.Index(t[starts], name="t"), name="disagreement")
-    g = values.groupby("t", sort=True)[cols]
+    g = pd.DataFrame(values).groupby(t, sort=True)
     spread = (g.max() - g.min()).max(axis=1)
+    spread.index.name = "t"
     spread.name = "disagreement"
     return spread
 
@@ -130,13 +130,12 @@ def compute_metrics(
     diverged_at: float | None,
 ) -> dict[str, Any]:
     """The table-derived metrics: disagreement, consensus error and drift at tf, settling."""
-    tf = scenario.time.tf
-    values = consensus_values(states, scenario)
-    cols = [c for c in values.columns if c.startswith("c")]
-    at_tf = values[values["t"] == tf]
+    t = states["t"].to_numpy()
+    values = _consensus(states, scenario)
+    at_tf = t == scenario.time.tf
     out: dict[str, Any] = {"status": status, "diverged_at": diverged_at}
-    if len(at_tf) and status == "ok":
-        vals = at_tf[cols].to_numpy()
+    if at_tf.any() and status == "ok":
+        vals = values[at_tf]
         out["disagreement_at_tf"] = float((vals.max(axis=0) - vals.min(axis=0)).max())
         out["consensus_error_at_tf"] = float(np.abs(vals - initial_mean).max())
         out["average_drift"] = float(np.abs(vals.mean(axis=0) - initial_mean).max())
@@ -144,7 +143,7 @@ def compute_metrics(
         out["disagreement_at_tf"] = None
         out["consensus_error_at_tf"] = None
         out["average_drift"] = None
-    spread = _spread(values) if len(values) else disagreement(states)
+    spread = _spread(t, values) if len(t) else disagreement(states)
     out["settling_time"] = (
         settling_time(spread, scenario.log.settle_tol) if status == "ok" else None
     )

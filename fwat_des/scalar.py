@@ -24,12 +24,14 @@ calls around each measurement.
 from __future__ import annotations
 
 import math
+import sys
 from typing import TYPE_CHECKING
 
 from .agent import noise_draws
 from .clock import NS_PER_S
 from .cohort import Joining
 from .dynamics import SingleIntegrator
+from .laws import EXP_MAX, FwAT
 from .network import Network
 from .schedule import ScheduledNetwork
 
@@ -66,6 +68,15 @@ class ScalarCohorts(Joining):
         self.seq = [0] * n
         self.max_abs = [0.0] * n
         self.init_joining(sim, n)
+        # the paper's law with exact sensing in a synchronous run: one pass per phase
+        if (
+            type(self.law) is FwAT
+            and sim.synchronous
+            and not self.by_messages
+            and self.noise_draws is None
+            and math.isinf(sc.network.max_age)
+        ):
+            self.step = self.step_fwat  # type: ignore[method-assign]
 
     def dynamics(self, initial, t0_ns: int) -> SingleIntegrator:
         self.dyn = SingleIntegrator(initial, t0_ns)
@@ -130,6 +141,62 @@ class ScalarCohorts(Joining):
             if abs(ui) > max_abs[i]:
                 max_abs[i] = abs(ui)
             x[i] = xi  # SingleIntegrator.commit, with the state at t already in hand
+            tk[i] = t
+            u[i] = ui
+
+    def step_fwat(self, t: int, members: list[int]) -> None:
+        """:meth:`step` for ``fwat`` with exact, noiseless sensing in a synchronous run (every
+        agent a member; no ``max_age``): the same operations on the same numbers, with the
+        loops of :meth:`step`, ``FwAT.input`` and ``Simulation.guarded`` fused into one pass per
+        phase. A message carries e^{s_i} besides s_i and x_i, computed once by its sender, as
+        the receivers' ``exp(s_j)`` would be; nothing in it can raise."""
+        sim, law = self.sim, self.law
+        adj = sim.topology.neighbours(t)
+        dyn = self.dyn
+        x, u, tk = dyn.x, dyn.u, dyn.t
+        net = self.network
+        # phase 1: sense (exact), send (s_i, x_i, e^{s_i}) ----------------------------------
+        pay, cur = net.sending(t)
+        xt = [x[j] + u[j] * ((t - tk[j]) / NS_PER_S) for j in members]
+        es = []
+        for i in members:
+            xi = xt[i]
+            s = 0.0
+            for j in adj[i]:
+                s += xt[j] - xi
+            e = math.exp(s) if s < EXP_MAX else math.inf  # laws.exp, inline
+            es.append(e)
+            pay[cur + i] = (s, xi, e)
+        # phase 2: u_i = g Σ (e^{s_i} − e^{s_j}) over the messages held, guards, checks --------
+        held, ins = net.holding(adj, t)
+        frozen = t >= law.tf_ns or t >= sim.freeze_ns
+        g = 0.0 if frozen else law.gain(t)
+        limit = sim.input_limit
+        inf, max_abs = math.inf, self.max_abs
+        bound = sim.blowup if sim.blowup < inf else sys.float_info.max  # (NaN, inf fail too)
+        for i in members:
+            ui = 0.0
+            if not frozen:
+                ei = es[i]
+                total = 0.0
+                heard = False
+                for link in ins[i]:
+                    p = held[link]
+                    if p is not None:
+                        total += ei - p[2]
+                        heard = True
+                if heard:
+                    ui = g * total
+                    if limit is not None and ui == ui:  # (NaN stays NaN)
+                        ui = min(max(ui, -limit), limit)
+            xi = xt[i]
+            if not (-inf < ui < inf and -bound <= xi <= bound):
+                sim.diverge(t, f"agent {i}: u = {ui:.6g}, x = {xi:.6g}")
+                continue
+            size = ui if ui > 0.0 else -ui  # abs(ui), inline
+            if size > max_abs[i]:
+                max_abs[i] = size
+            x[i] = xi
             tk[i] = t
             u[i] = ui
 

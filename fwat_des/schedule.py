@@ -312,24 +312,25 @@ class ScheduledNetwork(Schedule):
         super().__init__(sc, topology, t0_ns, h_ns, end_ns, sends=sends)
         self.held: list[Any] = [None] * self.n_links  # per link: the held payload, or None
         self.held_k: list[int] = [0] * self.n_links  # per link: the held message's send instant
-        # payloads by send instant, kept while a message sent then may still be read
-        self.pay: dict[int, list[Any]] = {}
-        self._pay_lo = 0
-        self.cur: list[Any] = []
-        self._ul: list[int] = []  # the block's hold changes: links, send instants, senders
+        # the payloads sent at instants pay_base, pay_base + 1, ..., n slots per instant (by
+        # sender), kept while a message sent then may still be read; the current instant's
+        # slots start at cur
+        self.pay: list[Any] = []
+        self.pay_base = 0
+        self.cur = 0
+        # the block's hold changes: links, their payloads' slots, their send instants
+        self._ul: list[int] = []
+        self._slot: list[int] = []
         self._uk: list[int] = []
-        self._us: list[int] = []
         self._ins: dict[int, list[list[int]]] = {}  # id(neighbour lists) -> in-links
 
     def broadcast_many(self, srcs, adj, seq, t_ns: int, payloads) -> None:
         """Agents ``srcs`` send their ``payloads`` to their neighbours at ``t_ns``
         (:meth:`fwat_des.network.Network.broadcast_many`): the block has the messages
         already; the payloads are kept for their reads."""
-        if t_ns != self.cur_t:
-            self._at(t_ns)
-        cur = self.cur
+        pay, cur = self.sending(t_ns)
         for i, payload in zip(srcs, payloads, strict=True):
-            cur[i] = payload
+            pay[cur + i] = payload
 
     def held_many(
         self, dsts, adj, t_ns: int, *, inclusive: bool = True, field: int
@@ -338,16 +339,8 @@ class ScheduledNetwork(Schedule):
         ``adj[i]`` at ``t_ns`` (arrivals up to ``t_ns``, or strictly before it), in order,
         skipping those it holds none from (never heard, or heard longer ago than ``max_age``):
         :meth:`fwat_des.network.Network.held_many`."""
-        if t_ns != self.cur_t:
-            self._at(t_ns)
-        upto = self.upd_end[self.rp0 + inclusive]
-        if self.applied < upto:
-            self._apply(upto)
-        ins = self._ins.get(id(adj))
-        if ins is None:  # per receiver, the links from its neighbours, in neighbour order
-            ids = self.link_id
-            ins = self._ins[id(adj)] = [[ids[(j, i)] for j in nbrs] for i, nbrs in enumerate(adj)]
-        held, f = self.held, field
+        held, ins = self.holding(adj, t_ns, inclusive=inclusive)
+        f = field
         if self.max_age_ns == math.inf:
             return [[p[f] for p in map(held.__getitem__, ins[i]) if p is not None] for i in dsts]
         oldest = t_ns - self.max_age_ns
@@ -357,34 +350,58 @@ class ScheduledNetwork(Schedule):
             for i in dsts
         ]
 
+    def sending(self, t_ns: int) -> tuple[list[Any], int]:
+        """Where the payloads sent at ``t_ns`` go: sender i's is ``pay[cur + i]``, for callers
+        that put them there themselves (:meth:`fwat_des.scalar.ScalarCohorts.step_fwat`)."""
+        if t_ns != self.cur_t:
+            self._at(t_ns)
+        return self.pay, self.cur
+
+    def holding(self, adj, t_ns: int, *, inclusive: bool = True):
+        """What is held at ``t_ns`` (arrivals up to it, or strictly before): the payload per
+        link (``None``: nothing yet) and, per receiver, the links from its neighbours
+        ``adj[i]``, in neighbour order. Ages are not checked: see :meth:`held_many`."""
+        if t_ns != self.cur_t:
+            self._at(t_ns)
+        upto = self.upd_end[self.rp0 + inclusive]
+        if self.applied < upto:
+            self._apply(upto)
+        ins = self._ins.get(id(adj))
+        if ins is None:
+            ids = self.link_id
+            ins = self._ins[id(adj)] = [[ids[(j, i)] for j in nbrs] for i, nbrs in enumerate(adj)]
+        return self.held, ins
+
     def _instant(self, k: int) -> None:
-        self.cur = self.pay[k] = [None] * self.n
+        self.cur = (k - self.pay_base) * self.n
 
     def _prepare(self, carried: np.ndarray) -> None:
-        t0, h = self.t0, self.h
-        self._ul = self.upd_link.tolist()
-        self._uk = ((self.upd_sent - t0) // h).tolist()
-        self._us = self.banks.src[self.upd_link].tolist()
-        # forget the payloads no message still to be read was sent with
-        keep = min([self.k0, *self._uk])
+        t0, h, n = self.t0, self.h, self.n
+        uk = (self.upd_sent - t0) // h
+        # forget the payloads no message still to be read was sent with; room for the block's
+        keep = min(self.k0, int(uk.min())) if len(uk) else self.k0
         if len(self.fl[1]):
             keep = min(keep, int(self.fl[1].min() - t0) // h)
-        for old in range(self._pay_lo, keep):
-            self.pay.pop(old, None)
-        self._pay_lo = max(self._pay_lo, keep)
+        if keep > self.pay_base:
+            del self.pay[: (keep - self.pay_base) * n]
+            self.pay_base = keep
+        self.pay.extend([None] * ((self.k1 - self.k0) * n))
+        self._ul = self.upd_link.tolist()
+        self._slot = ((uk - self.pay_base) * n + self.banks.src[self.upd_link]).tolist()
+        if self.max_age_ns != math.inf:
+            self._uk = uk.tolist()
 
     def _apply(self, upto: int) -> None:
-        held, pay = self.held, self.pay
-        ul, uk, us = self._ul, self._uk, self._us
+        held, pay, ul, slot = self.held, self.pay, self._ul, self._slot
         if self.max_age_ns == math.inf:  # (the held messages' ages are never asked)
             for m in range(self.applied, upto):
-                held[ul[m]] = pay[uk[m]][us[m]]
+                held[ul[m]] = pay[slot[m]]
         else:
-            held_k = self.held_k
+            held_k, uk = self.held_k, self._uk
             for m in range(self.applied, upto):
-                link, k = ul[m], uk[m]
-                held[link] = pay[k][us[m]]
-                held_k[link] = k
+                link = ul[m]
+                held[link] = pay[slot[m]]
+                held_k[link] = uk[m]
         self.applied = upto
 
     def _forget(self, links: list[int]) -> None:

@@ -10,6 +10,7 @@ import pytest
 
 import fwat_des as fd
 from fwat_des.checks import diagnostics
+from fwat_des.engine import Simulation
 
 RING = {"graphs": {"r": {"generator": "cycle"}}, "schedule": [[0.0, "r"]]}
 REGULAR = {"graphs": {"g": {"generator": "random_regular", "d": 6}}, "schedule": [[0.0, "g"]]}
@@ -118,8 +119,30 @@ def test_a_table_too_large_for_memory_is_refused_with_advice(make):
     )
 
 
-@pytest.mark.parametrize("engine", ["agents", "scalar", "vector"])
-def test_nan_in_a_neighbours_message_ends_the_run_as_diverged(make, monkeypatch, engine):
+class _Corrupting:
+    """The scalar engine's scheduled network's payloads (a list) as seen by the senders of
+    one instant (agent 0's slot at ``cur``): agent 0's payload gets s = NaN there (and
+    e^s = inf, as ``laws.exp`` gives for NaN, if it carries one)."""
+
+    def __init__(self, pay, cur):
+        self.pay, self.cur = pay, cur
+
+    def __setitem__(self, slot, payload):
+        if slot == self.cur:
+            payload = (float("nan"), payload[1], float("inf"))[: len(payload)]
+        self.pay[slot] = payload
+
+
+@pytest.mark.parametrize(
+    "engine, extra",
+    [
+        ("agents", {}),
+        ("scalar", {}),  # fwat with exact sensing: ScalarCohorts.step_fwat
+        ("scalar", {"network.max_age": 1.0}),  # ScalarCohorts.step
+        ("vector", {}),
+    ],
+)
+def test_nan_in_a_neighbours_message_ends_the_run_as_diverged(make, monkeypatch, engine, extra):
     """A NaN can only reach a message through a fault (a neighbour whose own state is NaN has
     diverged already), so it is injected: from t = 0.5 s agent 0's messages carry s = NaN.
     They arrive 1 ms later; its neighbours' inputs are then not finite and the run ends there,
@@ -137,17 +160,13 @@ def test_nan_in_a_neighbours_message_ends_the_run_as_diverged(make, monkeypatch,
 
         monkeypatch.setattr(network.Network, "broadcast", corrupt)
     elif engine == "scalar":  # synchronous: the network worked out ahead
-        orig_many = schedule.ScheduledNetwork.broadcast_many
+        orig_sending = schedule.ScheduledNetwork.sending
 
-        def corrupt_many(self, srcs, adj, seq, t_ns, payloads):
-            if t_ns >= at:
-                payloads = [
-                    (float("nan"), *p[1:]) if i == 0 else p
-                    for i, p in zip(srcs, payloads, strict=True)
-                ]
-            return orig_many(self, srcs, adj, seq, t_ns, payloads)
+        def corrupt_sending(self, t_ns):
+            pay, cur = orig_sending(self, t_ns)
+            return (_Corrupting(pay, cur) if t_ns >= at else pay), cur
 
-        monkeypatch.setattr(schedule.ScheduledNetwork, "broadcast_many", corrupt_many)
+        monkeypatch.setattr(schedule.ScheduledNetwork, "sending", corrupt_sending)
     else:  # the vector engine's broadcast(links, seq, t, s, x, e); synchronous: scheduled
         vcls = schedule.ScheduledVectorNetwork
         orig_v = vcls.broadcast
@@ -164,9 +183,13 @@ def test_nan_in_a_neighbours_message_ends_the_run_as_diverged(make, monkeypatch,
             "agents.n": 6,
             "protocol.guard.gain_cap": 50.0,
             "network.delay": {"model": "constant", "value": 0.001},
+            **extra,
         },
         topology=RING,
     )
+    if engine == "scalar":  # each of the scalar engine's steps is the one named above
+        step = Simulation(sc, engine="scalar").cohorts.step.__name__
+        assert step == ("step" if extra else "step_fwat")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         res = fd.simulate(sc, engine=engine)

@@ -24,7 +24,7 @@ from hypothesis import strategies as st
 
 import fwat_des as fd
 from fwat_des import cohort, network_vec, scalar, schedule
-from fwat_des.engine import VECTOR_MIN_AGENTS, choose_engine
+from fwat_des.engine import VECTOR_MIN_AGENTS, Simulation, choose_engine
 from fwat_des.laws import make_law
 
 
@@ -150,6 +150,12 @@ CASES: dict[str, dict[str, Any]] = {
         "network": {"delay": {"model": "exponential", "mean": 0.004}},
         "time": {"tf": 1.0},
     },
+    # tf and end between samples: their rows are the log process's, the others the step's
+    "log-rows-off-the-sample-grid": {
+        "time": {"tf": 0.9995, "end": 1.0015},
+        "log": {"every": 7},
+        "network": {"delay": {"model": "uniform", "low": 0.0, "high": 0.002}},
+    },
     "delay-beyond-the-horizon": {
         "network": {"delay": {"model": "constant", "value": 5.0}},
         "time": {"tf": 1.0},
@@ -177,6 +183,33 @@ def test_the_cases_reach_what_they_are_named_for():
     assert m["diverges"]["status"] == "diverged"
     assert m["diverges-delay-loss"]["status"] == "diverged"
     assert m["diverges-delay-loss"]["messages_in_flight"] > 0
+
+
+@pytest.mark.parametrize("engine", ["agents", "scalar", "vector"])
+def test_progress_is_called_at_each_log_row_in_order(engine):
+    """Each engine reports every row it logs, once, in time order: in a synchronous run the
+    cohort engines' steps write the rows at sample instants, the log process the rest."""
+    sc = make_scenario(**CASES["log-rows-off-the-sample-grid"])
+    seen: list[float] = []
+    res = fd.simulate(sc, engine=engine, progress=seen.append)
+    logged = sorted(set(res.states.t))
+    assert seen == logged
+    assert 0.9995 in logged and 1.0015 in logged and 0.007 in logged
+
+
+def test_the_cases_run_both_of_the_scalar_engines_steps():
+    """``fwat`` with exact sensing in a synchronous run takes the fused ``step_fwat``; noise,
+    sensing by messages, ``max_age``, the other laws and partial cohorts take ``step``."""
+
+    def step(case: str) -> str:
+        return Simulation(make_scenario(**CASES[case]), engine="scalar").cohorts.step.__name__
+
+    fused = ["example1-ideal", "example1-delay-loss-drop", "example1-deliver-policy", "guards"]
+    fused += ["diverges", "diverges-delay-loss", "messages-table-off", "delay-beyond-the-horizon"]
+    assert {c: step(c) for c in fused} == dict.fromkeys(fused, "step_fwat")
+    plain = ["switching-ge-overrides-max-age", "local-noise", "pt-linear", "random-offsets-jitter"]
+    plain += ["messages-sensing-noise-lognormal-pal", "finite-time-delay-loss"]
+    assert {c: step(c) for c in plain} == dict.fromkeys(plain, "step")
 
 
 @pytest.mark.parametrize(
