@@ -401,11 +401,16 @@ def _drive(
             except Exception as exc:
                 crashed(run, f"{type(exc).__name__}: {exc}")
             continue
+        broken = False
         while queue and not suspects and len(inflight) < window:
             run = queue.popleft()
-            inflight[pool.submit(_task(study, run, limit, faults))] = run
+            try:
+                inflight[pool.submit(_task(study, run, limit, faults))] = run
+            except BrokenExecutor:  # it broke since the last wait: this run never started
+                queue.appendleft(run)
+                broken = True
+                break
         done, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
-        broken = False
         for future in done:
             run = inflight.pop(future)
             try:

@@ -164,6 +164,37 @@ def test_raise_is_failed_and_os_exit_is_crashed_and_the_rest_completes(monkeypat
     assert rows.loc[rows["status"] == "ok", "error"].isna().all()
 
 
+def test_a_pool_that_breaks_between_a_wait_and_a_submit_loses_no_run(monkeypatch):
+    """A worker can die just after a wait returned only good results: the next submit then
+    raises. That run never started, so it goes back to the queue, and the sweep takes its
+    broken-pool path (what is in flight finishes or is retried, the pool restarts): every run
+    is recorded once. (Before, the submit's error escaped the sweep, now and then, in the
+    test above.) The pool here is threads, broken by hand at the third submit."""
+    from concurrent.futures.process import BrokenProcessPool
+
+    from fwat_des.sweep import _Pool
+
+    calls = {"submit": 0, "restart": 0}
+    submit, restart = _Pool.submit, _Pool.restart
+
+    def breaking_submit(self, task):
+        calls["submit"] += 1
+        if calls["submit"] == 3:
+            raise BrokenProcessPool("A child process terminated abruptly")
+        return submit(self, task)
+
+    def counted_restart(self):
+        calls["restart"] += 1
+        restart(self)
+
+    monkeypatch.setattr(_Pool, "_new", lambda self: ThreadPoolExecutor(self.workers))
+    monkeypatch.setattr(_Pool, "submit", breaking_submit)
+    monkeypatch.setattr(_Pool, "restart", counted_restart)
+    rows = fd.sweep(BASE, {"network.delay.value": [0.0, 0.002]}, repeats=3, workers=2)
+    assert rows["status"].tolist() == ["ok"] * 6
+    assert calls == {"submit": 7, "restart": 1}
+
+
 def test_faults_are_off_without_the_environment_variable(monkeypatch):
     monkeypatch.delenv(FAULTS_ENV, raising=False)
     rows = fd.sweep(BASE, {"name": ["fault:exit"]}, repeats=1, workers=1)
