@@ -76,13 +76,18 @@ class CohortAgent:
         # synchronous (Joining): every agent samples at every instant; the last steps them all
         # and writes the log row of the instant, if there is one: the step has checked every
         # state and input it committed (a run that diverged stops before its row)
+        # (the first agent to ask for an instant's event makes it; the last forgets it)
         last = i == len(cohorts.everyone) - 1
         step, everyone = cohorts.step, cohorts.everyone
         rows, log_row, snapshot = sim.rows_by_step, sim.log_row, sim.dynamics.snapshot
+        new_sample = sim.sample_event
         for t in sample_times(sim, i):
             ev = samples.get(t)
-            yield ev if ev is not None else sample(t)
+            if ev is None:
+                ev = samples[t] = new_sample(t)
+            yield ev
             if last:
+                del samples[t]
                 step(t, everyone)
                 row = rows.get(t)
                 if row is not None and sim.diverged_at is None:

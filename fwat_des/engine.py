@@ -167,6 +167,11 @@ class Simulation:
         """
         return self._shared(self.samples, t_ns, SAMPLE)
 
+    def sample_event(self, t_ns: int) -> Event:
+        """A new sample event at ``t_ns``, for callers that share it, and forget it, themselves
+        (:class:`fwat_des.cohort.CohortAgent`, in a synchronous run)."""
+        return _At(self.env, t_ns - self.env.now, SAMPLE)
+
     def phase2(self, t_ns: int) -> Event:
         """The instant's phase-2 event, shared by every agent sampling at ``t_ns``."""
         return self._shared(self._phase2, t_ns, PHASE2)
