@@ -189,27 +189,31 @@ def bench_p4(repeats):
     ]
 
 
-def bench_p5(runs, n=100, samples=1000):
+def bench_p5(runs, n=100, samples=1000, repeats=3):
     """A study of ``runs`` runs (n agents on the P1 network, ``samples`` samples each, a
-    delay grid), with 1 and then 2 workers, each after a warm-up of its pool's imports."""
+    delay grid), with 1 and 2 workers alternately (each a new pool), after a warm-up of the
+    pool's imports: medians of ``repeats`` studies each."""
     from fwat_des.sweep import sweep
 
     sc = p1_scenario(n, samples, messages=False)
     grid = {"network.delay.high": [0.001, 0.002, 0.003, 0.004]}
-    repeats = max(1, runs // 4)
-    times = {}
+    per_point = max(1, runs // 4)
     with tempfile.TemporaryDirectory() as tmp:  # warm up: imports, the page cache
         sweep(sc, grid={"network.delay.high": [0.001]}, repeats=2, workers=2, out=Path(tmp) / "w")
-    for workers in (1, 2):
+
+    def study_seconds(workers: int) -> float:
         t = time.perf_counter()
         with tempfile.TemporaryDirectory() as tmp:
-            sweep(sc, grid=grid, repeats=repeats, workers=workers, out=Path(tmp) / "s")
-        times[workers] = time.perf_counter() - t
+            sweep(sc, grid=grid, repeats=per_point, workers=workers, out=Path(tmp) / "s")
+        return time.perf_counter() - t
+
+    one, two = paired(lambda: study_seconds(1), lambda: study_seconds(2), repeats)
+    times = {1: one, 2: two}
     speedup = times[1] / times[2]
     return [
         row(
             "P5",
-            f"{4 * repeats}-run study (n = {n}, {samples} samples): 2 workers ÷ 1 worker",
+            f"{4 * per_point}-run study (n = {n}, {samples} samples): 2 workers ÷ 1 worker",
             f"{speedup:.2f}× ({times[1]:.1f} s vs {times[2]:.1f} s)",
             "≥ 1.7",
             speedup >= 1.7,
@@ -288,7 +292,7 @@ def main(argv=None) -> int:
             [10, 100, 1000] if q else [10, 100, 1000, 10000], 200 if q else 1000, 1 if q else 3
         ),
         "P4": lambda: bench_p4(3 if q else 5),
-        "P5": lambda: bench_p5(8 if q else 40, samples=300 if q else 1000),
+        "P5": lambda: bench_p5(8 if q else 40, samples=300 if q else 1000, repeats=1 if q else 3),
         "P6": lambda: bench_p6(1000, 300 if q else 4000),  # the P1 run, zero delay
         "P7": lambda: bench_p7(1000, 1000 if q else 4000),
         "P8": lambda: bench_p8(3 if q else 5),
