@@ -88,15 +88,20 @@ class _Operators:
     empty: bool
     labels: NDArray[np.intp]  # connected component of each agent
     max_degree: int
+    minus_L: Matrix  # −L: (−L) @ x is −(L @ x) exactly (every product and sum negated)
+    #: for SciPy's CSR kernel, called directly: n, indptr, indices, L's data, −L's data
+    kernel: tuple | None = None
 
-    def laplacian_times(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        """``L @ x``; for a sparse L and one state vector, SciPy's own kernel called directly
-        (the sampled reference's inner loop, twice per sample for fwat)."""
-        L = self.L
-        if _csr_matvec is None or x.ndim != 1 or not isinstance(L, sp.csr_matrix):
-            return L @ x
-        y = np.zeros(len(x))
-        _csr_matvec(L.shape[0], L.shape[1], L.indptr, L.indices, L.data, x, y)
+    def laplacian_times(
+        self, x: NDArray[np.float64], *, minus: bool = False
+    ) -> NDArray[np.float64]:
+        """``L @ x`` (``−L @ x`` with ``minus``); for a sparse L and one state vector, SciPy's
+        own kernel (the sampled reference's inner loop, twice per sample for fwat)."""
+        if self.kernel is None or x.ndim != 1:
+            return (self.minus_L if minus else self.L) @ x
+        n, indptr, indices, data, minus_data = self.kernel
+        y = np.zeros(n)
+        _csr_matvec(n, n, indptr, indices, minus_data if minus else data, x, y)
         return y
 
 
@@ -111,8 +116,12 @@ def _operators(edges: frozenset[tuple[int, int]], n: int) -> _Operators:
     _, labels = connected_components(L, directed=False)
     degree = int(np.rint(L.diagonal().max())) if n else 0
     if n <= SPARSE_ABOVE:
-        return _Operators(B.toarray(), L.toarray(), m == 0, labels, degree)
-    return _Operators(B, L, m == 0, labels, degree)
+        L = L.toarray()
+        return _Operators(B.toarray(), L, m == 0, labels, degree, -L)
+    kernel = None
+    if _csr_matvec is not None:
+        kernel = (n, L.indptr, L.indices, L.data, -L.data)
+    return _Operators(B, L, m == 0, labels, degree, -L, kernel)
 
 
 def _sig(y: NDArray[np.float64], a: float) -> NDArray[np.float64]:
@@ -138,8 +147,8 @@ class _Law:
             return np.zeros_like(x)
         L, B, p = ops.L, ops.B, self.p
         if self.name == "fwat":
-            y = ops.laplacian_times(x)
-            return ops.laplacian_times(np.exp(np.negative(y, out=y), out=y))  # L e^{−Lx}
+            y = ops.laplacian_times(x, minus=True)
+            return ops.laplacian_times(np.exp(y, out=y))  # L e^{−Lx}
         if self.name == "pal":
             return np.expm1(-(L @ x))  # −(1 − e^{−Lx})
         if self.name == "pt-linear":
