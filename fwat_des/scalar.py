@@ -24,7 +24,6 @@ calls around each measurement.
 from __future__ import annotations
 
 import math
-import sys
 from typing import TYPE_CHECKING
 
 from .agent import noise_draws
@@ -173,7 +172,7 @@ class ScalarCohorts(Joining):
         g = 0.0 if frozen else law.gain(t)
         limit = sim.input_limit
         inf, max_abs = math.inf, self.max_abs
-        bound = sim.blowup if sim.blowup < inf else sys.float_info.max  # (NaN, inf fail too)
+        bound = sim.blowup  # (finite, so NaN and ±inf fail −bound ≤ x ≤ bound too)
         for i in members:
             ui = 0.0
             if not frozen:
