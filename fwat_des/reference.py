@@ -160,6 +160,25 @@ class _Law:
             return -p["k"] * (B.T @ _sig(y, p["alpha"]))
         return -(B.T @ (p["a"] * _sig(y, p["mu"]) + p["b"] * _sig(y, p["nu"])))
 
+    def drift_of(self, ops: _Operators) -> Callable[[NDArray[np.float64]], NDArray[np.float64]]:
+        """:meth:`drift` on one graph, as a function of one state vector: for ``fwat`` on a
+        sparse graph, its two products through SciPy's kernel with nothing in between (the
+        sampled reference's inner loop; the same numbers)."""
+        if self.name != "fwat" or ops.empty or ops.kernel is None:
+            return lambda x: self.drift(x, ops)
+        n, indptr, indices, data, minus_data = ops.kernel
+        matvec, zeros, exp = _csr_matvec, np.zeros, np.exp
+
+        def fwat(x: NDArray[np.float64]) -> NDArray[np.float64]:
+            y = zeros(n)
+            matvec(n, n, indptr, indices, minus_data, x, y)  # −Lx
+            exp(y, out=y)
+            out = zeros(n)
+            matvec(n, n, indptr, indices, data, y, out)  # L e^{−Lx}
+            return out
+
+        return fwat
+
     def clip(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
         if self.input_limit is None:
             return u
@@ -285,9 +304,9 @@ def sampled(scenario: Scenario) -> pd.DataFrame:
     quiet_ns = min(
         freeze_ns if freeze_ns is not None else math.inf, tf_ns if law.has_tf else math.inf
     )
-    drift, clip, cap = law.drift, law.input_limit is not None, law.gain_cap
-    # the operators of the current topology segment, looked up again only past its end
-    ops, seg_stop = None, t0_ns  # (t0 ≥ seg_stop: the first sample looks it up)
+    clip, cap, has_tf, c = law.input_limit is not None, law.gain_cap, law.has_tf, law.c
+    # the drift on the current topology segment's graph, looked up again only past its end
+    drift, seg_stop = None, t0_ns  # (t0 ≥ seg_stop: the first sample looks it up)
     stops = [seg.stop_ns for seg in topo.segments]
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         for k in range(last_sample + 1):
@@ -302,10 +321,11 @@ def sampled(scenario: Scenario) -> pd.DataFrame:
             else:
                 if t_k >= seg_stop:
                     seg = topo.segment_index(t_k)
-                    ops, seg_stop = ops_cache.of_segment(seg), stops[seg]
-                u = drift(x, ops)
-                if law.has_tf:
-                    g = law.c / ((tf_ns - t_k) / NS_PER_S)
+                    seg_stop = stops[seg]
+                    drift = law.drift_of(ops_cache.of_segment(seg))
+                u = drift(x)
+                if has_tf:
+                    g = c / ((tf_ns - t_k) / NS_PER_S)
                     if cap is not None:
                         g = min(g, cap)
                     u *= g
