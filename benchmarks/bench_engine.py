@@ -221,7 +221,7 @@ def bench_p5(runs, n=100, samples=1000, repeats=3):
     ]
 
 
-def bench_p6(n, samples):
+def bench_p6(n, samples, repeats):
     sc = p1_scenario(n, samples, messages=False)
     sync = fd.load_scenario(
         {**sc.to_dict(), "network": {"delay": {"model": "constant", "value": 0.0}}}, warn=False
@@ -233,7 +233,7 @@ def bench_p6(n, samples):
         fd.reference.sampled(sync)
         return time.perf_counter() - t
 
-    e, r = paired(lambda: engine_seconds(sync), reference_seconds, 3)
+    e, r = paired(lambda: engine_seconds(sync), reference_seconds, repeats)
     return [
         row(
             "P6",
@@ -291,9 +291,9 @@ def main(argv=None) -> int:
         "P3": lambda: bench_p3(
             [10, 100, 1000] if q else [10, 100, 1000, 10000], 200 if q else 1000, 1 if q else 3
         ),
-        "P4": lambda: bench_p4(3 if q else 5),
-        "P5": lambda: bench_p5(8 if q else 40, samples=300 if q else 1000, repeats=1 if q else 3),
-        "P6": lambda: bench_p6(1000, 300 if q else 4000),  # the P1 run, zero delay
+        "P4": lambda: bench_p4(3 if q else 15),  # (a run is 40 ms: repeats are cheap)
+        "P5": lambda: bench_p5(8 if q else 40, samples=300 if q else 1000, repeats=1 if q else 5),
+        "P6": lambda: bench_p6(1000, 300 if q else 4000, 3 if q else 5),  # P1, zero delay
         "P7": lambda: bench_p7(1000, 1000 if q else 4000),
         "P8": lambda: bench_p8(3 if q else 5),
     }
