@@ -3,8 +3,8 @@
 Agents are SimPy processes here too (:class:`CohortAgent`): each keeps its own clock (offsets,
 jitter, :func:`fwat_des.agent.sample_times`) and, at each of its sample instants, joins that
 instant's *cohort*. The life of one sample — :mod:`fwat_des.agent`'s two phases — is then
-lived by all members together, at the instant's phase-2 event (in a synchronous run, as soon
-as the last agent has joined: :class:`Joining`), as numpy operations over them
+lived by all members together, at the instant's phase-2 event (in a synchronous run, when
+agent n − 1 wakes at the instant's sample event: :class:`Joining`), as numpy operations over them
 (:meth:`Cohorts.step`):
 
 1. *phase 1*: every member's state and its neighbours' (lazy closed forms,

@@ -18,7 +18,9 @@ for its members, single integrators with any first-order law (:meth:`ScalarCohor
 
 The numbers are the per-agent engine's, bit for bit (``tests/test_engines.py``): the same
 operations in the same order, without the second process resume per agent-sample and the method
-calls around each measurement.
+calls around each measurement. For ``fwat`` with exact sensing in a synchronous run (the
+paper's law as the shipped scenarios run it) :meth:`ScalarCohorts.step_fwat` does the same in
+one pass per phase, with no list per agent.
 """
 
 from __future__ import annotations
