@@ -73,10 +73,10 @@ class CohortAgent:
                 yield ev if ev is not None else sample(t)
                 join(t, i)
             return
-        # synchronous (Joining): every agent samples at every instant; the last steps them all
-        # and writes the log row of the instant, if there is one: the step has checked every
-        # state and input it committed (a run that diverged stops before its row)
-        # (the first agent to ask for an instant's event makes it; the last forgets it)
+        # synchronous (Joining): every agent samples at every instant. The first agent to ask
+        # for an instant's sample event makes it; the last (n − 1) forgets it, steps them all
+        # and writes the instant's log row, if there is one (the step has checked every state
+        # and input it committed; a run that diverged stops before its row)
         last = i == len(cohorts.everyone) - 1
         step, everyone = cohorts.step, cohorts.everyone
         rows, log_row, snapshot = sim.rows_by_step, sim.log_row, sim.dynamics.snapshot

@@ -150,7 +150,8 @@ class ScalarCohorts(Joining):
         agent a member; no ``max_age``): the same operations on the same numbers, with the
         loops of :meth:`step`, ``FwAT.input`` and ``Simulation.guarded`` fused into one pass per
         phase. A message carries e^{s_i} besides s_i and x_i, computed once by its sender, as
-        the receivers' ``exp(s_j)`` would be; nothing in it can raise."""
+        the receivers' ``exp(s_j)`` would be; nothing in it can raise. (``seq`` is not counted:
+        the scheduled network numbers a message by its instant.)"""
         sim, law = self.sim, self.law
         adj = sim.topology.neighbours(t)
         dyn = self.dyn
