@@ -89,20 +89,25 @@ class _Operators:
     labels: NDArray[np.intp]  # connected component of each agent
     max_degree: int
     minus_L: Matrix  # −L: (−L) @ x is −(L @ x) exactly (every product and sum negated)
-    #: for SciPy's CSR kernel, called directly: n, indptr, indices, L's data, −L's data
-    kernel: tuple | None = None
+    #: ``L e^{−Lx}`` of one state vector x through SciPy's CSR kernel, called directly (sparse
+    #: graphs; the sampled reference's inner loop): ``L @ x``'s numbers without its checks
+    fwat_drift: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None = None
 
-    def laplacian_times(
-        self, x: NDArray[np.float64], *, minus: bool = False
-    ) -> NDArray[np.float64]:
-        """``L @ x`` (``−L @ x`` with ``minus``); for a sparse L and one state vector, SciPy's
-        own kernel (the sampled reference's inner loop, twice per sample for fwat)."""
-        if self.kernel is None or x.ndim != 1:
-            return (self.minus_L if minus else self.L) @ x
-        n, indptr, indices, data, minus_data = self.kernel
-        y = np.zeros(n)
-        _csr_matvec(n, n, indptr, indices, minus_data if minus else data, x, y)
-        return y
+
+def _fwat_kernel(L: sp.csr_matrix) -> Callable[[NDArray[np.float64]], NDArray[np.float64]]:
+    """:attr:`_Operators.fwat_drift` of the CSR Laplacian ``L``."""
+    n, indptr, indices, data, minus_data = L.shape[0], L.indptr, L.indices, L.data, -L.data
+    matvec, zeros, exp = _csr_matvec, np.zeros, np.exp
+
+    def fwat_drift(x: NDArray[np.float64]) -> NDArray[np.float64]:
+        y = zeros(n)
+        matvec(n, n, indptr, indices, minus_data, x, y)  # −Lx
+        exp(y, out=y)
+        out = zeros(n)
+        matvec(n, n, indptr, indices, data, y, out)  # L e^{−Lx}
+        return out
+
+    return fwat_drift
 
 
 def _operators(edges: frozenset[tuple[int, int]], n: int) -> _Operators:
@@ -118,10 +123,8 @@ def _operators(edges: frozenset[tuple[int, int]], n: int) -> _Operators:
     if n <= SPARSE_ABOVE:
         L = L.toarray()
         return _Operators(B.toarray(), L, m == 0, labels, degree, -L)
-    kernel = None
-    if _csr_matvec is not None:
-        kernel = (n, L.indptr, L.indices, L.data, -L.data)
-    return _Operators(B, L, m == 0, labels, degree, -L, kernel)
+    fwat_drift = _fwat_kernel(L) if _csr_matvec is not None else None
+    return _Operators(B, L, m == 0, labels, degree, -L, fwat_drift)
 
 
 def _sig(y: NDArray[np.float64], a: float) -> NDArray[np.float64]:
@@ -147,8 +150,10 @@ class _Law:
             return np.zeros_like(x)
         L, B, p = ops.L, ops.B, self.p
         if self.name == "fwat":
-            y = ops.laplacian_times(x, minus=True)
-            return ops.laplacian_times(np.exp(y, out=y))  # L e^{−Lx}
+            if ops.fwat_drift is not None and x.ndim == 1:
+                return ops.fwat_drift(x)
+            y = ops.minus_L @ x
+            return L @ np.exp(y, out=y)  # L e^{−Lx}
         if self.name == "pal":
             return np.expm1(-(L @ x))  # −(1 − e^{−Lx})
         if self.name == "pt-linear":
@@ -161,23 +166,11 @@ class _Law:
         return -(B.T @ (p["a"] * _sig(y, p["mu"]) + p["b"] * _sig(y, p["nu"])))
 
     def drift_of(self, ops: _Operators) -> Callable[[NDArray[np.float64]], NDArray[np.float64]]:
-        """:meth:`drift` on one graph, as a function of one state vector: for ``fwat`` on a
-        sparse graph, its two products through SciPy's kernel with nothing in between (the
-        sampled reference's inner loop; the same numbers)."""
-        if self.name != "fwat" or ops.empty or ops.kernel is None:
-            return lambda x: self.drift(x, ops)
-        n, indptr, indices, data, minus_data = ops.kernel
-        matvec, zeros, exp = _csr_matvec, np.zeros, np.exp
-
-        def fwat(x: NDArray[np.float64]) -> NDArray[np.float64]:
-            y = zeros(n)
-            matvec(n, n, indptr, indices, minus_data, x, y)  # −Lx
-            exp(y, out=y)
-            out = zeros(n)
-            matvec(n, n, indptr, indices, data, y, out)  # L e^{−Lx}
-            return out
-
-        return fwat
+        """:meth:`drift` on one graph, as a function of one state vector (for ``fwat`` on a
+        sparse graph, :attr:`_Operators.fwat_drift` itself: no call in between)."""
+        if self.name == "fwat" and not ops.empty and ops.fwat_drift is not None:
+            return ops.fwat_drift
+        return lambda x: self.drift(x, ops)
 
     def clip(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
         if self.input_limit is None:
