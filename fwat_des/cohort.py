@@ -150,7 +150,7 @@ class Joining:
 
     sim: Simulation
 
-    def init_joining(self, sim: Simulation, n: int) -> None:
+    def init_joining(self, n: int) -> None:
         self.everyone = list(range(n))
         self._members: dict[int, list[int]] = {}
 
@@ -203,7 +203,7 @@ class Cohorts(Joining):
         self.max_abs = np.zeros(n)
         self._hoods: dict[int, _Neighbourhood] = {}
         self._everyone = np.arange(n, dtype=np.int64)
-        self.init_joining(sim, n)
+        self.init_joining(n)
 
     def dynamics(self, initial, t0_ns: int) -> SingleIntegratorArrays:
         self.dyn = SingleIntegratorArrays(initial, t0_ns)

@@ -68,7 +68,7 @@ class ScalarCohorts(Joining):
         self.noise_draws = [noise_draws(sc, i) for i in range(n)] if self.noise > 0 else None
         self.seq = [0] * n
         self.max_abs = [0.0] * n
-        self.init_joining(sim, n)
+        self.init_joining(n)
         # the paper's law with exact sensing in a synchronous run: one pass per phase
         if (
             type(self.law) is FwAT
