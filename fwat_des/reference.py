@@ -393,6 +393,9 @@ class Budget:
     def __init__(self, limit: int | None):
         self.limit = limit
         self.used = 0
+        #: accepted solver steps over the whole solution (``attrs["solver_steps"]``): with the
+        #: per-step tolerance, what bounds the global error of a contracting solution
+        self.steps = 0
 
     def wrap(self, rhs: Callable) -> Callable:
         if self.limit is None:
@@ -427,6 +430,7 @@ def dop853(
     )
     if sol.status < 0:
         raise RuntimeError(f"{who}: integration failed on {span}{note}: {sol.message}")
+    budget.steps += len(sol.t) - 1
     return sol
 
 
@@ -622,7 +626,8 @@ def continuous(
     DataFrame
         Long format, columns ``t``, ``agent``, ``x``, ``u``, rows ordered by ``t`` then
         ``agent``; ``u`` is the law (with its guards) at ``(t, x(t))``, 0 at and after tf for
-        the laws with tf. ``attrs["status"] = "ok"``, ``attrs["diverged_at"] = None``.
+        the laws with tf. ``attrs["status"] = "ok"``, ``attrs["diverged_at"] = None``;
+        ``attrs["solver_steps"]``, the integrator's accepted steps over the whole solution.
 
     Raises
     ------
@@ -674,4 +679,5 @@ def continuous(
     df = _frame(t, X, U)
     df.attrs["status"] = "ok"
     df.attrs["diverged_at"] = None
+    df.attrs["solver_steps"] = solver.budget.steps
     return df

@@ -582,4 +582,5 @@ def continuous(
     df = _frame(sc.agents.dynamics, t, X + off[None, :, :], V, U)
     df.attrs["status"] = "ok"
     df.attrs["diverged_at"] = None
+    df.attrs["solver_steps"] = budget.steps  # over all coordinates
     return df

@@ -44,3 +44,38 @@ def make_scenario(overrides: dict[str, Any] | None = None, **sections: Any):
 def make():
     """A scenario factory: ``make({"network.delay.value": 0.01})``."""
     return make_scenario
+
+
+# --------------------------------------------------------------------------------------
+# tolerances of fwat_des.reference.continuous, derived from its integrator
+
+
+def integration_bound(df, scale: float, n: int) -> float:
+    """A bound on the global error of any state of a ``reference.continuous`` solution.
+
+    DOP853 keeps each accepted step's local error below ``RTOL·|x| + ATOL·max|x0|`` per
+    component (``fwat_des.reference``), i.e. below ``(RTOL + ATOL)·scale`` with ``scale``
+    the largest |x| of the solution. On the solutions tested against closed forms the flow
+    does not amplify perturbations in the 2-norm (its Jacobian is symmetric negative
+    semidefinite: ``−κL`` for the linear laws, ``−L·diag(e^{−Lx})·L`` for fwat; for two
+    agents every law contracts the difference), so the global error is at most the sum of
+    the local ones: ``‖error‖ ≤ steps·√n·(RTOL + ATOL)·scale``, ``steps`` the integrator's
+    accepted steps (``df.attrs["solver_steps"]``). Machine- and version-independent: a
+    different rounding changes the steps taken, and the bound counts them.
+    """
+    from fwat_des.reference import ATOL, RTOL
+
+    return df.attrs["solver_steps"] * n**0.5 * (RTOL + ATOL) * scale
+
+
+def roundoff_bound(df, scale: float, n: int) -> float:
+    """A bound on the drift of a quantity the law conserves exactly (the average, 1ᵀL = 0).
+
+    A Runge–Kutta step preserves linear invariants up to rounding: DOP853's update
+    ``y + h·Σ_{i<12} b_i K_i`` rounds each component by at most ``13·ε·scale`` (12 terms and
+    the addition), and the right-hand side sums to zero only up to ``n·ε·scale`` relative to
+    the step. Over ``steps`` accepted steps: ``steps·(13 + n)·ε·scale``.
+    """
+    import numpy as np
+
+    return df.attrs["solver_steps"] * (13 + n) * float(np.finfo(float).eps) * scale

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from conftest import BASE
+from conftest import BASE, integration_bound, roundoff_bound
 from conftest import EXAMPLE1_GRAPHS as EXAMPLE1
 from scipy.linalg import expm
 
@@ -97,14 +97,19 @@ def test_continuous_fwat_two_agents_artanh_closed_form():
     d0, m0 = x0[1] - x0[0], np.mean(x0)
     r = np.maximum(4.0 - t, 0.0) / 4.0
     d = 2 * np.arctanh(np.tanh(d0 / 2) * r ** (4 * eta))
-    np.testing.assert_allclose(X[:, 1] - X[:, 0], d, rtol=0, atol=1e-11)
-    np.testing.assert_allclose(X.mean(axis=1), m0, rtol=0, atol=1e-13)
-    np.testing.assert_allclose(X[t >= 4.0], m0, rtol=0, atol=1e-12)
-    # u0 = g(e^{s0} − e^{s1}) = 2g sinh d, u1 = −u0; 0 from tf on
+    # the difference of two states errs by at most twice a state's bound
+    err_d = 2 * integration_bound(df, scale=max(x0), n=2)
+    err_mean = roundoff_bound(df, scale=max(x0), n=2)
+    np.testing.assert_allclose(X[:, 1] - X[:, 0], d, rtol=0, atol=err_d)
+    np.testing.assert_allclose(X.mean(axis=1), m0, rtol=0, atol=err_mean)
+    np.testing.assert_allclose(X[t >= 4.0], m0, rtol=0, atol=err_d / 2 + err_mean)
+    # u0 = g(e^{s0} − e^{s1}) = 2g sinh d, u1 = −u0; 0 from tf on. An error δ in d moves
+    # 2 sinh d by at most 2·cosh(d0)·δ; the exponentials add a few ulps (rtol 1e-13)
     U = wide(df, "u")
     before = t <= 3.9
     g = eta / (4.0 - t[before])
-    np.testing.assert_allclose(U[before, 0] / g, 2 * np.sinh(d[before]), rtol=1e-9, atol=1e-11)
+    err_u = 2 * math.cosh(d0) * err_d
+    np.testing.assert_allclose(U[before, 0] / g, 2 * np.sinh(d[before]), rtol=1e-13, atol=err_u)
     np.testing.assert_allclose(U[before, 1], -U[before, 0], rtol=1e-12)
     assert np.all(U[t >= 4.0] == 0.0)
 
@@ -120,14 +125,21 @@ def test_continuous_pal_two_agents_closed_form_mean_rises():
     r = np.maximum(4.0 - t, 0.0) / 4.0
     d = 2 * np.arctanh(np.tanh(d0 / 2) * r ** (2 * eta))
     m = m0 + np.log(np.cosh(d0 / 2)) - np.log(np.cosh(d / 2))
-    np.testing.assert_allclose(X[:, 1] - X[:, 0], d, rtol=0, atol=1e-11)
-    np.testing.assert_allclose(X.mean(axis=1), m, rtol=0, atol=1e-11)
+    scale = max(x0) + math.log(math.cosh(d0 / 2))  # the mean rises: the states stay below this
+    err_d = 2 * integration_bound(df, scale=scale, n=2)
+    np.testing.assert_allclose(X[:, 1] - X[:, 0], d, rtol=0, atol=err_d)
+    # the mean errs by a state's bound, plus what an error in d feeds it through
+    # ∂(cosh d − 1)/∂d = sinh d: at most err_d·∫ sinh d dτ = err_d·d0/2 (dd/dτ = −2 sinh d)
+    err_m = err_d / 2 + err_d * d0 / 2
+    np.testing.assert_allclose(X.mean(axis=1), m, rtol=0, atol=err_m)
     assert X[-1].mean() > m0 + 0.07  # the mean only rises: ln cosh(0.4) ≈ 0.0768
     U = wide(df, "u")
     before = t <= 3.9
     g = eta / (4.0 - t[before])
-    np.testing.assert_allclose(U[before, 0] / g, np.exp(d[before]) - 1, rtol=1e-9, atol=1e-11)
-    np.testing.assert_allclose(U[before, 1] / g, np.exp(-d[before]) - 1, rtol=1e-9, atol=1e-11)
+    # an error δ in d moves e^{±d} − 1 by at most e^{d0}·δ
+    err_u = math.exp(d0) * err_d
+    np.testing.assert_allclose(U[before, 0] / g, np.exp(d[before]) - 1, rtol=1e-13, atol=err_u)
+    np.testing.assert_allclose(U[before, 1] / g, np.exp(-d[before]) - 1, rtol=1e-13, atol=err_u)
 
 
 X5 = np.array([0.9, -0.3, 0.4, 1.7, 0.0])
@@ -152,11 +164,14 @@ def test_continuous_pt_linear_ring_modal_solution():
     lam = np.maximum(lam, 0.0)  # λ1 = 0 (eigh may give −1e-16, and 0^{−ε} = inf at tf)
     r = np.maximum(4.0 - t, 0.0) / 4.0
     delta = (V.T @ x0)[None, :] * r[:, None] ** (kappa * lam[None, :])
-    np.testing.assert_allclose(wide(df, "x"), delta @ V.T, rtol=0, atol=1e-11)
-    np.testing.assert_allclose(wide(df, "x")[t >= 4.0], x0.mean(), rtol=0, atol=1e-11)
+    err_x = integration_bound(df, scale=np.abs(x0).max(), n=5)
+    np.testing.assert_allclose(wide(df, "x"), delta @ V.T, rtol=0, atol=err_x)
+    np.testing.assert_allclose(wide(df, "x")[t >= 4.0], x0.mean(), rtol=0, atol=err_x)
     before = t <= 3.9
     u = -(kappa / (4.0 - t[before]))[:, None] * (delta[before] @ V.T @ hand_laplacian(RING5, 5))
-    np.testing.assert_allclose(wide(df, "u")[before], u, rtol=0, atol=1e-10)
+    # u = −g·L x: an error in x is multiplied by at most g·λmax (λmax ≤ 4 on a ring)
+    err_u = (kappa / (4.0 - t[before]))[:, None] * 4 * err_x
+    assert np.all(np.abs(wide(df, "u")[before] - u) <= err_u)
 
 
 def test_continuous_pt_linear_below_bound_still_reaches_limit_at_tf():
@@ -187,15 +202,18 @@ def test_continuous_linear_switching_matches_expm():
         },
     )
     times = [0.0, 0.5, 1.5, 2.0, 4.0, 5.0]
-    X = wide(ref.continuous(sc, times), "x")
+    df = ref.continuous(sc, times)
+    X = wide(df, "x")
     L1, L2 = hand_laplacian(RING5, 5), hand_laplacian(path, 5)
     x15 = expm(-k * L1 * 1.5) @ x0
     want = [expm(-k * L1 * s) @ x0 for s in (0.0, 0.5)]
     want += [expm(-k * L2 * (s - 1.5)) @ x15 for s in (1.5, 2.0, 4.0, 5.0)]
-    np.testing.assert_allclose(X, np.array(want), rtol=0, atol=1e-12)
+    err_x = integration_bound(df, scale=np.abs(x0).max(), n=5)
+    np.testing.assert_allclose(X, np.array(want), rtol=0, atol=err_x)
     # no tf: the input keeps acting after tf
     U = wide(ref.continuous(sc, [5.0]), "u")
-    np.testing.assert_allclose(U[0], -k * L2 @ want[-1], rtol=1e-10, atol=1e-14)
+    # u = −k·L x: an error in x is multiplied by at most k·λmax (λmax ≤ 4 on a path)
+    np.testing.assert_allclose(U[0], -k * L2 @ want[-1], rtol=0, atol=k * 4 * err_x)
     assert np.abs(U).max() > 1e-3
 
 
@@ -233,8 +251,10 @@ def test_continuous_fwat_example1_average_consensus_at_tf():
     assert np.all(np.diff(df.t.to_numpy()) >= 0)
     X = wide(df, "x")
     t = np.unique(df.t)
-    np.testing.assert_allclose(X.mean(axis=1), x0.mean(), rtol=0, atol=1e-13)
-    np.testing.assert_allclose(X[t >= 4.0], x0.mean(), rtol=0, atol=1e-12)
+    err_mean = roundoff_bound(df, scale=np.abs(x0).max(), n=4)
+    err_x = integration_bound(df, scale=np.abs(x0).max(), n=4)
+    np.testing.assert_allclose(X.mean(axis=1), x0.mean(), rtol=0, atol=err_mean)
+    np.testing.assert_allclose(X[t >= 4.0], x0.mean(), rtol=0, atol=err_x + err_mean)
     assert np.ptp(X[t == 2.0]) > 1e-3  # not trivially at consensus before tf
     assert np.all(wide(df, "u")[t >= 4.0] == 0.0)
 
@@ -251,14 +271,18 @@ def test_continuous_pt_linear_gain_cap_and_freeze_closed_forms():
     decay = r[:, None] ** (kappa * lam) * np.exp(
         -cap * lam[None, :] * (np.clip(t, t_cap, 4.0) - t_cap)[:, None]
     )
-    X = wide(ref.continuous(sc, t), "x")
-    np.testing.assert_allclose(X, ((V.T @ x0) * decay) @ V.T, rtol=0, atol=1e-11)
+    df = ref.continuous(sc, t)
+    X = wide(df, "x")
+    err_x = integration_bound(df, scale=np.abs(x0).max(), n=5)
+    np.testing.assert_allclose(X, ((V.T @ x0) * decay) @ V.T, rtol=0, atol=err_x)
     assert np.ptp(X[-1]) > 1e-3  # capped: no consensus at tf
     # freeze_before: r^{κλ} until tf − ε, then constant
     sc = ring5("pt-linear", kappa=kappa, guard={"freeze_before": eps})
     r = (4.0 - np.minimum(t, 4.0 - eps)) / 4.0
-    X = wide(ref.continuous(sc, t), "x")
-    np.testing.assert_allclose(X, ((V.T @ x0) * r[:, None] ** (kappa * lam)) @ V.T, atol=1e-11)
+    df = ref.continuous(sc, t)
+    X = wide(df, "x")
+    err_x = integration_bound(df, scale=np.abs(x0).max(), n=5)
+    np.testing.assert_allclose(X, ((V.T @ x0) * r[:, None] ** (kappa * lam)) @ V.T, atol=err_x)
 
 
 def test_continuous_input_limit_bounds_u_and_matches_fine_sampling():
@@ -364,7 +388,9 @@ def test_sparse_operators_for_large_n():
     np.testing.assert_allclose(wide(ref.sampled(sc), "x"), X, rtol=0, atol=1e-12)
     t = np.array([0.0, 0.7, 2.0])
     exact = ((V.T @ x0)[None, :] * np.exp(-k * lam[None, :] * t[:, None])) @ V.T
-    np.testing.assert_allclose(wide(ref.continuous(sc, t), "x"), exact, rtol=0, atol=1e-12)
+    df = ref.continuous(sc, t)
+    err_x = integration_bound(df, scale=np.abs(x0).max(), n=n)
+    np.testing.assert_allclose(wide(df, "x"), exact, rtol=0, atol=err_x)
 
 
 def per_agent_lock_step(sc, law: str, p: dict[str, float]):

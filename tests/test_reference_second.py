@@ -125,6 +125,13 @@ def matrix_u(t, x, v, L, eta, eta2, t1, tf):
     return u
 
 
+#: What the reference (``rtol = 1e-12`` per step) is held to against :func:`direct` (ten
+#: times tighter) on states of order 1: ten steps' worth of its local tolerance. The second-
+#: order flow is not contracting (v integrates into x), so no a-priori bound holds; the
+#: smallest margin seen (switching graphs) is 3× (3.5e-12).
+DIRECT_TOLERANCE = 10 * 1e-12
+
+
 def direct(x0, v0, laplacian_at, cuts, t_eval, eta, eta2, t1, tf):
     """The full system ẋ = v, v̇ = u integrated directly, piecewise between ``cuts``."""
     y = np.concatenate([x0, v0])
@@ -332,8 +339,9 @@ def test_continuous_matches_direct_integration_fixed_graph():
     t_eval = [0.0, 0.5, 1.0, 2.0, 2.9, 2.999, 3.0, 3.5, 4.0, 5.0, 5.5]
     X, V = direct(init["x"], init["v"], lambda t: L_RING, [0.0, 3.0, 5.5], t_eval, 2, 2, 3, 6)
     df = ref.continuous(sc, t_eval)
-    np.testing.assert_allclose(wide(df, "x"), X, rtol=0, atol=1e-11)
-    np.testing.assert_allclose(wide(df, "v"), V, rtol=0, atol=1e-10)
+    # DIRECT_TOLERANCE (x; ten times that for v, whose scale g·λ·|x| is up to ~10 here)
+    np.testing.assert_allclose(wide(df, "x"), X, rtol=0, atol=DIRECT_TOLERANCE)
+    np.testing.assert_allclose(wide(df, "v"), V, rtol=0, atol=10 * DIRECT_TOLERANCE)
     U = np.array([matrix_u(t, X[k], V[k], L_RING, 2, 2, 3, 6) for k, t in enumerate(t_eval)])
     np.testing.assert_allclose(wide(df, "u"), U, rtol=0, atol=1e-9)
 
@@ -351,8 +359,9 @@ def test_continuous_matches_direct_integration_with_switches_and_empty_intervals
     t_eval = [0.25, 0.75, 1.25, 1.75, 2.999, 3.0, 3.75, 4.1, 4.5, 5.0, 5.75]
     X, V = direct(init["x"], init["v"], lap, cuts, t_eval, 2, 2, 3, 6)
     df = ref.continuous(sc, t_eval)
-    np.testing.assert_allclose(wide(df, "x"), X, rtol=0, atol=1e-11)
-    np.testing.assert_allclose(wide(df, "v"), V, rtol=0, atol=1e-10)
+    # DIRECT_TOLERANCE (x; ten times that for v, whose scale g·λ·|x| is up to ~10 here)
+    np.testing.assert_allclose(wide(df, "x"), X, rtol=0, atol=DIRECT_TOLERANCE)
+    np.testing.assert_allclose(wide(df, "v"), V, rtol=0, atol=10 * DIRECT_TOLERANCE)
     # switches after t1 leave z = v + φ1 ≠ 0 (constant until the next switch), so this is
     # not the single-integrator fwat law from x(t1); but 1ᵀφ1 = 0 for every graph, so
     # mean(z) = mean(z(t1)) = 0: the average of x is still preserved from t1 on, x(tf) is
