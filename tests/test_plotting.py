@@ -79,7 +79,9 @@ def test_plot_states_draws_each_agent_and_the_markings(result):
     # the empty interval [0.5, 0.6) is shaded
     spans = [p for p in ax.patches if p.get_label() == "no edges"]
     assert len(spans) == 1
-    assert spans[0].get_x() == pytest.approx(0.5) and spans[0].get_width() == pytest.approx(0.1)
+    # (a Rectangle from matplotlib 3.9 on, a Polygon before: read its extent either way)
+    box = spans[0].get_path().get_extents(spans[0].get_patch_transform())
+    assert box.x0 == pytest.approx(0.5) and box.width == pytest.approx(0.1)
     # switches at 0.25, 0.5, ...: one collection of vertical lines
     switches = [c for c in ax.collections if c.get_label() == "graph switch"]
     assert len(switches) == 1 and len(switches[0].get_segments()) >= 4
@@ -100,6 +102,9 @@ def test_plot_disagreement_handles_zeros_without_warnings():
     values[:5] = np.linspace(1.0, 0.1, 5)[:, None] * np.array([0.0, 0.5, 1.0])
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        # (matplotlib < 3.11 calls pyparsing ≥ 3.3 by its deprecated names: not ours)
+        warnings.filterwarnings("ignore", category=DeprecationWarning, module="pyparsing")
+        warnings.filterwarnings("ignore", category=DeprecationWarning, module="matplotlib")
         fig = plotting.plot_disagreement(_states(values, times), NO_EVENTS, tf=1.0)
         fig.canvas.draw()
         ax = fig.axes[0]

@@ -117,8 +117,12 @@ def test_matches_reference_passes(good_run):
 
 
 def test_matches_reference_passes_double(fwat_scenario):
-    sc = fwat_scenario(law="fwat-double", graph="ring")
-    assert_matches_reference(fd.simulate(sc), sc, tol=1e-6)
+    # up to 50 ms before tf: the last c/2 = 16 samples (c = η·λmax² = 32) amplify round-off
+    # by ~3e8 (`fwat-des check`), so there the engine and the lock-step, which add the same
+    # terms in another order, part by whatever the platform's last bits are; before it they
+    # agree to a few ulps per sample (≈ 1e-13 over 950 samples)
+    sc = fwat_scenario(law="fwat-double", graph="ring", **{"time.end": 0.95})
+    assert_matches_reference(fd.simulate(sc), sc, tol=1e-12)
 
 
 def test_matches_reference_fails_lossy(fwat_scenario):
