@@ -21,7 +21,7 @@ MAX_CYCLE_STEPS = 1_000_000
 
 
 def _per_agent(errors, path: str, value: Any, n: int) -> None:
-    if isinstance(value, list) and len(value) != n:
+    if isinstance(value, tuple) and len(value) != n:
         errors.append((path, f"must have n = {n} entries, got {len(value)}"))
 
 
@@ -41,7 +41,7 @@ def semantic_errors(sc: Scenario) -> list[tuple[str, str]]:
         e.append(("sampling.period", "must be ≥ 1e-09 (the clock counts whole ns)"))
     elif end >= t0 and sa.period > end - t0:
         e.append(("sampling.period", f"must be ≤ end − t0 = {end - t0:g}"))
-    if isinstance(sa.offsets, list):
+    if isinstance(sa.offsets, tuple):
         _per_agent(e, "sampling.offsets", sa.offsets, n)
         for k, o in enumerate(sa.offsets):
             if not 0 <= o < sa.period:
@@ -66,7 +66,7 @@ def semantic_errors(sc: Scenario) -> list[tuple[str, str]]:
     if ag.offsets is not None:
         want_pairs = ag.dynamics == "unicycle"
         for k, item in enumerate(ag.offsets):
-            if isinstance(item, list) != want_pairs:
+            if isinstance(item, tuple) != want_pairs:
                 kind = "an [x, y] pair" if want_pairs else "a number"
                 e.append((f"agents.offsets.{k}", f"must be {kind} for dynamics = '{ag.dynamics}'"))
     if ag.dynamics == "single" and law not in SINGLE_LAWS:

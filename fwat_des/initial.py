@@ -13,7 +13,7 @@ def _draw(spec, kind: str, seed: int, n: int, dim: int) -> np.ndarray:
     """Shape (n,) for dim 1, (n, 2) for dim 2."""
     if spec is None:
         return np.zeros((n,) if dim == 1 else (n, dim))
-    if isinstance(spec, list):
+    if isinstance(spec, tuple):
         return np.array(spec, dtype=float)
     out = np.empty((n, dim))
     for i, rng in enumerate(streams(seed, kind, np.arange(n).reshape(n, 1))):

@@ -2,7 +2,9 @@
 
 Field names are the TOML keys. Every model is frozen and forbids unknown keys; numbers are
 strict (``seed = true`` and ``n = 4.5`` are errors, not conversions) and finite unless a field
-says otherwise (``max_age = inf``). Loading, overrides and error reporting live in
+says otherwise (``max_age = inf``). The models hold immutable values only: TOML arrays become
+tuples and tables of names (``topology.graphs``, ``provenance``) a :class:`ReadOnlyDict`, so a
+validated scenario stays what was validated. Loading, overrides and error reporting live in
 :mod:`fwat_des.scenario`; the cross-field checks in :mod:`fwat_des.checks`.
 """
 
@@ -27,6 +29,8 @@ from pydantic import (
     field_validator,
 )
 
+from .frozen import ReadOnlyDict
+
 # --------------------------------------------------------------------------------------
 # building blocks
 
@@ -40,13 +44,13 @@ MAX_AGENTS = 100_000
 Float = StrictFloat
 PosFloat = Annotated[StrictFloat, Field(gt=0)]
 NonNegFloat = Annotated[StrictFloat, Field(ge=0)]
-Pair = Annotated[list[StrictFloat], Field(min_length=2, max_length=2)]
+Pair = Annotated[tuple[StrictFloat, ...], Field(min_length=2, max_length=2)]
 #: An instant on the simulation clock, in seconds.
 Instant = Annotated[StrictFloat, Field(ge=-MAX_SECONDS, le=MAX_SECONDS)]
 #: A duration in seconds, ≥ 0 (or > 0 for PosDuration).
 Duration = Annotated[StrictFloat, Field(ge=0, le=MAX_SECONDS)]
 PosDuration = Annotated[StrictFloat, Field(gt=0, le=MAX_SECONDS)]
-InstantPair = Annotated[list[Instant], Field(min_length=2, max_length=2)]
+InstantPair = Annotated[tuple[Instant, ...], Field(min_length=2, max_length=2)]
 Probability = Annotated[StrictFloat, Field(ge=0, le=1)]
 
 
@@ -59,7 +63,7 @@ class Uniform(_Model):
 
     @field_validator("uniform")
     @classmethod
-    def _ordered(cls, v: list[float]) -> list[float]:
+    def _ordered(cls, v: tuple[float, ...]) -> tuple[float, ...]:
         if v[0] > v[1]:
             raise ValueError(f"low = {v[0]:g} must be ≤ high = {v[1]:g}")
         return v
@@ -70,7 +74,7 @@ class Normal(_Model):
 
     @field_validator("normal")
     @classmethod
-    def _std_nonneg(cls, v: list[float]) -> list[float]:
+    def _std_nonneg(cls, v: tuple[float, ...]) -> tuple[float, ...]:
         if v[1] < 0:
             raise ValueError("std (second number) must be ≥ 0")
         return v
@@ -94,7 +98,7 @@ def _dist_tag(v: Any) -> str | None:
 
 #: A per-agent initial value: a list (one number per agent) or a distribution.
 Distribution = Annotated[
-    Annotated[list[StrictFloat], Tag("list")]
+    Annotated[tuple[StrictFloat, ...], Tag("list")]
     | Annotated[Uniform, Tag("uniform")]
     | Annotated[Normal, Tag("normal")],
     Discriminator(
@@ -107,7 +111,7 @@ Distribution = Annotated[
 
 #: Like Distribution, but each agent's value is a 2-vector (unicycle positions).
 Distribution2 = Annotated[
-    Annotated[list[Pair], Tag("list")]
+    Annotated[tuple[Pair, ...], Tag("list")]
     | Annotated[Uniform, Tag("uniform")]
     | Annotated[Normal, Tag("normal")],
     Discriminator(
@@ -156,10 +160,10 @@ class AgentsSection(_Model):
     x0: Distribution | None = None
     v0: Distribution | None = None
     position0: Distribution2 | None = None
-    heading0: list[StrictFloat] | None = None
+    heading0: tuple[StrictFloat, ...] | None = None
     hand_length: PosFloat = 0.1
-    omega0: list[StrictFloat] | None = None
-    offsets: list[Offset] | None = None
+    omega0: tuple[StrictFloat, ...] | None = None
+    offsets: tuple[Offset, ...] | None = None
 
 
 class GuardSection(_Model):
@@ -213,7 +217,8 @@ def _sampling_offsets_tag(v: Any) -> str | None:
 class SamplingSection(_Model):
     period: PosDuration
     offsets: Annotated[
-        Annotated[Literal["zero", "random"], Tag("name")] | Annotated[list[Duration], Tag("list")],
+        Annotated[Literal["zero", "random"], Tag("name")]
+        | Annotated[tuple[Duration, ...], Tag("list")],
         Discriminator(
             _sampling_offsets_tag,
             custom_error_type="offsets",
@@ -228,11 +233,11 @@ class SensingSection(_Model):
     noise: NonNegFloat = 0.0
 
 
-Edge = Annotated[list[StrictInt], Field(min_length=2, max_length=2)]
+Edge = Annotated[tuple[StrictInt, ...], Field(min_length=2, max_length=2)]
 
 
 class EdgesGraph(_Model):
-    edges: list[Edge]
+    edges: tuple[Edge, ...]
 
 
 class _Generated(_Model):
@@ -305,7 +310,7 @@ GraphSpec = Annotated[
 
 class CycleSchedule(_Model):
     period: PosDuration
-    order: Annotated[list[StrictStr], Field(min_length=1)]
+    order: Annotated[tuple[StrictStr, ...], Field(min_length=1)]
 
 
 def _two_items(v: Any) -> Any:
@@ -319,10 +324,10 @@ ScheduleStep = Annotated[tuple[Instant, StrictStr], BeforeValidator(_two_items)]
 
 
 class TopologySection(_Model):
-    graphs: Annotated[dict[str, GraphSpec], Field(min_length=1)]
+    graphs: Annotated[dict[str, GraphSpec], Field(min_length=1), AfterValidator(ReadOnlyDict)]
     cycle: CycleSchedule | None = None
-    schedule: Annotated[list[ScheduleStep], Field(min_length=1)] | None = None
-    empty_intervals: list[InstantPair] = []
+    schedule: Annotated[tuple[ScheduleStep, ...], Field(min_length=1)] | None = None
+    empty_intervals: tuple[InstantPair, ...] = ()
 
 
 class ConstantDelay(_Model):
@@ -380,7 +385,7 @@ class LinkOverride(_Model):
     dst: Annotated[StrictInt, Field(ge=0)]
     delay: DelaySpec | None = None
     loss: LossSpec | None = None
-    outages: list[InstantPair] = []  # this link's own outages (besides network.outages)
+    outages: tuple[InstantPair, ...] = ()  # this link's own outages (besides network.outages)
 
 
 def _check_max_age(v: float) -> float:
@@ -400,10 +405,10 @@ class NetworkSection(_Model):
     max_age: Annotated[StrictFloat, Field(allow_inf_nan=True), AfterValidator(_check_max_age)] = (
         math.inf
     )
-    links: list[LinkOverride] = []
+    links: tuple[LinkOverride, ...] = ()
     # extension: half-open intervals [start, end) in which every message sent is lost (a loss
     # burst with p = 1), on every link; the links' draws go on as usual meanwhile
-    outages: list[InstantPair] = []
+    outages: tuple[InstantPair, ...] = ()
 
 
 class LogSection(_Model):
@@ -426,16 +431,27 @@ class Scenario(_Model):
     topology: TopologySection
     network: NetworkSection = NetworkSection()
     log: LogSection = LogSection()
-    provenance: dict[str, StrictStr] | None = None
+    provenance: Annotated[dict[str, StrictStr], AfterValidator(ReadOnlyDict)] | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        """The scenario as a plain dict of TOML types (defaults filled in), loadable again."""
-        return _plain_lists(self.model_dump(mode="python", exclude_none=True))
+        """The scenario as a plain dict of TOML types (defaults filled in), loadable again.
+
+        It is read from the fields as they are, without serialising, so that it is also the
+        input to validate again for a model that skipped validation (``model_construct``).
+        """
+        return _plain_data(self)
 
 
-def _plain_lists(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: _plain_lists(v) for k, v in value.items()}
+def _plain_data(value: Any) -> Any:
+    """Models as dicts of their fields (in field order, those holding None left out),
+    mappings as dicts, sequences as lists."""
+    if isinstance(value, BaseModel):
+        fields = value.__dict__
+        return {
+            k: _plain_data(fields[k]) for k in type(value).model_fields if fields.get(k) is not None
+        }
+    if isinstance(value, Mapping):
+        return {k: _plain_data(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_plain_lists(v) for v in value]
+        return [_plain_data(v) for v in value]
     return value

@@ -688,7 +688,7 @@ def test_loaded_fields():
     assert sc.protocol.law == "fwat" and sc.protocol.eta == 3.0
     assert sc.protocol.guard.gain_cap is None
     assert sc.sampling.period == 1e-3 and sc.sampling.offsets == "zero"
-    assert sc.topology.cycle is not None and sc.topology.cycle.order == ["G1", "G2", "G3"]
+    assert sc.topology.cycle is not None and sc.topology.cycle.order == ("G1", "G2", "G3")
     assert sc.network.delay.model == "constant" and sc.network.max_age == math.inf
     assert sc.network.links[0].loss.p == 0.5
     # defaults of absent sections
@@ -876,10 +876,10 @@ def test_fuzzed_values_never_crash(path, value):
 
 def test_override_list_index():
     sc = load_scenario(BASE, overrides={"topology.empty_intervals.0": [0.5, 0.75]})
-    assert sc.topology.empty_intervals[0] == [0.5, 0.75]
-    assert sc.topology.empty_intervals[1] == [2.0, 2.25]
+    assert sc.topology.empty_intervals[0] == (0.5, 0.75)
+    assert sc.topology.empty_intervals[1] == (2.0, 2.25)
     sc = load_scenario(BASE, overrides={"topology.graphs.G1.edges.0.1": 2})
-    assert sc.topology.graphs["G1"].edges[0] == [0, 2]
+    assert sc.topology.graphs["G1"].edges[0] == (0, 2)
 
 
 def test_override_creates_missing_table():
@@ -1104,7 +1104,7 @@ def test_numpy_and_tuple_inputs_are_plain_values():
     )
     sc = load_scenario(data)
     assert sc.seed == 3 and type(sc.seed) is int
-    assert sc.agents.x0 == [0.0, 0.25, 0.5, 1.0]
+    assert sc.agents.x0 == (0.0, 0.25, 0.5, 1.0)
     assert load_scenario(BASE, overrides={"seed": np.int64(5)}).seed == 5
 
 
