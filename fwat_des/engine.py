@@ -59,7 +59,7 @@ from .initial import initial_states
 from .laws import make_law, vector_laws_text
 from .network import Network
 from .results import Result, build_result
-from .scenario import Scenario
+from .scenario import Scenario, validated
 
 TOPOLOGY, SAMPLE, PHASE2, LOG, END = 0, 1, 2, 3, 4
 ENGINES = ("auto", "agents", "scalar", "vector")
@@ -295,7 +295,8 @@ def simulate(
     Parameters
     ----------
     scenario : Scenario
-        From :func:`fwat_des.load_scenario`.
+        From :func:`fwat_des.load_scenario`. Any other model (``model_copy``,
+        ``Scenario(...)``, ``model_construct``) is validated first, as a file is.
     progress : callable, optional
         Called with the simulation time (s) of each log row.
     engine : {"auto", "agents", "vector"}
@@ -304,8 +305,15 @@ def simulate(
     Returns
     -------
     Result
-        ``states``, ``messages``, ``events`` and ``metrics`` (SPEC §4).
+        ``states``, ``messages``, ``events`` and ``metrics`` (SPEC §4); its ``scenario`` is
+        the validated one.
+
+    Raises
+    ------
+    ScenarioError
+        For a scenario that :func:`fwat_des.load_scenario` would refuse, with every problem.
     """
+    scenario = validated(scenario)
     wall = time.perf_counter()
     sim = Simulation(scenario, progress, engine)
     sim.run()

@@ -52,7 +52,7 @@ except ImportError:  # pragma: no cover - a SciPy that moved it: ``L @ x``, the 
 from .clock import NS_PER_S, log_times_ns, to_ns, to_s
 from .graphs import Topology
 from .initial import initial_states
-from .scenario import LAW_PARAMETERS, Scenario
+from .scenario import LAW_PARAMETERS, Scenario, validated
 
 __all__ = ["LAWS", "SINGLE_LAWS", "SPARSE_ABOVE", "TF_LAWS", "continuous", "sampled"]
 
@@ -239,6 +239,8 @@ def sampled(scenario: Scenario) -> pd.DataFrame:
     scenario : Scenario
         A single-integrator scenario. ``[network]``, ``[sensing]``, sampling offsets and
         jitter are ignored: every agent samples at ``t_k = t0 + k·h``, exactly and at once.
+        One that did not come from :func:`fwat_des.load_scenario` is validated first
+        (:class:`~fwat_des.ScenarioError` with every problem).
 
     Returns
     -------
@@ -261,7 +263,7 @@ def sampled(scenario: Scenario) -> pd.DataFrame:
     (clipped) input is non-finite, the run stops: the frame keeps the log times ``T < t_k``
     and ``diverged_at = t_k``. Overflow inside the law is expected there and not warned of.
     """
-    sc = scenario
+    sc = validated(scenario)
     if sc.agents.dynamics != "single":
         from . import reference_second
 
@@ -612,6 +614,7 @@ def continuous(
     ----------
     scenario : Scenario
         A single-integrator scenario; the sampling period, network and sensing are ignored.
+        One that did not come from :func:`fwat_des.load_scenario` is validated first.
     times : array_like of float
         Times in seconds, in any order, inside ``[t0, end]``. Duplicates are merged.
     max_evaluations : int, optional
@@ -626,6 +629,8 @@ def continuous(
 
     Raises
     ------
+    ScenarioError
+        For a scenario that :func:`fwat_des.load_scenario` would refuse.
     ValueError
         For a law this module does not solve, or a time outside ``[t0, end]``.
     RuntimeError
@@ -656,7 +661,7 @@ def continuous(
     connected component, the exact limit of these mean-preserving laws (without
     input_limit): the error is of the order of that threshold.
     """
-    sc = scenario
+    sc = validated(scenario)
     if sc.agents.dynamics != "single":
         from . import reference_second
 

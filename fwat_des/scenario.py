@@ -18,6 +18,7 @@ import json
 import tomllib
 import types
 import warnings
+import weakref
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union, get_args, get_origin
@@ -60,6 +61,7 @@ __all__ = [
     "load_scenario",
     "parse_override",
     "path_key",
+    "validated",
 ]
 
 
@@ -408,4 +410,33 @@ def load_scenario(
     if warn:
         for message in semantic_warnings(scenario):
             warnings.warn(message, ScenarioWarning, stacklevel=2)
+    _VALIDATED[id(scenario)] = scenario
     return scenario
+
+
+#: The scenarios :func:`load_scenario` returned, by identity, while they live. Such a model
+#: stays valid: its fields cannot be set nor its sequences changed in place, and a changed
+#: copy (``model_copy``) is another object, not in here.
+_VALIDATED: weakref.WeakValueDictionary[int, Scenario] = weakref.WeakValueDictionary()
+
+
+def validated(scenario: Scenario) -> Scenario:
+    """``scenario`` if :func:`load_scenario` returned it, else ``scenario`` validated again.
+
+    What runs a scenario calls this first. A model from ``model_copy(update=...)`` or
+    ``model_construct`` skipped every check, one from ``Scenario(...)`` or ``model_validate``
+    the cross-field ones: it is validated here as :func:`load_scenario` validates a file
+    (without the warnings), and the validated copy is returned. The look-up of a loaded
+    scenario costs about a microsecond; validating again, about what loading it cost.
+
+    Raises
+    ------
+    ScenarioError
+        With every ``(path, message)`` found.
+    """
+    if _VALIDATED.get(id(scenario)) is scenario:
+        return scenario
+    if not isinstance(scenario, Scenario):
+        kind = type(scenario).__name__
+        raise ScenarioError([("", f"expected a Scenario (from load_scenario), got {kind}")])
+    return load_scenario(scenario, warn=False)

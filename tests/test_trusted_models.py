@@ -24,7 +24,8 @@ import pytest
 import tomli_w
 
 import fwat_des as fd
-from fwat_des.schema import Scenario
+from fwat_des import reference
+from fwat_des.schema import EdgesGraph, Scenario, TopologySection
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLE1 = ROOT / "scenarios" / "paper_example1.toml"
@@ -46,6 +47,119 @@ def errors_of(call, *args: Any, **kwargs: Any) -> list[tuple[str, str]]:
     with pytest.raises(fd.ScenarioError) as info:
         call(*args, **kwargs)
     return info.value.errors
+
+
+# --------------------------------------------------------------------------------------
+# models that did not come from load_scenario are validated
+
+
+def test_simulate_refuses_a_copy_with_a_negative_period(sc):
+    # before: status ok with an empty states table
+    bad = sc.model_copy(update=section(sc, "sampling", period=-0.1))
+    assert errors_of(fd.simulate, bad) == [("sampling.period", "must be > 0")]
+
+
+def test_simulate_refuses_a_copy_with_a_negative_eta(sc):
+    # before: the run diverged
+    bad = sc.model_copy(update=section(sc, "protocol", eta=-3.0))
+    assert errors_of(fd.simulate, bad) == [("protocol.eta", "must be > 0")]
+
+
+def test_simulate_refuses_a_copy_with_an_unknown_law(sc):
+    # before: KeyError inside the engine
+    bad = sc.model_copy(update=section(sc, "protocol", law="nope"))
+    [(path, message)] = errors_of(fd.simulate, bad)
+    assert path == "protocol.law" and message.startswith("must be one of 'fwat'")
+
+
+def test_every_problem_of_a_copy_is_reported(sc):
+    structural = sc.model_copy(
+        update={**section(sc, "sampling", period=-0.1), **section(sc, "protocol", eta=-3.0)}
+    )
+    assert errors_of(fd.simulate, structural) == [
+        ("protocol.eta", "must be > 0"),
+        ("sampling.period", "must be > 0"),
+    ]
+    # cross-field problems only (each field is valid on its own): two agents, edges on 0..3
+    semantic = sc.model_copy(update={**section(sc, "time", tf=-1.0), **section(sc, "agents", n=2)})
+    errors = errors_of(fd.simulate, semantic)
+    assert ("time.tf", "must be > t0 = 0") in errors
+    assert ("topology.graphs.G1.edges.0", "agents must be in 0..1, got [0, 3]") not in errors
+    assert ("topology.graphs.G1.edges.1", "agents must be in 0..1, got [0, 3]") in errors
+    assert ("topology.graphs.G3.edges.2", "agents must be in 0..1, got [3, 2]") in errors
+
+
+@pytest.mark.parametrize("make", ["constructor", "model_validate"])
+def test_models_made_without_load_scenario_get_the_cross_field_checks(sc, make):
+    data = sc.to_dict()
+    data["time"]["tf"] = -1.0  # structurally valid, but tf ≤ t0
+    model = Scenario(**data) if make == "constructor" else Scenario.model_validate(data)
+    assert ("time.tf", "must be > t0 = 0") in errors_of(fd.simulate, model)
+
+
+def test_simulate_validates_a_model_construct(sc):
+    # model_construct checks nothing: a plain list of edges, one of them to agent 99
+    topology = TopologySection.model_construct(
+        graphs={"G1": EdgesGraph.model_construct(edges=[[0, 1], [0, 99]])},
+        cycle=sc.topology.cycle,
+    )
+    bad = Scenario.model_construct(**{**sc.__dict__, "topology": topology})
+    assert errors_of(fd.simulate, bad) == [
+        ("topology.graphs.G1.edges.1", "agents must be in 0..3, got [0, 99]"),
+        ("topology.cycle.order.1", "unknown graph 'G2'"),
+        ("topology.cycle.order.2", "unknown graph 'G3'"),
+    ]
+    missing = Scenario.model_construct(time=sc.time, agents=sc.agents)
+    assert errors_of(fd.simulate, missing) == [
+        ("protocol", "required"),
+        ("sampling", "required"),
+        ("topology", "required"),
+    ]
+
+
+def test_reference_solutions_refuse_a_copy_they_would_misread(sc):
+    # before: sampled returned an empty "ok" frame, continuous solved for η = −3
+    bad_period = sc.model_copy(update=section(sc, "sampling", period=-0.1))
+    assert errors_of(reference.sampled, bad_period) == [("sampling.period", "must be > 0")]
+    bad_eta = sc.model_copy(update=section(sc, "protocol", eta=-3.0))
+    assert errors_of(reference.continuous, bad_eta, [0.0, 1.0]) == [("protocol.eta", "must be > 0")]
+
+
+def test_sweep_refuses_a_bad_copy_before_running(sc):
+    bad = sc.model_copy(update=section(sc, "sampling", period=-0.1))
+    errors = errors_of(fd.sweep, bad, {"protocol.eta": [3.0, 4.0]}, workers=1)
+    assert errors == [("base: sampling.period", "must be > 0")]
+
+
+def test_a_valid_copy_runs_as_the_original(sc):
+    copies = [
+        sc.model_copy(),
+        Scenario.model_construct(**sc.__dict__),
+        pickle.loads(pickle.dumps(sc)),
+    ]
+    want = fd.simulate(sc).states
+    for other in copies:
+        res = fd.simulate(other)
+        assert res.scenario == sc and res.metrics["status"] == "ok"
+        # the same scenario through the same engine: the same numbers, bit for bit
+        assert res.states.equals(want)
+
+
+def test_the_loaded_scenario_is_not_validated_again(sc, monkeypatch):
+    import fwat_des.scenario as scenario_module
+
+    def fail(*args: Any, **kwargs: Any) -> Scenario:
+        raise AssertionError("validated again")
+
+    monkeypatch.setattr(scenario_module, "load_scenario", fail)
+    assert scenario_module.validated(sc) is sc
+    with pytest.raises(AssertionError, match="validated again"):
+        scenario_module.validated(sc.model_copy())  # a copy is another object
+
+
+def test_simulate_refuses_what_is_not_a_scenario(sc):
+    errors = errors_of(fd.simulate, sc.to_dict())
+    assert errors == [("", "expected a Scenario (from load_scenario), got dict")]
 
 
 # --------------------------------------------------------------------------------------
