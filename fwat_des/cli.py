@@ -79,14 +79,17 @@ def build_parser() -> argparse.ArgumentParser:
         help="simulate a scenario and write its tables, metrics and figures",
         description="Simulate a scenario. Writes DIR/states.parquet, messages.parquet, "
         "events.parquet, metrics.json, scenario.toml (the resolved scenario with provenance) "
-        "and PNG figures, all at once: DIR appears only when complete.",
+        "and PNG figures, all at once: DIR appears only when complete. An existing DIR is "
+        "replaced only with --overwrite, and only if it holds nothing but an earlier run's "
+        "output (never the scenario file, the current directory or files of your own).",
     )
     scenario_args(run)
     run.add_argument("--out", required=True, metavar="DIR", help="output directory")
     run.add_argument(
         "--overwrite",
         action="store_true",
-        help="replace DIR if it exists and is not empty (its contents are deleted)",
+        help="replace DIR if it holds an earlier run's output (refused if it holds anything "
+        "else: the files in the way are named)",
     )
     run.add_argument("--no-figures", action="store_true", help="do not draw the PNG figures")
     run.add_argument(
@@ -138,7 +141,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--full", action="store_true", help="the study's full size ([sweep.full]), not the default"
     )
     sweep.add_argument(
-        "--overwrite", action="store_true", help="replace DIR if it exists and is not empty"
+        "--overwrite",
+        action="store_true",
+        help="replace DIR if it holds an earlier sweep's output (refused if it holds anything "
+        "else, e.g. the study file: the files in the way are named)",
     )
     sweep.add_argument(
         "--no-figures", action="store_true", help="do not draw the figures nor write summary.md"
@@ -173,7 +179,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     from .scenario import ScenarioError
 
     try:
-        return args.func(args)
+        with _sigterm_as_interrupt():
+            return args.func(args)
     except (ScenarioError, BadInput) as exc:
         for path, message in exc.errors:
             _err(f"{path}: {message}" if path else message)
@@ -188,14 +195,38 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_ERROR
 
 
+def _terminate_as_interrupt(signum: int, frame: Any) -> None:
+    """SIGTERM handler: unwind like Ctrl-C, so that a terminated verb cleans up after itself."""
+    raise KeyboardInterrupt
+
+
+@contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _terminate_as_interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 # --------------------------------------------------------------------------------------
 # run
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from .leftovers import clean_siblings
+    from .outdir import run_out_problems
+
     overrides, errors = _parse_overrides(args.overrides)
     out = Path(os.path.abspath(args.out))
-    errors += _out_problems(out, args.overwrite, shown=args.out)
+    clean_siblings(out)  # what a killed run left beside it: its temporary or old directory
+    errors += run_out_problems(out, args.scenario, overwrite=args.overwrite, shown=args.out)
     sc = _load_collecting(args.scenario, overrides, errors)
     if sc is not None and args.engine != "auto":
         from .engine import choose_engine
@@ -234,21 +265,6 @@ def _parse_overrides(texts: Sequence[str]) -> tuple[dict[str, Any], list[tuple[s
         key, value = parse_override(text)
         overrides[key] = value
     return overrides, errors
-
-
-def _out_problems(out: Path, overwrite: bool, *, shown: str) -> list[tuple[str, str]]:
-    if not (out.exists() or out.is_symlink()):
-        return []
-    if not out.is_dir():
-        return [("--out", f"{shown} exists and is not a directory")]
-    if not any(out.iterdir()):
-        return []
-    if not overwrite:
-        return [("--out", f"{shown} exists and is not empty (use --overwrite to replace it)")]
-    cwd = Path.cwd()
-    if out == cwd or out in cwd.parents:
-        return [("--out", f"refusing to replace {shown}: it contains the current directory")]
-    return []
 
 
 def _load_collecting(
@@ -416,6 +432,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
 def cmd_sweep(args: argparse.Namespace) -> int:
     import time
 
+    from .outdir import sweep_out_problems, write_manifest
     from .scenario import ScenarioError
     from .study import load_study
 
@@ -425,10 +442,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.timeout is not None and not args.timeout > 0:
         errors.append(("--timeout", "must be > 0 seconds"))
     out = Path(os.path.abspath(args.out))
-    if not args.resume:
-        errors += _out_problems(out, args.overwrite, shown=args.out)
-    elif out.exists() and not out.is_dir():
-        errors.append(("--out", f"{args.out} exists and is not a directory"))
+    errors += sweep_out_problems(
+        out, args.study, overwrite=args.overwrite, resume=args.resume, shown=args.out
+    )
     study = None
     try:
         study = load_study(args.study, full=args.full)
@@ -473,6 +489,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     written = ["runs.parquet", "sweep.json"]
     if not args.no_figures:
         written += [p.name for p in _write_sweep_outputs(out, runs)]
+    write_manifest(out, "sweep", written)  # last: what a later --overwrite may replace
     counts = runs["status"].value_counts()
     status = ", ".join(
         f"{int(counts[s])} {s}"

@@ -65,16 +65,28 @@ def provenance(source: str, overrides: Sequence[str]) -> dict[str, str]:
 
 
 def write_run(out: Path, res: Result, provenance: dict[str, str], no_figures: bool) -> list[str]:
-    """Write every file into a temporary sibling of ``out``, then rename it into place."""
+    """Write every file into a temporary sibling of ``out``, then rename it into place.
+
+    The temporary directory is removed on any exception (KeyboardInterrupt included); while
+    it is written, a lock inside it tells :func:`~fwat_des.leftovers.clean_siblings` (run by the
+    next ``fwat-des run`` into the same parent) that it is not the debris of a killed run.
+    The manifest (:data:`~fwat_des.outdir.MANIFEST`) is written last, before the swap.
+    """
     import shutil
     import tempfile
+
+    from .leftovers import writer_lock
+    from .outdir import write_manifest
 
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
     try:
-        os.chmod(tmp, 0o777 & ~_umask())
-        names = write_run_files(tmp, res, provenance, figures=not no_figures)
-        _replace_dir(tmp, out)
+        with writer_lock(tmp) as lock:
+            os.chmod(tmp, 0o777 & ~_umask())
+            names = write_run_files(tmp, res, provenance, figures=not no_figures)
+            write_manifest(tmp, "run", names)
+            lock.unlink()  # still held until the swap is done; never part of the output
+            _replace_dir(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -179,24 +191,37 @@ def json_safe(value: Any) -> Any:
 
 
 def _replace_dir(tmp: Path, out: Path) -> None:
-    """Move the complete ``tmp`` to ``out``, replacing what is there (checked beforehand)."""
+    """Move the complete ``tmp`` to ``out``, replacing what is there (checked beforehand).
+
+    SIGINT and SIGTERM are held back for the renames, so that ``out`` is always either the old
+    directory or the new one, never missing with the old one aside as ``.NAME.*.old`` (only a
+    SIGKILL can leave that, and the next run puts it back: ``leftovers.clean_siblings``).
+    """
     import shutil
     import uuid
+
+    from .leftovers import signals_deferred
 
     if not (out.exists() or out.is_symlink()):
         os.rename(tmp, out)
         return
     old = out.parent / f".{out.name}.{uuid.uuid4().hex[:8]}.old"
-    os.rename(out, old)
+    swapped = False
     try:
-        os.rename(tmp, out)
-    except BaseException:
-        os.rename(old, out)
-        raise
-    if old.is_symlink() or not old.is_dir():
-        old.unlink()
-    else:
-        shutil.rmtree(old, ignore_errors=True)
+        with signals_deferred():
+            os.rename(out, old)
+            try:
+                os.rename(tmp, out)
+            except BaseException:
+                os.rename(old, out)
+                raise
+            swapped = True
+    finally:  # a signal held back arrives as the block ends: the old directory still goes
+        if swapped:
+            if old.is_symlink() or not old.is_dir():
+                old.unlink()
+            else:
+                shutil.rmtree(old, ignore_errors=True)
 
 
 def _umask() -> int:

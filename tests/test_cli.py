@@ -230,11 +230,11 @@ def test_existing_non_empty_out_is_refused(small, tmp_path, capsys):
 
 def test_overwrite_replaces_the_directory(small, tmp_path, capsys):
     out = tmp_path / "out"
-    out.mkdir()
-    (out / "old.txt").write_text("old")
+    assert main(["run", str(small), "--out", str(out)]) == 0
+    assert (out / "states.png").is_file()
     assert main(["run", str(small), "--out", str(out), "--overwrite", "--no-figures"]) == 0
     names = sorted(p.name for p in out.iterdir())
-    assert "old.txt" not in names and "states.parquet" in names
+    assert "states.png" not in names and "states.parquet" in names  # replaced, not merged
     assert not any(p.name.startswith(".") for p in tmp_path.iterdir())
 
 
