@@ -38,6 +38,7 @@ from hypothesis import strategies as st
 import fwat_des as fd
 from fwat_des.cli import main
 from fwat_des.initial import initial_states
+from fwat_des.outdir import MANIFEST
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 EXAMPLE1_PATH = SCENARIOS / "paper_example1.toml"
@@ -268,8 +269,9 @@ def check_text(data: bytes, *, run: bool = True) -> None:
 
 def assert_run_dir(target: Path, sc: fd.Scenario, out: str) -> None:
     """Exit 0: the run directory holds the tables, metrics and resolved scenario, and the
-    summary's last line names exactly the files written."""
-    names = sorted(p.name for p in target.iterdir())
+    summary's last line names exactly the files written (besides the hidden manifest)."""
+    assert (target / MANIFEST).is_file()
+    names = sorted(p.name for p in target.iterdir() if p.name != MANIFEST)
     assert set(RUN_FILES) <= set(names), names
     lines = out.splitlines()
     assert lines[-2].split()[-1] == f"{target}{os.sep}", out

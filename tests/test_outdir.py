@@ -295,20 +295,27 @@ def test_out_in_a_read_only_directory_exits_2_before_simulating(
 # interruptions
 
 
-def test_interrupt_while_writing_leaves_the_old_directory_and_no_temporary_one(
-    tmp_path, scenario, monkeypatch, capsys
+@pytest.mark.parametrize(
+    "module, function",
+    [("engine", "simulate"), ("rundir", "write_run_files"), ("plotting", "write_figures")],
+)
+def test_interrupt_anywhere_in_a_run_leaves_the_old_directory_and_no_temporary_one(
+    tmp_path, scenario, monkeypatch, capsys, module, function
 ):
+    import importlib
+
     out = tmp_path / "out"
-    assert run(scenario, out) == 0
-    before = names(out)
+    assert main(["run", str(scenario), "--out", str(out)]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(rundir, "write_run_files", interrupted)
-    assert run(scenario, out, "--overwrite") == 1
+    monkeypatch.setattr(importlib.import_module(f"fwat_des.{module}"), function, interrupted)
+    assert main(["run", str(scenario), "--out", str(out), "--overwrite"]) == 1
     assert "error: interrupted" in capsys.readouterr().err
-    assert names(out) == before and siblings(out) == []
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert siblings(out) == []
 
 
 def test_sigterm_while_writing_unwinds_like_an_interrupt(tmp_path, scenario, monkeypatch, capsys):
