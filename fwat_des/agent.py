@@ -23,14 +23,19 @@ diverged (:meth:`fwat_des.engine.Simulation.diverge`).
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
-from typing import TYPE_CHECKING
+from collections.abc import Generator, Iterator
+from typing import TYPE_CHECKING, Any, cast
 
 from .clock import to_ns
+from .dynamics import DoubleIntegrator, SingleIntegrator
+from .network import Network
 from .streams import BufferedDraws, stream
 
 if TYPE_CHECKING:
+    from simpy.events import Event
+
     from .engine import Simulation
+    from .laws import SecondOrderLaw
 
 
 def sample_times(sim: Simulation, i: int) -> Iterator[int]:
@@ -69,24 +74,26 @@ def _jittered(base: int, h: int, jitter_ns: int, draws: BufferedDraws, t0: int, 
         k += 1
 
 
-class Agent:
-    """Agent i: its sensing, its messages, its law, its held input."""
+class SampledAgent:
+    """What both agents of the agents engine share: the clock (:meth:`run`), the sensing noise,
+    the message numbers, the largest input, and the network (:class:`fwat_des.network.Network`,
+    the agents engine's); :class:`Agent` and :class:`SecondOrderAgent` live the two phases."""
 
     def __init__(self, sim: Simulation, i: int):
         self.sim = sim
         self.i = i
         sc = sim.scenario
+        network = sim.network
+        assert isinstance(network, Network), "the agents engine's network is network.Network"
+        self.network = network
         self.noise = sc.sensing.noise
         self.noise_draws = noise_draws(sc, i) if self.noise > 0 else None
         self.sense_by_messages = sc.sensing.mode == "messages"
         self.sends = sim.law.sends or self.sense_by_messages
         self.seq = 0
         self.max_abs_input = 0.0
-        # what phase 1 measured, used in phase 2 of the same instant
-        self._s = 0.0
-        self._rel: list[float] = []
 
-    def run(self):
+    def run(self) -> Generator[Event, Any, None]:
         sim = self.sim
         for t in sample_times(sim, self.i):
             yield sim.sample(t)
@@ -99,14 +106,36 @@ class Agent:
             return measurements
         return [m + self.noise * self.noise_draws.next() for m in measurements]
 
+    def sense_and_send(self, t: int) -> None:
+        """Phase 1 at ``t``: sense, and broadcast if the law or the sensing needs messages."""
+        raise NotImplementedError
+
+    def compute_and_hold(self, t: int) -> None:
+        """Phase 2 at ``t``: read the messages held, compute the input, hold it."""
+        raise NotImplementedError
+
+
+class Agent(SampledAgent):
+    """Agent i with single-integrator dynamics and a first-order law: its sensing, its
+    messages, its law, its held input."""
+
+    def __init__(self, sim: Simulation, i: int):
+        super().__init__(sim, i)
+        dynamics = sim.dynamics
+        assert isinstance(dynamics, SingleIntegrator), "a first-order law: single integrators"
+        self.dynamics = dynamics
+        # what phase 1 measured, used in phase 2 of the same instant
+        self._s = 0.0
+        self._rel: list[float] = []
+
     # phase 1 ---------------------------------------------------------------------------
     def sense_and_send(self, t: int) -> None:
         sim, i = self.sim, self.i
         nbrs = sim.topology.neighbours(t)[i]
-        value = sim.dynamics.value
+        value = self.dynamics.value
         xi = value(i, t)
         if self.sense_by_messages:
-            held = sim.network.held_all(i, nbrs, t, inclusive=False)
+            held = self.network.held_all(i, nbrs, t, inclusive=False)
             rel = [msg[1] - xi for msg in held]
         else:
             rel = [value(j, t) - xi for j in nbrs]
@@ -117,7 +146,7 @@ class Agent:
             s += r
         self._s, self._rel = s, rel
         if self.sends and nbrs:
-            sim.network.broadcast(i, nbrs, self.seq, t, (s, xi))
+            self.network.broadcast(i, nbrs, self.seq, t, (s, xi))
         self.seq += 1
 
     # phase 2 ---------------------------------------------------------------------------
@@ -125,7 +154,7 @@ class Agent:
         sim, i = self.sim, self.i
         law = sim.law
         if law.sends:
-            held = sim.network.held_all(i, sim.topology.neighbours(t)[i], t)
+            held = self.network.held_all(i, sim.topology.neighbours(t)[i], t)
             received = [msg[0] for msg in held]
         else:
             received = []
@@ -134,16 +163,16 @@ class Agent:
         except (OverflowError, ZeroDivisionError):
             u = math.nan
         u = sim.guarded(t, u)
-        x = sim.dynamics.value(i, t)
+        x = self.dynamics.value(i, t)
         if not (math.isfinite(u) and math.isfinite(x) and abs(x) <= sim.blowup):
             sim.diverge(t, f"agent {i}: u = {u:.6g}, x = {x:.6g}")
             return
         if abs(u) > self.max_abs_input:
             self.max_abs_input = abs(u)
-        sim.dynamics.commit(i, t, u)
+        self.dynamics.commit(i, t, u)
 
 
-class SecondOrderAgent(Agent):
+class SecondOrderAgent(SampledAgent):
     """Agent i with double-integrator (or unicycle-hand) dynamics and ``fwat-double``.
 
     Per coordinate c it senses ``s_i = Σ_j (x_j − x_i)`` and ``r_i = Σ_j (v_j − v_i)`` on the
@@ -154,38 +183,47 @@ class SecondOrderAgent(Agent):
 
     def __init__(self, sim: Simulation, i: int):
         super().__init__(sim, i)
-        self.dims = sim.dynamics.dims
+        dynamics = sim.dynamics
+        assert isinstance(dynamics, DoubleIntegrator), "a second-order law: double integrators"
+        self.dynamics = dynamics
+        # a law of order 2 (make_law): it has input2
+        self.law = cast("SecondOrderLaw", sim.law)
+        self.dims = dynamics.dims
+        # what phase 1 measured, per coordinate, used in phase 2 of the same instant
+        self._s: tuple[float, ...] = ()
         self._r: tuple[float, ...] = ()
 
     def sense_and_send(self, t: int) -> None:
         sim, i, dims = self.sim, self.i, self.dims
         nbrs = sim.topology.neighbours(t)[i]
-        dyn = sim.dynamics
+        dyn = self.dynamics
         xi, vi = dyn.value(i, t), dyn.velocity(i, t)
         if self.sense_by_messages:
-            held = sim.network.held_all(i, nbrs, t, inclusive=False)
+            held = self.network.held_all(i, nbrs, t, inclusive=False)
             pairs = [(msg[2], msg[3]) for msg in held]
         else:
             pairs = [(dyn.value(j, t), dyn.velocity(j, t)) for j in nbrs]
-        s, r = [], []
+        s: list[float] = []
+        r: list[float] = []
         for c in range(dims):
             s.append(sum(self.noisy([xj[c] - xi[c] for xj, _ in pairs])))
             r.append(sum(self.noisy([vj[c] - vi[c] for _, vj in pairs])))
         self._s, self._r = tuple(s), tuple(r)
         if self.sends and nbrs:
-            sim.network.broadcast(i, nbrs, self.seq, t, (self._s, self._r, xi, vi))
+            self.network.broadcast(i, nbrs, self.seq, t, (self._s, self._r, xi, vi))
         self.seq += 1
 
     def compute_and_hold(self, t: int) -> None:
         sim, i = self.sim, self.i
-        msgs = sim.network.held_all(i, sim.topology.neighbours(t)[i], t)
-        dyn = sim.dynamics
+        msgs = self.network.held_all(i, sim.topology.neighbours(t)[i], t)
+        dyn = self.dynamics
         vi = dyn.velocity(i, t)
-        us, es = [], []
+        us: list[float] = []
+        es: list[float] = []
         for c in range(self.dims):
             received = [(m[0][c], m[1][c]) for m in msgs]
             try:
-                u, e = sim.law.input2(t, self._s[c], self._r[c], vi[c], received)
+                u, e = self.law.input2(t, self._s[c], self._r[c], vi[c], received)
             except (OverflowError, ZeroDivisionError):
                 u, e = math.nan, math.nan
             us.append(sim.guarded(t, u))

@@ -28,7 +28,8 @@ instead of a few Python calls per message.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from collections.abc import Generator
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -40,7 +41,10 @@ from .schedule import ScheduledVectorNetwork, directed_pairs
 from .streams import StreamBank
 
 if TYPE_CHECKING:
+    from simpy.events import Event
+
     from .engine import Simulation
+    from .laws import VectorLaw
 
 
 def supports(sim_law, scenario) -> bool:
@@ -62,7 +66,7 @@ class CohortAgent:
     def max_abs_input(self) -> float:
         return float(self.sim.cohorts.max_abs[self.i])
 
-    def run(self):
+    def run(self) -> Generator[Event, Any, None]:
         sim, i = self.sim, self.i
         cohorts = sim.cohorts
         sample, samples = sim.sample, sim.samples
@@ -99,7 +103,7 @@ class _Neighbourhood:
     the agent itself, so a pad's exact relative state is 0), ``ok`` (real neighbours), the
     links out of and into each agent, and the send order (agent, then neighbour)."""
 
-    def __init__(self, adj: list[list[int]], net: VectorNetwork):
+    def __init__(self, adj: list[list[int]], net: VectorNetwork | ScheduledVectorNetwork):
         n = len(adj)
         self.n = n
         self.deg = np.array([len(a) for a in adj], dtype=np.int64)
@@ -179,11 +183,12 @@ class Cohorts(Joining):
         topo = sim.topology
         h = sim.h_ns
         samples = (sim.end_ns - sim.t0_ns) // h + 2
-        self.law = sim.law
+        self.law = cast("VectorLaw", sim.law)  # (choose_engine: supports(law))
         self.by_messages = sc.sensing.mode == "messages"
         self.sends = self.law.sends or self.by_messages
         # a synchronous run's network is worked out ahead (fwat_des.schedule); a partial
         # cohort's (offsets, jitter) instant by instant (fwat_des.network_vec)
+        self.network: ScheduledVectorNetwork | VectorNetwork
         if sim.synchronous:
             self.network = ScheduledVectorNetwork(
                 sc, topo, sim.t0_ns, h, sim.end_ns, sends=self.sends
@@ -218,12 +223,12 @@ class Cohorts(Joining):
 
     def step(self, t_ns: int, members: list[int]) -> None:
         if members is self.everyone:
-            members = self._everyone
+            M = self._everyone
         else:
-            members = np.fromiter(members, dtype=np.int64)
+            M = np.fromiter(members, dtype=np.int64)
         # overflow and NaN are results here (reported as divergence), not warnings
         with np.errstate(all="ignore"):
-            self._step(t_ns, members)
+            self._step(t_ns, M)
 
     def _step(self, t: int, M: np.ndarray) -> None:
         sim, net, law = self.sim, self.network, self.law

@@ -22,8 +22,8 @@ import numpy as np
 from .clock import NS_PER_S
 
 
-class SingleIntegrator:
-    """ẋ_i = u_i with u held: ``x(t) = x_k + u_k (t − t_k)``."""
+class _SingleIntegratorColumns:
+    """What both kinds of single integrators share: the table columns, the initial values."""
 
     state_columns = ("x",)
     position_columns: tuple[str, ...] = ("x",)  # judged against log.blowup
@@ -33,14 +33,21 @@ class SingleIntegrator:
     def __init__(self, initial: dict[str, np.ndarray], t0_ns: int):
         x0 = initial["x"]
         self.n = len(x0)
-        self.x = [float(v) for v in x0]
-        self.u = [0.0] * self.n
-        self.t = [t0_ns] * self.n
         self._x0 = np.array(x0, dtype=float).reshape(self.n, 1)
 
     def initial_consensus_values(self) -> np.ndarray:
         """The initial values of the quantity that must agree, shape (n, d)."""
         return self._x0
+
+
+class SingleIntegrator(_SingleIntegratorColumns):
+    """ẋ_i = u_i with u held: ``x(t) = x_k + u_k (t − t_k)``."""
+
+    def __init__(self, initial: dict[str, np.ndarray], t0_ns: int):
+        super().__init__(initial, t0_ns)
+        self.x = [float(v) for v in initial["x"]]
+        self.u = [0.0] * self.n
+        self.t = [t0_ns] * self.n
 
     def value(self, i: int, t_ns: int) -> float:
         return self.x[i] + self.u[i] * ((t_ns - self.t[i]) / NS_PER_S)
@@ -59,7 +66,7 @@ class SingleIntegrator:
         return {"x": np.array(xs), "u": np.array(u)}
 
 
-class SingleIntegratorArrays(SingleIntegrator):
+class SingleIntegratorArrays(_SingleIntegratorColumns):
     """:class:`SingleIntegrator` kept in numpy arrays, for the vector engine
     (:mod:`fwat_des.cohort`): ``values(t)`` is every agent's state at ``t`` and
     ``commit_many`` re-anchors several agents at once — the same closed form, element-wise,
@@ -67,7 +74,7 @@ class SingleIntegratorArrays(SingleIntegrator):
 
     def __init__(self, initial: dict[str, np.ndarray], t0_ns: int):
         super().__init__(initial, t0_ns)
-        self.x = np.array(self.x, dtype=float)
+        self.x = np.array([float(v) for v in initial["x"]], dtype=float)
         self.u = np.zeros(self.n)
         self.t = np.full(self.n, t0_ns, dtype=np.int64)
 

@@ -43,7 +43,7 @@ from __future__ import annotations
 import gc
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Generator
 from typing import Any
 
 import numpy as np
@@ -51,15 +51,23 @@ import simpy
 from simpy.events import Event
 
 from . import cohort, scalar
-from .agent import Agent, SecondOrderAgent
+from .agent import Agent, SampledAgent, SecondOrderAgent
 from .clock import log_times_ns, to_ns, to_s
-from .dynamics import make_dynamics
+from .dynamics import DoubleIntegrator, SingleIntegrator, SingleIntegratorArrays, make_dynamics
 from .graphs import Topology
 from .initial import initial_states
-from .laws import make_law, vector_laws_text
+from .laws import Law, make_law, vector_laws_text
 from .network import Network
+from .network_vec import VectorNetwork
 from .results import Result, build_result
 from .scenario import Scenario, validated
+from .schedule import ScheduledNetwork, ScheduledVectorNetwork
+
+#: any engine's network: what the run (``remove_edges``, ``finish``) and its result (``log``,
+#: ``counts``) use of it
+AnyNetwork = Network | ScheduledNetwork | VectorNetwork | ScheduledVectorNetwork
+#: any engine's dynamics (subclasses included): columns, ``snapshot``, initial values
+AnyDynamics = SingleIntegrator | SingleIntegratorArrays | DoubleIntegrator
 
 TOPOLOGY, SAMPLE, PHASE2, LOG, END = 0, 1, 2, 3, 4
 ENGINES = ("auto", "agents", "scalar", "vector")
@@ -70,11 +78,14 @@ VECTOR_MIN_AGENTS = 16
 class _At(Event):
     """An event that fires at ``now + delay`` with a given priority (like SimPy's Timeout)."""
 
-    def __init__(self, env: simpy.Environment, delay: int, priority: int):
+    def __init__(self, env: simpy.Environment, delay: float, priority: int):
+        # (delay: integer ns here; SimPy's clock is typed int | float)
         super().__init__(env)
         self._ok = True
         self._value = None
-        env.schedule(self, priority, delay)
+        # SimPy orders its heap by any integer priority; its annotation names only the two
+        # of EventPriority (URGENT = 0, NORMAL = 1)
+        env.schedule(self, priority, delay)  # type: ignore[arg-type]
 
 
 class Simulation:
@@ -95,7 +106,7 @@ class Simulation:
         self.h_ns = to_ns(sc.sampling.period)
         self.env = simpy.Environment(initial_time=self.t0_ns)
         self.topology = Topology(sc)
-        self.law = make_law(sc.protocol, sc.time.tf)
+        self.law: Law = make_law(sc.protocol, sc.time.tf)
         self.engine = choose_engine(sc, self.law, engine)
         guard = sc.protocol.guard
         self.freeze_ns = (
@@ -104,17 +115,20 @@ class Simulation:
         self.input_limit = guard.input_limit
         self.blowup = sc.log.blowup
         self.synchronous = synchronous(sc)
+        self.network: AnyNetwork
+        self.dynamics: AnyDynamics
+        self.agents: list[SampledAgent] | list[cohort.CohortAgent]
         if self.engine in ("scalar", "vector"):
             cohorts = scalar.ScalarCohorts if self.engine == "scalar" else cohort.Cohorts
-            self.cohorts = cohorts(self)
+            self.cohorts: scalar.ScalarCohorts | cohort.Cohorts = cohorts(self)
             self.network = self.cohorts.network
             self.dynamics = self.cohorts.dynamics(initial_states(sc), self.t0_ns)
-            agent_class = cohort.CohortAgent
+            self.agents = [cohort.CohortAgent(self, i) for i in range(sc.agents.n)]
         else:
             self.network = Network(sc)
             self.dynamics = make_dynamics(sc, initial_states(sc), self.t0_ns)
-            agent_class = Agent if self.law.order == 1 else SecondOrderAgent
-        self.agents = [agent_class(self, i) for i in range(sc.agents.n)]
+            agent_class: type[SampledAgent] = Agent if self.law.order == 1 else SecondOrderAgent
+            self.agents = [agent_class(self, i) for i in range(sc.agents.n)]
         self.samples: dict[int, Event] = {}
         self._phase2: dict[int, Event] = {}
         self.done = self.env.event()
@@ -180,7 +194,8 @@ class Simulation:
         ev = events.get(t_ns)
         if ev is None:
             ev = events[t_ns] = _At(self.env, t_ns - self.env.now, priority)
-            ev.callbacks.append(lambda _ev: events.pop(t_ns))
+            # (__delitem__, not pop: a callback returns None; a lambda: a def costs more per event)
+            ev.callbacks.append(lambda _ev: events.__delitem__(t_ns))
         return ev
 
     def diverge(self, t_ns: int, detail: str) -> None:
@@ -191,7 +206,7 @@ class Simulation:
             self.done.succeed()
 
     # processes -------------------------------------------------------------------------
-    def topology_process(self):
+    def topology_process(self) -> Generator[Event, Any, None]:
         topo = self.topology
         env = self.env
         for k in range(1, len(topo.segments)):
@@ -211,7 +226,7 @@ class Simulation:
         if self.progress is not None:
             self.progress(to_s(t))
 
-    def log_process(self):
+    def log_process(self) -> Generator[Event, Any, None]:
         """The log rows at their instants (priority LOG), each checked first; the end of
         the run after the last. (Rows in :attr:`rows_by_step` are written by the step.)"""
         env = self.env
@@ -236,7 +251,11 @@ class Simulation:
             self.log_row(row, t, snap)
         if env.now < self.log_times[-1]:  # (the last rows were the step's)
             yield _At(env, self.log_times[-1] - env.now, LOG)
-        _At(env, 0, END).callbacks.append(lambda _ev: self.done.succeed())
+
+        def end(_ev: Event) -> None:
+            self.done.succeed()
+
+        _At(env, 0, END).callbacks.append(end)
 
     def run(self) -> None:
         env = self.env
@@ -262,7 +281,7 @@ def synchronous(sc: Scenario) -> bool:
     return sc.sampling.offsets == "zero" and sc.sampling.jitter == 0
 
 
-def choose_engine(sc: Scenario, law, engine: str) -> str:
+def choose_engine(sc: Scenario, law: Law, engine: str) -> str:
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {', '.join(ENGINES)}, not {engine!r}")
     fits = cohort.supports(law, sc)

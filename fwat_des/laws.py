@@ -22,7 +22,7 @@ numpy); the agent reports a non-finite input as divergence, unless ``input_limit
 from __future__ import annotations
 
 import math
-from typing import ClassVar
+from typing import ClassVar, Protocol
 
 import numpy as np
 
@@ -68,7 +68,8 @@ class Law:
         self.tf_ns = to_ns(tf)
         cap = protocol.guard.gain_cap
         c = self.gain_constant()
-        self._c = c
+        # (None: a law without a time gain, which never calls gain())
+        self._c = math.nan if c is None else c
         self.cap = math.inf if cap is None else cap
         # (tf − t) is replaced by max(tf − t, c / gain_cap), so that g = min(c / (tf − t), cap)
         self._floor = (c / cap) if (cap is not None and c is not None) else 0.0
@@ -83,7 +84,7 @@ class Law:
 
     def gain(self, t_ns: int) -> float:
         """g(t) = min(c / (tf − t), gain_cap); only called for t < tf."""
-        return min(self._c / ((self.tf_ns - t_ns) / NS_PER_S), self.cap)  # type: ignore[operator]
+        return min(self._c / ((self.tf_ns - t_ns) / NS_PER_S), self.cap)
 
     def input(self, t_ns: int, s: float, rel: list[float], received: list[float]) -> float:
         raise NotImplementedError
@@ -92,6 +93,36 @@ class Law:
         """:meth:`input` for many agents at ``t_ns`` (the scalar engine's cohorts): the same
         numbers, agent by agent; a law may do its per-instant part once."""
         return [self.input(t_ns, s, r, rc) for s, r, rc in zip(sums, rels, receiveds, strict=True)]
+
+
+class VectorLaw(Protocol):
+    """What the vector engine needs of a law (:mod:`fwat_des.cohort`): a :class:`Law` that
+    also has ``inputs`` (:func:`fwat_des.cohort.supports`)."""
+
+    @property
+    def sends(self) -> bool: ...
+
+    @property
+    def uses_exp(self) -> bool: ...
+
+    def inputs(
+        self,
+        t_ns: int,
+        s: np.ndarray,
+        es: np.ndarray | None,
+        count: np.ndarray,
+        ok: np.ndarray,
+        esj: np.ndarray,
+    ) -> np.ndarray: ...
+
+
+class SecondOrderLaw(Protocol):
+    """What the agents engine needs of a law of ``order = 2`` (:class:`FwATDouble`):
+    ``input2``, per coordinate, giving the input and the tracking error."""
+
+    def input2(
+        self, t_ns: int, s: float, r: float, v: float, received: list[tuple[float, float]]
+    ) -> tuple[float, float]: ...
 
 
 class FwAT(Law):

@@ -88,6 +88,10 @@ class _RandomDelay:
         self.raw(rng, out)
         return self.scale(out)
 
+    def raw(self, rng: np.random.Generator, out: np.ndarray) -> None:
+        """Fill ``out`` with the stream's next standard draws (each model's own)."""
+        raise NotImplementedError
+
     def scale(self, v):
         return v
 
@@ -114,7 +118,7 @@ class LognormalDelay(_RandomDelay):
         out[:] = rng.lognormal(math.log(self.spec.median), self.spec.sigma, len(out))
 
 
-DELAYS = {
+DELAYS: dict[str, type[ConstantDelay] | type[_RandomDelay]] = {
     "constant": ConstantDelay,
     "uniform": UniformDelay,
     "exponential": ExponentialDelay,
@@ -169,7 +173,11 @@ class GilbertElliottLoss:
         return np.fromiter((self.lost() for _ in range(size)), dtype=bool, count=size)
 
 
-LOSSES = {"none": NoLoss, "bernoulli": BernoulliLoss, "gilbert_elliott": GilbertElliottLoss}
+LOSSES: dict[str, type[NoLoss] | type[BernoulliLoss] | type[GilbertElliottLoss]] = {
+    "none": NoLoss,
+    "bernoulli": BernoulliLoss,
+    "gilbert_elliott": GilbertElliottLoss,
+}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -220,7 +228,7 @@ def message_frame(src, dst, seq, sent_at, arrives_at, status) -> pd.DataFrame:
         "seq": np.asarray(seq, dtype=np.int64),
         "sent_at": sent_at / NS_PER_S,
         "arrives_at": arrives,
-        "status": pd.Categorical.from_codes(status, categories=list(STATUSES), validate=False),
+        "status": pd.Categorical.from_codes(status, categories=pd.Index(STATUSES), validate=False),
     }
     return pd.DataFrame(columns, copy=False)  # (copy=True would stack same-typed columns)
 

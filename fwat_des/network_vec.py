@@ -37,6 +37,7 @@ from .network import (
     LINK_DOWN,
     LOST,
     STALE,
+    ConstantDelay,
     link_specs,
     message_counts,
     message_frame,
@@ -109,7 +110,7 @@ class VectorMessageLog:
         self.counts[LOST] += lost
         self.counts[IN_FLIGHT] += k - lost
 
-    def new(self, src, dst, seq, sent_ns: int, arrives, status) -> np.ndarray:
+    def new(self, src, dst, seq, sent_ns: int | np.ndarray, arrives, status) -> np.ndarray:
         """Append the rows of messages counted already (with ``record``); returns their ids."""
         k = len(status)
         start, end = self.size, self.size + k
@@ -190,7 +191,7 @@ class LinkBanks:
         self.delay_groups = []  # (links, bank)
         for spec, links in self._groups(specs):
             model = DELAYS[spec.model](spec, None)
-            if not model.uses_rng:
+            if isinstance(model, ConstantDelay):  # (uses_rng False: no stream)
                 self.delay_const[links] = model.value_ns
                 continue
             self.delay_const[links] = model.offset_ns

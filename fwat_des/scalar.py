@@ -58,10 +58,13 @@ class ScalarCohorts(Joining):
         self.law = sim.law
         self.by_messages = sc.sensing.mode == "messages"
         self.sends = self.law.sends or self.by_messages
+        self.network: ScheduledNetwork | Network
+        scheduled = None
         if sim.synchronous:
-            self.network = ScheduledNetwork(
+            scheduled = ScheduledNetwork(
                 sc, sim.topology, sim.t0_ns, sim.h_ns, sim.end_ns, sends=self.sends
             )
+            self.network = scheduled
         else:
             self.network = Network(sc)
         self.noise = sc.sensing.noise
@@ -72,11 +75,14 @@ class ScalarCohorts(Joining):
         # the paper's law with exact sensing in a synchronous run: one pass per phase
         if (
             type(self.law) is FwAT
-            and sim.synchronous
+            and scheduled is not None  # (a synchronous run)
             and not self.by_messages
             and self.noise_draws is None
             and math.isinf(sc.network.max_age)
         ):
+            self._scheduled = scheduled
+            # this run's step, bound once: no dispatch per instant (mypy refuses assigning
+            # to a method, which is what is meant here)
             self.step = self.step_fwat  # type: ignore[method-assign]
 
     def dynamics(self, initial, t0_ns: int) -> SingleIntegrator:
@@ -88,6 +94,7 @@ class ScalarCohorts(Joining):
         adj = sim.topology.neighbours(t)
         dyn = self.dyn
         x, u, tk = dyn.x, dyn.u, dyn.t
+        xt: list[float] | _States
         if len(members) == self.n:
             xt = [x[j] + u[j] * ((t - tk[j]) / NS_PER_S) for j in range(self.n)]
         else:  # a partial cohort (offsets, jitter): the states it reads, as it reads them
@@ -156,7 +163,7 @@ class ScalarCohorts(Joining):
         adj = sim.topology.neighbours(t)
         dyn = self.dyn
         x, u, tk = dyn.x, dyn.u, dyn.t
-        net = self.network
+        net = self._scheduled
         # phase 1: sense (exact), send (s_i, x_i, e^{s_i}) ----------------------------------
         pay, cur = net.sending(t)
         xt = [x[j] + u[j] * ((t - tk[j]) / NS_PER_S) for j in members]
@@ -210,7 +217,7 @@ def _input_or_nan(law, t: int, s: float, rel: list[float], received: list[float]
         return math.nan
 
 
-class _States(dict):
+class _States(dict[int, float]):
     """Agent j's state at ``t`` on first reading ``[j]``."""
 
     def __init__(self, x: list[float], u: list[float], tk: list[int], t: int):

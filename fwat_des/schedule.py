@@ -80,7 +80,7 @@ class Schedule:
         self.log = VectorMessageLog(sc.log.messages, self._expected_messages() if sends else 0)
         self._sends: dict[int, np.ndarray] = {}  # id(neighbour lists) -> links in send order
         # messages in flight not yet arrived: arrival, send time, link, id
-        self.fl = (_EMPTY, _EMPTY, _EMPTY, _EMPTY)
+        self.fl: tuple[np.ndarray, ...] = (_EMPTY, _EMPTY, _EMPTY, _EMPTY)
         self.next_id = 0
         # the current block: instants [k0, k1), its messages, its arrivals' statuses
         self.k0 = self.k1 = 0
@@ -248,6 +248,7 @@ class Schedule:
     def _unsend(self, k: int) -> None:
         """The block's messages from instant ``k`` on were never sent (the run stopped)."""
         lost = self.block_lost
+        assert lost is not None, "finish() unsends only a block that sent"
         A = lost.shape[1]
         cut = self.block_first_id + (k - self.k0) * A
         m = self.next_id - cut

@@ -14,6 +14,7 @@ from array import array
 
 import numpy as np
 from numpy.random.bit_generator import ISeedSequence
+from numpy.typing import NDArray
 
 #: kind → integer code used as the first element of the spawn key
 KINDS: dict[str, int] = {
@@ -115,14 +116,14 @@ def seed_words(seed: int, kind: str, ids) -> np.ndarray:
     entropy = _entropy_columns(seed, KINDS[kind], ids)
     const = _INIT_A
 
-    def hashmix(value: np.ndarray) -> np.ndarray:
+    def hashmix(value: NDArray[np.uint32]) -> NDArray[np.uint32]:
         nonlocal const
         value = value ^ np.uint32(const)
         const = (const * _MULT_A) & _MASK32
         value = value * np.uint32(const)
         return value ^ (value >> np.uint32(16))
 
-    def mix(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    def mix(x: NDArray[np.uint32], y: NDArray[np.uint32]) -> NDArray[np.uint32]:
         r = np.uint32(_MIX_L) * x - np.uint32(_MIX_R) * y
         return r ^ (r >> np.uint32(16))
 
@@ -159,7 +160,8 @@ class _Words(ISeedSequence):
 
 def _generator(words: np.ndarray) -> np.random.Generator:
     """The generator :func:`stream` gives, from its :func:`seed_words` row."""
-    return np.random.Generator(np.random.PCG64(_Words(words)))
+    # (a BitGenerator takes any ISeedSequence; NumPy's stubs name only SeedSequence)
+    return np.random.Generator(np.random.PCG64(_Words(words)))  # type: ignore[arg-type]
 
 
 def streams(seed: int, kind: str, ids) -> list[np.random.Generator]:
