@@ -22,6 +22,7 @@ class ReadOnlyDict(dict[str, Any]):
     __setitem__ = __delitem__ = __ior__ = _read_only
     clear = pop = popitem = setdefault = update = _read_only
 
+    # dict declares __hash__ = None (unhashable); a read-only dict may be hashed
     def __hash__(self) -> int:  # type: ignore[override]
         return hash(frozenset(self.items()))
 

@@ -28,6 +28,7 @@ from .outdir import not_written_by, output_verb, run_output_names
 try:
     import fcntl
 except ImportError:  # no advisory locks (Windows): stale temporary directories are left
+    # (the optional-module idiom: mypy types the name as the module, never None)
     fcntl = None  # type: ignore[assignment]
 
 #: the lock file inside a run's temporary directory, held while the run writes it

@@ -293,7 +293,7 @@ def plot_trajectories(
         FigureCanvasAgg(fig)
         ax = fig.add_subplot()
     else:
-        fig = ax.figure  # type: ignore[assignment]
+        fig = _root_figure(ax)
     agents = sorted(states["agent"].unique())
     n = len(agents)
     extent = float(max(np.ptp(states["hx"].to_numpy()), np.ptp(states["hy"].to_numpy()), 1e-9))
@@ -415,9 +415,11 @@ def write_animation(
     ax.plot(ring[:, 0], ring[:, 1], color="0.6", lw=0.8, ls="--")
     paths = [ax.plot([], [], color=f"C{k % 10}", lw=1.0)[0] for k in range(n)]
     robots = [
-        ax.add_patch(Polygon(np.zeros((3, 2)), closed=True, fc=f"C{k % 10}", ec="black", lw=0.6))
+        Polygon(np.zeros((3, 2)), closed=True, fc=f"C{k % 10}", ec="black", lw=0.6)
         for k in range(n)
     ]
+    for robot in robots:
+        ax.add_patch(robot)
     clock = ax.set_title("", fontsize=10, loc="left")
     shape = np.array([[1.0, 0.0], [-0.6, 0.55], [-0.6, -0.55]]) * 0.045 * extent
 
@@ -464,9 +466,14 @@ def _reference_line(ax: Axes, x: Any, y: Any, *, labelled: bool = True, lw: floa
     )
 
 
+def _root_figure(ax: Axes) -> Figure:
+    """The figure ``ax`` is drawn in (for an axes of a subfigure, the figure that holds it)."""
+    return ax.figure.figure
+
+
 def _figure(ax: Axes | None) -> tuple[Figure, Axes]:
     if ax is not None:
-        return ax.figure, ax  # type: ignore[return-value]
+        return _root_figure(ax), ax
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -505,7 +512,7 @@ def _time_axis(
             label="graph switch",
         )
 
-    label = "no edges"
+    label: str | None = "no edges"
     for a, b in _empty_spans(ev, lo, hi):
         ax.axvspan(a, b, color=_EMPTY_COLOR, lw=0, zorder=0, label=label)
         label = None

@@ -36,6 +36,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -44,15 +45,16 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import solve_ivp
 from scipy.sparse.csgraph import connected_components
 
-try:  # the kernel behind ``L @ x`` for CSR: ~2 µs less per product than the operator's checks
-    from scipy.sparse._sparsetools import csr_matvec as _csr_matvec
-except ImportError:  # pragma: no cover - a SciPy that moved it: ``L @ x``, the same numbers
-    _csr_matvec = None
-
 from .clock import NS_PER_S, log_times_ns, to_ns, to_s
 from .graphs import Topology
 from .initial import initial_states
 from .scenario import LAW_PARAMETERS, Scenario, validated
+
+_csr_matvec: Callable[..., None] | None
+try:  # the kernel behind ``L @ x`` for CSR: ~2 µs less per product than the operator's checks
+    from scipy.sparse._sparsetools import csr_matvec as _csr_matvec
+except ImportError:  # pragma: no cover - a SciPy that moved it: ``L @ x``, the same numbers
+    _csr_matvec = None
 
 __all__ = ["LAWS", "SINGLE_LAWS", "SPARSE_ABOVE", "TF_LAWS", "continuous", "sampled"]
 
@@ -86,7 +88,7 @@ class _Operators:
     B: Matrix
     L: Matrix
     empty: bool
-    labels: NDArray[np.intp]  # connected component of each agent
+    labels: NDArray[np.integer[Any]]  # connected component of each agent
     max_degree: int
     minus_L: Matrix  # −L: (−L) @ x is −(L @ x) exactly (every product and sum negated)
     #: ``L e^{−Lx}`` of one state vector x through SciPy's CSR kernel, called directly (sparse
@@ -94,10 +96,12 @@ class _Operators:
     fwat_drift: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None = None
 
 
-def _fwat_kernel(L: sp.csr_matrix) -> Callable[[NDArray[np.float64]], NDArray[np.float64]]:
-    """:attr:`_Operators.fwat_drift` of the CSR Laplacian ``L``."""
+def _fwat_kernel(
+    L: sp.csr_matrix, matvec: Callable[..., None]
+) -> Callable[[NDArray[np.float64]], NDArray[np.float64]]:
+    """:attr:`_Operators.fwat_drift` of the CSR Laplacian ``L``, by SciPy's ``csr_matvec``."""
     n, indptr, indices, data, minus_data = L.shape[0], L.indptr, L.indices, L.data, -L.data
-    matvec, zeros, exp = _csr_matvec, np.zeros, np.exp
+    zeros, exp = np.zeros, np.exp
 
     def fwat_drift(x: NDArray[np.float64]) -> NDArray[np.float64]:
         y = zeros(n)
@@ -123,7 +127,7 @@ def _operators(edges: frozenset[tuple[int, int]], n: int) -> _Operators:
     if n <= SPARSE_ABOVE:
         L = L.toarray()
         return _Operators(B.toarray(), L, m == 0, labels, degree, -L)
-    fwat_drift = _fwat_kernel(L) if _csr_matvec is not None else None
+    fwat_drift = _fwat_kernel(L, _csr_matvec) if _csr_matvec is not None else None
     return _Operators(B, L, m == 0, labels, degree, -L, fwat_drift)
 
 
@@ -301,8 +305,9 @@ def sampled(scenario: Scenario) -> pd.DataFrame:
     )
     clip, cap, has_tf, c = law.input_limit is not None, law.gain_cap, law.has_tf, law.c
     # the drift on the current topology segment's graph, looked up again only past its end
-    drift, seg_stop = None, t0_ns  # (t0 ≥ seg_stop: the first sample looks it up)
     stops = [seg.stop_ns for seg in topo.segments]
+    seg = topo.segment_index(t0_ns)
+    drift, seg_stop = law.drift_of(ops_cache.of_segment(seg)), stops[seg]
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         for k in range(last_sample + 1):
             t_k = t0_ns + k * h_ns
@@ -400,14 +405,15 @@ class Budget:
         self.steps = 0
 
     def wrap(self, rhs: Callable) -> Callable:
-        if self.limit is None:
+        limit = self.limit
+        if limit is None:
             return rhs
 
         def counted(s, y):
             self.used += 1
-            if self.used > self.limit:
+            if self.used > limit:
                 raise RuntimeError(
-                    f"more than {self.limit} right-hand-side evaluations (a stiff problem for "
+                    f"more than {limit} right-hand-side evaluations (a stiff problem for "
                     "DOP853: a large gain, a large initial disagreement)"
                 )
             return rhs(s, y)
@@ -517,6 +523,7 @@ class _Continuous:
         def spread(_t: float, y: NDArray[np.float64]) -> float:
             return float(np.max(np.abs(ops.B @ y))) - snap
 
+        # solve_ivp reads an event's options from attributes of the function
         spread.terminal, spread.direction = True, -1  # type: ignore[attr-defined]
         if spread(p.a, x) <= 0:
             x = self._consensus(x, ops)
@@ -534,7 +541,7 @@ class _Continuous:
         law = self.law
         if law.input_limit is None:
 
-            def rhs(_s: float, y: NDArray[np.float64]) -> NDArray[np.float64]:
+            def rhs(s: float, y: NDArray[np.float64]) -> NDArray[np.float64]:
                 return law.drift(y, ops)
 
         else:
@@ -569,6 +576,7 @@ class _Continuous:
         def settled(s: float, y: NDArray[np.float64]) -> float:
             return float(np.max(np.abs(rhs(s, y)))) - ftol
 
+        # solve_ivp reads an event's options from attributes of the function
         settled.terminal, settled.direction = True, -1  # type: ignore[attr-defined]
         s_end = TAU_MAX * law.c
         if settled(s_1, x_1) <= 0 or s_1 >= s_end:

@@ -380,14 +380,17 @@ class _Coordinate:
         X = np.full((len(times), n), np.nan)
         V = np.full((len(times), n), np.nan)
         x = np.array(x0, dtype=float)
-        z: Array | None = None
-        prev: _Operators | None = None
+        # z = v + φ1 at the start, on the first piece's graph (no piece: t_max = t0)
+        pieces = self.pieces()
+        if pieces:
+            a, prev = pieces[0].a, self.ops.of_segment(pieces[0].segment)
+        else:
+            a, prev = self.t0, self.ops.of_segment(self.topo.segment_index(to_ns(self.t0)))
+        z = v0 + _phi1(self.p.eta, self.tf - a, x, prev)
         t_end = self.t0
-        for pc in self.pieces():
+        for pc in pieces:
             ops = self.ops.of_segment(pc.segment)
-            if z is None:
-                z = v0 + _phi1(self.p.eta, self.tf - pc.a, x, ops)
-            elif ops is not prev:  # a switch: v and x are continuous, z = v + φ1 jumps
+            if ops is not prev:  # a switch: v and x are continuous, z = v + φ1 jumps
                 H = self.tf - pc.a
                 z = z + (_phi1(self.p.eta, H, x, ops) - _phi1(self.p.eta, H, x, prev))
             prev = ops
@@ -401,10 +404,6 @@ class _Coordinate:
         last = times >= t_end
         if not last.any():
             return X, V
-        if z is None:  # no piece: t_max = t0
-            ops = self.ops.of_segment(self.topo.segment_index(to_ns(self.t0)))
-            z, prev = v0 + _phi1(self.p.eta, self.tf - self.t0, x, ops), ops
-        assert prev is not None
         if t_end < self.tf:  # stopped before tf: only t_end itself is asked for
             X[last] = x
             V[last] = z - _phi1(self.p.eta, self.tf - t_end, x, prev)
@@ -488,6 +487,7 @@ class _Coordinate:
         def settled(s: float, y: Array) -> float:
             return float(np.max(np.abs(rhs(s, y)))) - ftol
 
+        # solve_ivp reads an event's options from attributes of the function
         settled.terminal, settled.direction = True, -1  # type: ignore[attr-defined]
         s_end = TAU_MAX * eta
         if settled(s_1, x_1) <= 0 or s_1 >= s_end:

@@ -528,7 +528,9 @@ def summary_markdown(runs: pd.DataFrame, meta: Mapping[str, Any]) -> str:
             + " |"
         )
         lines.append("|" + "---|" * (len(by) + 1 + len(metrics)))
-        groups = [((), sub)] if not by else list(sub.groupby(by, sort=False, dropna=False))
+        groups: list[tuple[Any, pd.DataFrame]] = (
+            [((), sub)] if not by else list(sub.groupby(by, sort=False, dropna=False))
+        )
         for key, g in groups:
             key = key if isinstance(key, tuple) else (key,)
             cells = [_fmt(k) for k in key] + [str(len(g))]
