@@ -128,6 +128,19 @@ def test_plot_into_a_given_axes(result):
     assert left.get_lines() and right.get_lines()
 
 
+def test_plot_into_a_subfigure_returns_the_figure_that_holds_it(result):
+    """A figure function returns a Figure (what ``savefig`` needs), also for the axes of a
+    subfigure: the root figure, not the SubFigure."""
+    from matplotlib.figure import Figure
+
+    fig = Figure()
+    top, bottom = fig.subfigures(2, 1)
+    ax = top.subplots()
+    out = plotting.plot_states(result.states, result.events, tf=1.0, ax=ax)
+    assert out is fig and isinstance(out, Figure)
+    assert ax.get_lines()
+
+
 def test_result_plot_dispatches_on_kind(result):
     fig = result.plot()
     assert fig.axes[0].get_ylabel() == "$x_i(t)$"
