@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import os
 from typing import Any
 
 import numpy as np
@@ -157,40 +156,10 @@ def semantic_errors(sc: Scenario) -> list[tuple[str, str]]:
         if model.model == "uniform" and model.low > model.high:
             e.append((f"{path}.low", f"must be ≤ high = {model.high:g}"))
     if not e:
-        e.extend(_table_size_errors(sc))
+        from .sizes import memory_errors
+
+        e.extend(memory_errors(sc))
     return e
-
-
-def _memory_bytes() -> int:
-    try:
-        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError, AttributeError):  # pragma: no cover - not POSIX
-        return 16 * 2**30
-
-
-#: the states table may take at most this share of the machine's memory
-TABLE_MEMORY_SHARE = 0.5
-
-
-def _table_size_errors(sc: Scenario) -> list[tuple[str, str]]:
-    """Refuse a run whose states table (agents × log rows) would not fit in memory."""
-    t0, end = sc.time.t0, sc.time.end_time
-    step = sc.sampling.period * sc.log.every
-    rows = (int((end - t0) / step) + 3) * sc.agents.n
-    columns = {"single": 4, "double": 6, "unicycle": 13}[sc.agents.dynamics]
-    need = rows * columns * 8 * 2  # float64 columns, built once from preallocated arrays
-    limit = TABLE_MEMORY_SHARE * _memory_bytes()
-    if need <= limit:
-        return []
-    every = math.ceil(sc.log.every * need / limit)
-    return [
-        (
-            "log.every",
-            f"the states table would hold {rows:.3g} rows ({need / 2**30:.1f} GiB), more than "
-            f"this machine can keep ({limit / 2**30:.1f} GiB); log every ≥ {every} samples "
-            f"(log.every = {every}) or shorten time.end",
-        )
-    ]
 
 
 def _delay_models(sc: Scenario):
@@ -210,8 +179,17 @@ def semantic_warnings(sc: Scenario) -> list[str]:
     topo = Topology(sc)
     out = []
     for name in topo.used_graphs:
-        if not topo.spectra[name].connected:
-            out.append(f"topology.graphs.{path_key(name)}: graph is disconnected (λ2 = 0)")
+        where = f"topology.graphs.{path_key(name)}"
+        if not topo.connected(name):
+            out.append(f"{where}: graph is disconnected (λ2 = 0)")
+            continue
+        lam = topo.lambda2(name)
+        if not lam.converged:
+            out.append(
+                f"{where}: λ2 could not be computed to tolerance in bounded effort; "
+                f"{lam.low:.4g} ≤ λ2 ≤ {lam.high:.4g} (the η bounds use the lower end; the "
+                "run's lambda2_min and eta_bound are left empty)"
+            )
     lam2 = topo.lambda2_min()
     law = sc.protocol.law
     if law in ("fwat", "fwat-double") and lam2 > 0 and sc.protocol.eta is not None:
@@ -252,16 +230,7 @@ def diagnostics(sc: Scenario) -> dict[str, Any]:
 
     topo = Topology(sc)
     n = sc.agents.n
-    graphs = {
-        name: {
-            "lambda2": s.lambda2,
-            "lambda_max": s.lambda_max,
-            "connected": s.connected,
-            "edges": len(topo.graphs[name]),
-            "in_schedule": name in topo.used_graphs,
-        }
-        for name, s in topo.spectra.items()
-    }
+    graphs = {name: _graph_entry(topo, name) for name in topo.graphs}
     lam2 = topo.lambda2_min()
     lmax = topo.lambda_max()
     pr = sc.protocol
@@ -293,10 +262,34 @@ def diagnostics(sc: Scenario) -> dict[str, Any]:
     return out
 
 
-def _first_sample(x0: np.ndarray, edges, n: int, law: str, eta: float, sc: Scenario) -> dict:
-    from .graphs import laplacian
+def _graph_entry(topo, name: str) -> dict[str, Any]:
+    """One graph's row of ``check``: its spectrum; where λ2 or λmax could not be computed to
+    tolerance, the shown value is the conservative end of ``lambda2_bounds`` (the lower) or
+    ``lambda_max_bounds`` (the upper)."""
+    from .spectra import lambda_max
 
-    L = laplacian(edges, n)
+    lam2, lmax = topo.lambda2(name), lambda_max(topo.graphs[name], topo.n)
+    entry: dict[str, Any] = {
+        "lambda2": lam2.value,
+        "lambda_max": lmax.value,
+        "connected": topo.connected(name),
+        "edges": len(topo.graphs[name]),
+        "in_schedule": name in topo.used_graphs,
+        "spectrum_method": lam2.method
+        if lam2.method == lmax.method
+        else f"{lam2.method}, {lmax.method}",
+    }
+    if not lam2.converged:
+        entry["lambda2_bounds"] = [lam2.low, lam2.high]
+    if not lmax.converged:
+        entry["lambda_max_bounds"] = [lmax.low, lmax.high]
+    return entry
+
+
+def _first_sample(x0: np.ndarray, edges, n: int, law: str, eta: float, sc: Scenario) -> dict:
+    from .spectra import sparse_laplacian
+
+    L = sparse_laplacian(edges, n)
     s = -(L @ x0)
     g = eta / (sc.time.tf - sc.time.t0)
     if sc.protocol.guard.gain_cap is not None:
@@ -322,8 +315,8 @@ def _first_sample_tracking(sc: Scenario, topo) -> dict:
     The term −η2/(t1 − t0)·(1 − e^{−e}) is ~e^{|e|} for negative e: one sample of it changes e
     by about h·η2/(t1 − t0)·(e^{−e0} − 1), which "overshoots" when that exceeds |e0| (the
     sampled law then oscillates or overflows; SPEC §1.4)."""
-    from .graphs import laplacian
     from .initial import initial_states
+    from .spectra import sparse_laplacian
 
     pr, ag = sc.protocol, sc.agents
     n = ag.n
@@ -343,7 +336,7 @@ def _first_sample_tracking(sc: Scenario, topo) -> dict:
         x, v = init["x"].reshape(n, 1), init["v"].reshape(n, 1)
     if ag.offsets is not None:
         x = x - np.asarray(ag.offsets, dtype=float).reshape(x.shape)
-    L = laplacian(topo.edges_at(to_ns(sc.time.t0)), n)
+    L = sparse_laplacian(topo.edges_at(to_ns(sc.time.t0)), n)
     g = pr.param("eta") / (sc.time.tf - sc.time.t0)
     gain1 = pr.param("eta2") / (pr.param("t1") - sc.time.t0)
     with np.errstate(over="ignore", invalid="ignore"):

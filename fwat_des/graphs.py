@@ -1,16 +1,23 @@
-"""Named graphs, the topology schedule (graph at t, switches, empty intervals) and spectra."""
+"""Named graphs and the topology schedule (graph at t, switches, empty intervals); their
+spectra come from :mod:`fwat_des.spectra`."""
 
 from __future__ import annotations
 
 import bisect
+import itertools
+import random
+import time
 from dataclasses import dataclass
-from functools import cached_property, lru_cache
+from functools import cached_property
 
 import networkx as nx
 import numpy as np
 
 from .clock import to_ns, to_s
+from .scenario import ScenarioError, path_key
 from .schema import EdgesGraph, Scenario
+from .spectra import DENSE_MAX_N as DENSE_SPECTRUM_MAX_N  # noqa: F401  (the old name)
+from .spectra import Eigenvalue, Spectrum, is_connected, lambda2, lambda_max, spectrum
 from .streams import name_id, stream
 
 Edge = tuple[int, int]
@@ -40,21 +47,21 @@ _GENERATED: dict[tuple[str, str, int, int], frozenset[Edge]] = {}
 
 def _generate(name: str, spec, n: int, seed: int) -> frozenset[Edge]:
     gen = spec.generator
+    if gen == "cycle":
+        return frozenset(_path_edges(n)) | ({(0, n - 1)} if n > 2 else set())
+    if gen == "path":
+        return frozenset(_path_edges(n))
+    if gen == "complete":
+        return frozenset(itertools.combinations(range(n), 2))
+    if gen == "star":
+        return frozenset((0, j) for j in range(1, n))
     own = spec.seed
     if own is None:
         own = int(stream(seed, "graph", name_id(name)).integers(0, 2**31 - 1))
-    if gen == "cycle":
-        g = nx.cycle_graph(n) if n > 2 else nx.path_graph(n)
-    elif gen == "path":
-        g = nx.path_graph(n)
-    elif gen == "complete":
-        g = nx.complete_graph(n)
-    elif gen == "star":
-        g = nx.star_graph(n - 1)
-    elif gen == "random_regular":
-        g = nx.random_regular_graph(spec.d, n, seed=own)
-    elif gen == "erdos_renyi":
-        g = nx.gnp_random_graph(n, spec.p, seed=own)
+    if gen == "erdos_renyi":
+        return gnp_edges(n, spec.p, own)
+    if gen == "random_regular":
+        g = nx.random_regular_graph(spec.d, n, seed=_Deadline(own, name, spec.d, n))
     elif gen == "random_geometric":
         g = nx.random_geometric_graph(n, spec.radius, seed=own)
     else:  # pragma: no cover - the schema admits no other
@@ -62,8 +69,62 @@ def _generate(name: str, spec, n: int, seed: int) -> frozenset[Edge]:
     return frozenset((min(i, j), max(i, j)) for i, j in g.edges() if i != j)
 
 
+#: seconds a random regular graph may take to draw, beyond 10 µs an edge (networkx's own
+#: rate): its generator restarts until a pairing works, which for d near n takes hours
+REGULAR_TIME_LIMIT_S = 60.0
+
+
+class _Deadline(random.Random):
+    """``random.Random(seed)`` (networkx draws from it exactly as from the int seed) that
+    raises :class:`ScenarioError` once the draw has taken too long: networkx calls
+    ``shuffle`` once per pairing pass and per restart."""
+
+    def __init__(self, seed: int, name: str, d: int, n: int):
+        super().__init__(seed)
+        self.where = (name, d, n)
+        self.deadline = time.monotonic() + REGULAR_TIME_LIMIT_S + 1e-5 * n * d / 2
+
+    def shuffle(self, x) -> None:  # type: ignore[override]
+        if time.monotonic() > self.deadline:
+            name, d, n = self.where
+            message = (
+                f"no {d}-regular graph on n = {n} agents drawn in {REGULAR_TIME_LIMIT_S:g} s "
+                "(networkx's generator restarts ever more often as d nears n); use a smaller d"
+            )
+            raise ScenarioError([(f"topology.graphs.{path_key(name)}.d", message)])
+        super().shuffle(x)
+
+
+def _path_edges(n: int):
+    return zip(range(n - 1), range(1, n), strict=True)
+
+
+def gnp_edges(n: int, p: float, seed: int) -> frozenset[Edge]:
+    """The edges of ``networkx.gnp_random_graph(n, p, seed=seed)``, drawn in numpy.
+
+    networkx draws ``random.Random(seed).random()`` for every pair ``(i, j)``, i < j, in
+    lexicographic order, and keeps the pair when the draw is < p: n(n − 1)/2 draws in Python
+    (10 minutes at n = 10⁵). ``numpy.random.RandomState([seed])`` is the same Mersenne Twister
+    seeded the same way (``init_by_array`` of the seed's 32-bit words) and ``random_sample``
+    makes its doubles as ``random()`` does, so the same draws come out a row at a time, ~20
+    times faster, and give the same graph (tests/test_spectra.py compares them).
+    """
+    if p <= 0:
+        return frozenset()
+    if p >= 1:
+        return frozenset(itertools.combinations(range(n), 2))
+    draws = np.random.RandomState([seed])  # a private stream, as networkx's own
+    edges: list[Edge] = []
+    for i in range(n - 1):
+        kept = np.flatnonzero(draws.random_sample(n - 1 - i) < p)
+        if len(kept):
+            edges.extend(zip(itertools.repeat(i), (kept + (i + 1)).tolist(), strict=False))
+    return frozenset(edges)
+
+
 def laplacian(edges: frozenset[Edge] | list[Edge], n: int) -> np.ndarray:
-    """Dense graph Laplacian, shape (n, n)."""
+    """Dense graph Laplacian, shape (n, n) (for the dense spectra of small graphs and tests;
+    :func:`fwat_des.spectra.sparse_laplacian` for products)."""
     L = np.zeros((n, n))
     for i, j in edges:
         L[i, j] -= 1.0
@@ -71,56 +132,6 @@ def laplacian(edges: frozenset[Edge] | list[Edge], n: int) -> np.ndarray:
         L[i, i] += 1.0
         L[j, j] += 1.0
     return L
-
-
-@dataclass(frozen=True)
-class Spectrum:
-    lambda2: float
-    lambda_max: float
-    connected: bool
-
-
-#: above this many agents spectra are computed with sparse Lanczos iterations, not densely
-DENSE_SPECTRUM_MAX_N = 1000
-
-
-def spectrum(edges: frozenset[Edge], n: int) -> Spectrum:
-    """λ2, λmax and connectedness of a graph on ``n`` agents.
-
-    Dense ``eigvalsh`` up to :data:`DENSE_SPECTRUM_MAX_N` agents; beyond, ``eigsh`` on the
-    sparse Laplacian (λmax directly, λ2 on the operator deflated of the consensus direction).
-    """
-    if n == 1:
-        return Spectrum(0.0, 0.0, True)
-    g = nx.Graph()
-    g.add_nodes_from(range(n))
-    g.add_edges_from(edges)
-    connected = nx.is_connected(g)
-    if n <= DENSE_SPECTRUM_MAX_N:
-        ev = np.linalg.eigvalsh(laplacian(edges, n))
-        return Spectrum(float(max(ev[1], 0.0)), float(ev[-1]), connected)
-    if not edges:
-        return Spectrum(0.0, 0.0, connected)
-    import scipy.sparse as sp
-    from scipy.sparse.linalg import LinearOperator, eigsh
-
-    L = sp.csr_matrix(nx.laplacian_matrix(g, nodelist=range(n)), dtype=float)
-    lmax = float(eigsh(L, k=1, which="LA", tol=1e-10, return_eigenvectors=False)[0])
-    if not connected:
-        return Spectrum(0.0, lmax, connected)
-    # λ2 = c − (largest eigenvalue of c·I − L on 1⊥): Lanczos on the deflated operator (LU
-    # factors of expander Laplacians fill in, so shift-invert is far slower)
-    c = 1.01 * lmax
-    shifted = LinearOperator((n, n), matvec=lambda v: c * v - L @ v - c * v.mean(), dtype=float)
-    top = eigsh(shifted, k=1, which="LA", tol=1e-12, maxiter=100 * n, return_eigenvectors=False)
-    return Spectrum(float(max(c - top[0], 0.0)), lmax, connected)
-
-
-@lru_cache(maxsize=16)
-def _spectrum_cached(edges: frozenset[Edge], n: int, dense_max_n: int) -> Spectrum:
-    """:func:`spectrum`, remembered: a scenario's graphs are rebuilt by its checks and again by
-    each run (of a sweep, too), and a dense spectrum is cubic in n."""
-    return spectrum(edges, n)
 
 
 @dataclass(frozen=True)
@@ -198,15 +209,25 @@ class Topology:
 
     @cached_property
     def spectra(self) -> dict[str, Spectrum]:
-        return {
-            name: _spectrum_cached(edges, self.n, DENSE_SPECTRUM_MAX_N)
-            for name, edges in self.graphs.items()
-        }
+        """λ2, λmax and connectedness of every graph, scheduled or not (``check``'s report)."""
+        return {name: spectrum(edges, self.n) for name, edges in self.graphs.items()}
+
+    def lambda2(self, name: str) -> Eigenvalue:
+        """λ2 of graph ``name`` (computed once per distinct edge set)."""
+        return lambda2(self.graphs[name], self.n)
+
+    def connected(self, name: str) -> bool:
+        return self.n <= 1 or is_connected(self.graphs[name], self.n)
 
     def lambda2_min(self) -> float:
-        """λ̄2: the smallest λ2 over the schedule's non-empty graphs (0 if none)."""
-        vals = [self.spectra[g].lambda2 for g in self.used_graphs if self.graphs[g]]
+        """λ̄2: the smallest λ2 over the schedule's non-empty graphs (0 if none); where a λ2
+        could not be computed to tolerance, its lower bound (:mod:`fwat_des.spectra`)."""
+        vals = [self.lambda2(g).value for g in self.used_graphs if self.graphs[g]]
         return min(vals) if vals else 0.0
+
+    def lambda2_min_converged(self) -> bool:
+        """Whether every λ2 behind :meth:`lambda2_min` was computed to tolerance."""
+        return all(self.lambda2(g).converged for g in self.used_graphs if self.graphs[g])
 
     def max_degree(self) -> int:
         """The largest number of neighbours any agent has in any of the schedule's graphs."""
@@ -214,7 +235,7 @@ class Topology:
 
     def lambda_max(self) -> float:
         """The largest λmax over the schedule's graphs."""
-        vals = [self.spectra[g].lambda_max for g in self.used_graphs]
+        vals = [lambda_max(self.graphs[g], self.n).value for g in self.used_graphs]
         return max(vals) if vals else 0.0
 
     def events(self) -> list[tuple[float, str, str]]:

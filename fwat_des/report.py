@@ -106,6 +106,17 @@ def check_report(sc: Scenario, diag: Mapping[str, Any]) -> list[str]:
             "  " + "  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)).rstrip()
         )
 
+    for name, g in graphs.items():
+        for key, shown, symbol in (
+            ("lambda2_bounds", "lower", "λ2"),
+            ("lambda_max_bounds", "upper", "λmax"),
+        ):
+            if key in g:
+                low, high = g[key]
+                lines.append(
+                    f"  {name}: {symbol} not computed to tolerance in bounded effort: "
+                    f"{fmt(low)} ≤ {symbol} ≤ {fmt(high)} (shown: the {shown} bound)"
+                )
     lam2 = diag.get("lambda2_min")
     lines += [
         "",

@@ -177,8 +177,10 @@ def build_result(sim: Simulation, extra: dict[str, Any]) -> Result:
     metrics = compute_metrics(states, sc, x0.mean(axis=0), status=status, diverged_at=diverged_at)
     metrics["max_abs_input"] = max((a.max_abs_input for a in sim.agents), default=0.0)
     metrics.update(sim.network.counts())
-    lam2 = sim.topology.lambda2_min()
+    lam2: float | None = sim.topology.lambda2_min()
+    if not sim.topology.lambda2_min_converged():
+        lam2 = None  # only bounds are known (fwat_des.spectra): a metric is not a bound
     metrics["lambda2_min"] = lam2
-    metrics["eta_bound"] = _finite_or_none(1.0 / lam2**2) if lam2 > 0 else None
+    metrics["eta_bound"] = _finite_or_none(1.0 / lam2**2) if lam2 else None
     metrics.update(extra)
     return Result(states, messages, events_df, metrics, sc)

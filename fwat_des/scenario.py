@@ -352,18 +352,9 @@ def _read(source: Any) -> dict[str, Any]:
         raise ScenarioError(
             [("", f"a scenario must be a TOML file or a table, got {type(source).__name__}")]
         )
-    path = Path(source)
-    try:
-        with path.open("rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise ScenarioError([(str(path), "no such file")]) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError([(str(path), f"not valid TOML: {exc}")]) from None
-    except UnicodeDecodeError:
-        raise ScenarioError([(str(path), "not valid TOML: not UTF-8 text")]) from None
-    except OSError as exc:
-        raise ScenarioError([(str(path), f"cannot read: {exc.strerror or exc}")]) from None
+    from .tomlfile import read_toml
+
+    return read_toml(Path(source))
 
 
 def load_scenario(

@@ -33,13 +33,13 @@ import itertools
 import json
 import math
 import struct
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from .scenario import Scenario, ScenarioError, apply_overrides, load_scenario, path_key
+from .tomlfile import read_toml
 
 __all__ = [
     "DERIVED_AXES",
@@ -582,14 +582,7 @@ def load_study(path: str | Path, *, full: bool = False) -> Study:
     Raises :class:`ScenarioError` with every problem found, before anything runs.
     """
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ScenarioError([(str(path), "no such file")]) from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ScenarioError([(str(path), f"not valid TOML: {exc}")]) from None
-    except OSError as exc:
-        raise ScenarioError([(str(path), f"cannot read: {exc.strerror or exc}")]) from None
+    data = read_toml(path, "study")
     errors: list[tuple[str, str]] = []
     for key in data:
         if key != "sweep":

@@ -102,19 +102,21 @@ def test_formation_from_the_papers_start_overflows_as_check_predicts():
 
 def test_a_table_too_large_for_memory_is_refused_with_advice(make):
     """rows = agents × log rows: 10 000 agents logged every sample for 1e6 samples would need
-    ~1.5 TB; the scenario is refused, naming log.every and a value that fits."""
+    ~1.5 TB; the scenario is refused, naming log.every and a value that fits. (Its 2e10
+    messages would not fit either: they are not logged here, tests/test_sizes.py has them.)"""
     from fwat_des import ScenarioError
 
+    base = {"agents.n": 10_000, "time.end": 1000.0, "time.tf": 1000.0, "log.messages": False}
     with pytest.raises(ScenarioError) as info:
         make(
-            {"agents.n": 10_000, "time.end": 1000.0, "time.tf": 1000.0, "log.every": 1},
+            {**base, "log.every": 1},
             topology={"graphs": {"r": {"generator": "cycle"}}, "schedule": [[0.0, "r"]]},
         )
     ((path, message),) = info.value.errors
     assert path == "log.every" and "log.every =" in message
     every = int(message.split("log.every = ")[1].split(")")[0])
     make(
-        {"agents.n": 10_000, "time.end": 1000.0, "time.tf": 1000.0, "log.every": every},
+        {**base, "log.every": every},
         topology={"graphs": {"r": {"generator": "cycle"}}, "schedule": [[0.0, "r"]]},
     )
 

@@ -177,21 +177,23 @@ def test_single_agent_and_pair(make):
     assert two.metrics["disagreement_at_tf"] < 1e-6
 
 
-def test_sparse_spectrum_matches_dense(monkeypatch):
-    """Beyond DENSE_SPECTRUM_MAX_N agents, λ2 and λmax come from Lanczos iterations: they
-    agree with the dense eigenvalues."""
+def test_sparse_spectrum_matches_dense():
+    """Beyond DENSE_MAX_N agents, λ2 and λmax come from sparse methods (tests/test_spectra.py
+    holds them to exact spectra): on a small graph they agree with the dense eigenvalues to
+    the methods' relative tolerance RTOL (twice it, for the dense values' own rounding)."""
     import networkx as nx
 
-    from fwat_des import graphs
+    from fwat_des import spectra
 
     g = nx.random_regular_graph(4, 300, seed=2)
     edges = frozenset((min(a, b), max(a, b)) for a, b in g.edges())
-    dense = graphs.spectrum(edges, 300)
-    monkeypatch.setattr(graphs, "DENSE_SPECTRUM_MAX_N", 10)
-    sparse = graphs.spectrum(edges, 300)
-    assert sparse.connected and dense.connected
-    assert sparse.lambda2 == pytest.approx(dense.lambda2, rel=1e-8)
-    assert sparse.lambda_max == pytest.approx(dense.lambda_max, rel=1e-8)
+    dense = spectra.spectrum(edges, 300)
+    assert dense.connected
+    for method in ("lanczos", "shift-invert"):
+        l2 = spectra.lambda2(edges, 300, method=method).value
+        lmax = spectra.lambda_max(edges, 300, method=method).value
+        assert l2 == pytest.approx(dense.lambda2, rel=2 * spectra.RTOL)
+        assert lmax == pytest.approx(dense.lambda_max, rel=2 * spectra.RTOL)
 
 
 @pytest.mark.parametrize("policy", ["drop", "deliver"])

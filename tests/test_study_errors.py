@@ -110,7 +110,7 @@ CASES: list[tuple[str, str | bytes, list[tuple[str, str]], bool]] = [
     (
         "not-utf8",
         HEAD.encode() + b'name = "caf\xe9"\n',
-        [("{dir}/study.toml", "not valid TOML: 'utf-8' codec can't decode byte 0xe9")],
+        [("{dir}/study.toml", "not valid TOML: not UTF-8 text (byte 0xe9 at offset")],
         False,
     ),
     (
