@@ -23,16 +23,18 @@ from .schema import EdgesGraph, Scenario
 MEMORY_SHARE = 0.5
 
 #: bytes an undirected edge costs while a run holds it, by engine, with an ideal network:
-#: the topology's edge set and neighbour lists, the engine's per-link state (measured on a
-#: complete graph of 1000 agents, rounded up)
+#: the topology's edge set and neighbour lists, the engine's per-link state (peak resident
+#: memory of a run on a complete graph of 1000 agents, less that of a run without edges:
+#: vector 1709, scalar 1852, agents 5870; rounded up)
 EDGE_BYTES = {"vector": 1800, "scalar": 2000, "agents": 6500}
 #: and per random link model (a delay that draws, a loss that draws): each directed link
-#: keeps its own generator and buffer
-EDGE_BYTES_PER_RANDOM_MODEL = 1700
-#: bytes a message costs at the peak of a run that logs it: its log row and the table built
-#: from it, with the temporaries of the conversion (the agents engine logs 48-byte rows, the
-#: cohort engines 33-byte columns)
-MESSAGE_BYTES = {"vector": 110, "scalar": 110, "agents": 140}
+#: keeps its own generator and buffer (measured: vector 1620, agents 2200 a model)
+EDGE_BYTES_PER_RANDOM_MODEL = {"vector": 1700, "scalar": 1700, "agents": 2300}
+#: bytes a message costs at the peak of a run that logs it and writes its table: the log row
+#: and the table built from it, with the conversion's temporaries (measured on 5e6 messages:
+#: vector 69, agents 110). The cohort engines' 33-byte columns grow by doubling past 2²⁵
+#: rows (3 × 33 bytes a row while one is copied), hence the margin
+MESSAGE_BYTES = {"vector": 130, "scalar": 130, "agents": 140}
 
 
 def memory_bytes() -> int:
@@ -121,7 +123,8 @@ def _random_models(sc: Scenario) -> int:
 
 def edge_bytes(sc: Scenario) -> int:
     """Bytes one undirected edge costs in a run of ``sc`` (see :data:`EDGE_BYTES`)."""
-    return EDGE_BYTES[_engine(sc)] + EDGE_BYTES_PER_RANDOM_MODEL * _random_models(sc)
+    engine = _engine(sc)
+    return EDGE_BYTES[engine] + EDGE_BYTES_PER_RANDOM_MODEL[engine] * _random_models(sc)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -1,7 +1,7 @@
 """Reading the TOML files a user names (scenarios, studies), never more than a size cap.
 
 A scenario of 10⁵ agents with its initial states and a 6-regular graph written out as edge
-lists is ~6 MB; :data:`MAX_FILE_BYTES` leaves ten times that. A larger regular file is
+lists is ~7 MB; :data:`MAX_FILE_BYTES` leaves nine times that. A larger regular file is
 refused before it is read; anything else (a pipe, ``/dev/zero``, a device) is read up to one
 byte past the cap, so an endless or huge input is refused after at most that much.
 """
