@@ -10,12 +10,13 @@ that applies:
    path ``P_n`` (2 − 2cos(πk/n)), the complete graph (0 and n) and the star (0, 1 and n);
 3. **shift-invert** on a sparse LU factorisation, when its size estimate fits (the envelope
    after reverse Cuthill–McKee, which bounds the fill and work of a factorisation in that
-   order, is small and thin: :meth:`LaplacianGraph.factor_fits`): λ2 is 1/θ for the largest eigenvalue θ of
-   ``P G P``, G the inverse of the Laplacian grounded at agent 0 (padded with a zero row and
-   column) and P the projection off the constant vector — ``P G P`` is the pseudo-inverse of
-   L, so small spectral gaps (paths, grids, geometric graphs) converge in a few dozen solves;
-   λmax is σ − 1/θ for ``(σI − L)⁻¹``, σ just above the bound max over edges of dᵢ + dⱼ;
-4. **Lanczos** (ARPACK) on the Laplacian itself, the constant vector moved to the top of the
+   order, is small and thin: :meth:`LaplacianGraph.factor_fits`): λ2 is 1/θ for the largest
+   eigenvalue θ of ``P G P``, G the inverse of the Laplacian grounded at agent 0 (padded with
+   a zero row and column) and P the projection off the constant vector — ``P G P`` is the
+   pseudo-inverse of L, so small spectral gaps (paths, grids, geometric graphs) converge in a
+   few dozen solves; λmax is σ − 1/θ for ``(σI − L)⁻¹``, σ just above the bound max over
+   edges of dᵢ + dⱼ;
+4. **Lanczos** on the Laplacian itself, the constant vector moved to the top of the
    spectrum: fast where the spectrum has a large gap (random regular, Erdős–Rényi, hypercubes),
    whose LU factors fill in.
 
@@ -45,7 +46,7 @@ Edge = tuple[int, int]
 
 #: up to this many agents spectra are dense ``eigvalsh`` (values unchanged since the start)
 DENSE_MAX_N = 1000
-#: the sparse methods' relative tolerance (ARPACK's residual test)
+#: the sparse methods' relative tolerance (on the residual of the Ritz pair)
 RTOL = 1e-8
 #: operator applications (products or solves) one sparse eigenvalue may take at most
 MAX_OPERATOR_CALLS = 4000
@@ -94,46 +95,64 @@ class Spectrum:
     connected: bool
 
 
-class _Budget(Exception):
-    """An eigenvalue's operator calls or time ran out."""
+#: how often (in Lanczos steps) the tridiagonal matrix's extreme eigenpair is checked
+CHECK_EVERY = 10
 
 
-def _budgeted(apply: Callable[[np.ndarray], np.ndarray], n: int):
-    """``apply`` as a LinearOperator that raises :class:`_Budget` past the limits."""
-    from scipy.sparse.linalg import LinearOperator
+def _dot(a: np.ndarray, b: np.ndarray, out: np.ndarray | None = None) -> float:
+    """a · b summed by numpy, not BLAS: a threaded BLAS dot of 10⁵ entries costs ~10 times
+    more on a busy 2-core machine than it saves."""
+    return float(np.add.reduce(np.multiply(a, b, out=out)))
+
+
+def _extreme_eigenvalue(
+    apply: Callable[[np.ndarray], np.ndarray], n: int, *, largest: bool
+) -> float | None:
+    """The largest (or smallest) eigenvalue of a symmetric operator by the Lanczos recurrence,
+    or None if it does not converge within :data:`MAX_OPERATOR_CALLS` and
+    :data:`TIME_LIMIT_S`.
+
+    No basis is kept and none is reorthogonalised: the recurrence's loss of orthogonality
+    only repeats eigenvalues already found (Paige), and the extreme Ritz value θ of the
+    tridiagonal T_k with eigenvector s is accepted when the residual β_k·|s_k| of its Ritz
+    pair is ≤ RTOL·|θ| — so θ is within RTOL·|θ| of an eigenvalue. Each step is one operator
+    application and a few vector operations (ARPACK's restarts and full reorthogonalisation
+    cost several times more on a 10⁵-agent graph). The start vector is fixed: results are
+    repeatable.
+    """
+    from scipy.linalg import eigh_tridiagonal
 
     deadline = time.monotonic() + TIME_LIMIT_S
-    calls = 0
-
-    def matvec(v: np.ndarray) -> np.ndarray:
-        nonlocal calls
-        calls += 1
-        if calls > MAX_OPERATOR_CALLS or time.monotonic() > deadline:
-            raise _Budget
-        return apply(np.asarray(v, dtype=float).reshape(-1))
-
-    return LinearOperator((n, n), matvec=matvec, dtype=float)
-
-
-def _top_eigenvalue(apply: Callable[[np.ndarray], np.ndarray], n: int, which: str) -> float | None:
-    """ARPACK's eigenvalue ``which`` ("LA" or "SA") of a symmetric operator, or None when it
-    does not converge within the budget. The start vector is fixed: results are repeatable."""
-    from scipy.sparse.linalg import ArpackError, ArpackNoConvergence, eigsh
-
-    v0 = np.random.default_rng(0).standard_normal(n)
-    try:
-        vals = eigsh(
-            _budgeted(apply, n),
-            k=1,
-            which=which,
-            tol=RTOL,
-            v0=v0,
-            maxiter=MAX_OPERATOR_CALLS,
-            return_eigenvectors=False,
+    q = np.random.default_rng(0).standard_normal(n)
+    q /= math.sqrt(_dot(q, q))
+    q_prev, tmp = np.zeros(n), np.empty(n)
+    beta_prev = scale = 0.0
+    alphas: list[float] = []
+    betas: list[float] = []
+    for k in range(1, MAX_OPERATOR_CALLS + 1):
+        if time.monotonic() > deadline:
+            return None
+        w = apply(q)
+        alpha = _dot(q, w, tmp)
+        w -= np.multiply(q, alpha, out=tmp)
+        w -= np.multiply(q_prev, beta_prev, out=tmp)
+        beta = math.sqrt(_dot(w, w, tmp))
+        alphas.append(alpha)
+        betas.append(beta)
+        scale = max(scale, abs(alpha))
+        breakdown = beta <= 1e-14 * scale  # an invariant subspace: T_k's values are exact
+        if k % CHECK_EVERY and not breakdown and k < MAX_OPERATOR_CALLS:
+            q_prev, q, beta_prev = q, w / beta, beta
+            continue
+        pick = k - 1 if largest else 0
+        vals, vecs = eigh_tridiagonal(
+            np.array(alphas), np.array(betas[:-1]), select="i", select_range=(pick, pick)
         )
-    except (_Budget, ArpackNoConvergence, ArpackError):
-        return None
-    return float(vals[0])
+        theta = float(vals[0])
+        if breakdown or beta * abs(vecs[-1, 0]) <= RTOL * abs(theta):
+            return theta
+        q_prev, q, beta_prev = q, w / beta, beta
+    return None
 
 
 class LaplacianGraph:
@@ -261,7 +280,7 @@ def _lambda2_shift_invert(g: LaplacianGraph) -> float | None:
         x[1:] = lu.solve(w[1:])
         return x - x.mean()
 
-    top = _top_eigenvalue(apply, g.n, "LA")
+    top = _extreme_eigenvalue(apply, g.n, largest=True)
     return None if top is None or top <= 0 else 1.0 / top
 
 
@@ -271,7 +290,7 @@ def _lambda2_lanczos(g: LaplacianGraph) -> float | None:
     def apply(v: np.ndarray) -> np.ndarray:
         return L @ v + shift * v.mean()
 
-    low = _top_eigenvalue(apply, g.n, "SA")
+    low = _extreme_eigenvalue(apply, g.n, largest=False)
     return None if low is None else max(low, 0.0)
 
 
@@ -280,13 +299,13 @@ def _lambda_max_shift_invert(g: LaplacianGraph) -> float | None:
 
     sigma = g.edge_degree_bound * (1 + SHIFT_MARGIN)
     lu = _splu(sp.identity(g.n, format="csr") * sigma - g.laplacian)
-    top = _top_eigenvalue(lu.solve, g.n, "LA")
+    top = _extreme_eigenvalue(lu.solve, g.n, largest=True)
     return None if top is None or top <= 0 else sigma - 1.0 / top
 
 
 def _lambda_max_lanczos(g: LaplacianGraph) -> float | None:
     L = g.laplacian
-    return _top_eigenvalue(lambda v: L @ v, g.n, "LA")
+    return _extreme_eigenvalue(lambda v: L @ v, g.n, largest=True)
 
 
 def _lambda2_bounds(g: LaplacianGraph) -> tuple[float, float]:
