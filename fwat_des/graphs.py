@@ -163,8 +163,8 @@ class Topology:
         steps = _schedule_steps(sc, t0, end)
         self.used_graphs: list[str] = list(dict.fromkeys(name for _, name in steps))
         empties = sorted((to_ns(a), to_ns(b)) for a, b in sc.topology.empty_intervals)
-        cuts = {t for t, _ in steps} | {t for iv in empties for t in iv}
-        cuts = sorted(t for t in cuts if t0 <= t <= end) + [max(end, t0) + 1]
+        instants = {t for t, _ in steps} | {t for iv in empties for t in iv}
+        cuts = sorted(t for t in instants if t0 <= t <= end) + [max(end, t0) + 1]
         step_times = [t for t, _ in steps]
         segs: list[Segment] = []
         for a, b in zip(cuts[:-1], cuts[1:], strict=True):

@@ -116,9 +116,8 @@ def _random_models(sc: Scenario) -> int:
     net = sc.network
     delays = [net.delay] + [lk.delay for lk in net.links if lk.delay is not None]
     losses = [net.loss] + [lk.loss for lk in net.links if lk.loss is not None]
-    return int(any(DELAYS[d.model].uses_rng for d in delays)) + int(
-        any(LOSSES[lo.model].uses_rng for lo in losses)
-    )
+    models = [DELAYS[d.model] for d in delays], [LOSSES[lo.model] for lo in losses]
+    return sum(any(getattr(m, "uses_rng", True) for m in kind) for kind in models)
 
 
 def edge_bytes(sc: Scenario) -> int:
@@ -148,11 +147,11 @@ def _graph_time(sc: Scenario) -> dict[str, tuple[float, int]]:
             add(name, stop - start, 1)
     elif topo.cycle is not None:
         period, order = topo.cycle.period, topo.cycle.order
-        steps = (to_ns(end) - to_ns(t0)) // to_ns(period) + 1
-        last = (end - t0) - (steps - 1) * period  # the last step's length (≤ period)
+        switches = (to_ns(end) - to_ns(t0)) // to_ns(period) + 1
+        last = (end - t0) - (switches - 1) * period  # the last step's length (≤ period)
         for j, name in enumerate(order):
-            count = steps // len(order) + (1 if j < steps % len(order) else 0)
-            short = period - last if j == (steps - 1) % len(order) else 0.0
+            count = switches // len(order) + (1 if j < switches % len(order) else 0)
+            short = period - last if j == (switches - 1) % len(order) else 0.0
             add(name, count * period - short, count)
     return out
 

@@ -272,9 +272,9 @@ def test_check_s_first_sample_needs_no_dense_laplacian(monkeypatch):
     assert first["disagreement_after_first_sample"] == pytest.approx(np.ptp(x1), rel=1e-12)
 
 
-@pytest.mark.slow
 def test_check_of_100000_agents_runs(tmp_path, capsys):
-    """~10 s on a loaded 2-core machine (load, two topologies, closed-form spectra)."""
+    """It raised MemoryError (a dense 10⁵ × 10⁵ Laplacian); ~3.5 s on a busy 2-core machine
+    (load, two topologies, closed-form spectra, sparse first-sample products)."""
     path = tmp_path / "big.toml"
     path.write_text(
         "[time]\nt0 = 0.0\ntf = 1.0\n[agents]\nn = 100000\nx0 = { uniform = [0.0, 1.0] }\n"

@@ -270,10 +270,9 @@ def test_the_deterministic_generators_give_networkx_s_graphs():
             assert graphs._generate(f"{gen}{n}", spec, n, 0) == want
 
 
-@pytest.mark.slow
 def test_a_cycle_of_100000_agents_loads_in_bounded_time():
     """It used to run ARPACK for over ten minutes (λ2 ≈ 3.9e-9); the closed form is instant.
-    The bound leaves a slow CI machine ~10× the ~3 s measured on a loaded 2-core machine."""
+    The bound leaves a slow CI machine ~25× the ~2 s measured on a busy 2-core machine."""
     sc = {
         "time": {"t0": 0.0, "tf": 1.0},
         "agents": {"n": 100_000, "x0": {"uniform": [0.0, 1.0]}},
