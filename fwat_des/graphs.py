@@ -166,10 +166,13 @@ class Topology:
         instants = {t for t, _ in steps} | {t for iv in empties for t in iv}
         cuts = sorted(t for t in instants if t0 <= t <= end) + [max(end, t0) + 1]
         step_times = [t for t, _ in steps]
+        in_empty = _union(empties)
+        empty_starts = [s for s, _ in in_empty]
         segs: list[Segment] = []
         for a, b in zip(cuts[:-1], cuts[1:], strict=True):
             name = steps[bisect.bisect_right(step_times, a) - 1][1]
-            empty = any(s <= a < e for s, e in empties)
+            k = bisect.bisect_right(empty_starts, a) - 1  # the last union interval from ≤ a
+            empty = k >= 0 and a < in_empty[k][1]
             if segs and segs[-1].graph == name and segs[-1].empty == empty:
                 segs[-1] = Segment(segs[-1].start_ns, b, name, empty)
             else:
@@ -254,6 +257,18 @@ class Topology:
                 out.append((b, 2, "empty_end", f"[{to_s(a):g}, {to_s(b):g})"))
         out.sort()
         return [(to_s(t), kind, detail) for t, _, kind, detail in out]
+
+
+def _union(intervals: list[tuple[int, int]]) -> list[tuple[int, int]]:
+    """Sorted half-open intervals merged into disjoint ones covering the same instants (an
+    instant's emptiness is then one bisection, not a scan of every interval)."""
+    out: list[tuple[int, int]] = []
+    for s, e in intervals:
+        if out and s <= out[-1][1]:
+            out[-1] = (out[-1][0], max(out[-1][1], e))
+        else:
+            out.append((s, e))
+    return out
 
 
 def _adjacency(edges: frozenset[Edge], n: int) -> list[list[int]]:

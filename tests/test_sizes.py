@@ -284,3 +284,46 @@ def test_check_of_100000_agents_runs(tmp_path, capsys):
     )
     assert main(["check", str(path)]) == 0
     assert "first sample" in capsys.readouterr().out
+
+
+# ---------------------------------------------------------------------------------------------
+# inputs whose cost grew faster than their size
+
+
+def test_many_empty_intervals_load_in_linear_time():
+    """Each topology segment scanned every empty interval: 8000 intervals (a 100 kB file)
+    took 28 s to load, 50 000 would take ~20 min. 20 000 now load in ~3 s; the bound leaves
+    a slow machine 10 times that."""
+    intervals = [[2.0 * i + 0.5, 2.0 * i + 1.5] for i in range(20_000)]
+    data = one_graph(
+        {"generator": "cycle"},
+        4,
+        **{
+            "time.tf": 1e5,
+            "sampling.period": 1.0,
+            "log.every": 1000,
+            "topology.empty_intervals": intervals,
+        },
+    )
+    t = time.monotonic()
+    load_scenario(data, warn=True)
+    assert time.monotonic() - t < 30
+
+
+def test_overlapping_empty_intervals_empty_exactly_their_union():
+    """The segments' emptiness is unchanged: an instant is empty iff some interval holds it
+    (checked against that rule on overlapping, touching and nested intervals)."""
+    from fwat_des.clock import to_ns
+    from fwat_des.graphs import Topology
+
+    rng = np.random.default_rng(3)
+    starts = rng.uniform(0.0, 3.5, 40)
+    intervals = sorted(
+        [float(a), float(a + w)] for a, w in zip(starts, rng.uniform(0.01, 0.4, 40), strict=True)
+    )
+    intervals += [[1.0, 1.2], [1.2, 1.3], [2.0, 2.5], [2.1, 2.2]]
+    sc = load_scenario(scenario_dict({"topology.empty_intervals": intervals}), warn=False)
+    topo = Topology(sc)
+    spans = [(to_ns(a), to_ns(b)) for a, b in intervals]
+    for seg in topo.segments:
+        assert seg.empty == any(a <= seg.start_ns < b for a, b in spans)
