@@ -326,12 +326,12 @@ def _key(edges: Collection[Edge]) -> frozenset[Edge]:
     return edges if isinstance(edges, frozenset) else frozenset(edges)
 
 
-@lru_cache(maxsize=8)
+@lru_cache(maxsize=4)
 def _graph(edges: frozenset[Edge], n: int) -> LaplacianGraph:
     return LaplacianGraph(edges, n)
 
 
-@lru_cache(maxsize=32)
+@lru_cache(maxsize=16)
 def _dense(edges: frozenset[Edge], n: int) -> tuple[float, float]:
     from .graphs import laplacian
 
@@ -374,12 +374,12 @@ def spectrum(edges: Collection[Edge], n: int) -> Spectrum:
     return Spectrum(lambda2(edges, n).value, lambda_max(edges, n).value, connected)
 
 
-@lru_cache(maxsize=32)
+@lru_cache(maxsize=16)
 def _lambda2_cached(edges: frozenset[Edge], n: int) -> Eigenvalue:
     return _lambda2(edges, n, None)
 
 
-@lru_cache(maxsize=32)
+@lru_cache(maxsize=16)
 def _lambda_max_cached(edges: frozenset[Edge], n: int) -> Eigenvalue:
     return _lambda_max(edges, n, None)
 

@@ -57,6 +57,20 @@ def test_a_complete_graph_of_20000_agents_is_refused_before_it_is_built(memory):
     assert "2e+08 edges" in message and "fewer agents (agents.n)" in message
 
 
+def test_the_cli_refuses_a_graph_too_large_with_exit_2(memory, tmp_path, capsys):
+    path = tmp_path / "big.toml"
+    path.write_text(
+        "[time]\nt0 = 0.0\ntf = 1.0\n[agents]\nn = 20000\nx0 = { uniform = [0.0, 1.0] }\n"
+        '[protocol]\nlaw = "fwat"\neta = 3.0\n[sampling]\nperiod = 0.01\n'
+        '[topology]\ngraphs = { k = { generator = "complete" } }\nschedule = [[0.0, "k"]]\n',
+        encoding="utf-8",
+    )
+    for argv in (["check", str(path)], ["run", str(path), "--out", str(tmp_path / "out")]):
+        assert main(argv) == 2
+        assert "topology.graphs.k: would have 2e+08 edges" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
 @pytest.mark.parametrize(
     ("spec", "advice"),
     [
