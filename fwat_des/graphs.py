@@ -84,7 +84,7 @@ class _Deadline(random.Random):
         self.where = (name, d, n)
         self.deadline = time.monotonic() + REGULAR_TIME_LIMIT_S + 1e-5 * n * d / 2
 
-    def shuffle(self, x) -> None:  # type: ignore[override]
+    def shuffle(self, x) -> None:
         if time.monotonic() > self.deadline:
             name, d, n = self.where
             message = (

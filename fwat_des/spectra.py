@@ -167,7 +167,7 @@ class LaplacianGraph:
         i, j = flat[0::2], flat[1::2]
         ones = np.ones(2 * self.m)
         adj = sp.csr_matrix(
-            (ones, (np.concatenate([i, j]), np.concatenate([j, i]))), shape=(n, n), dtype=float
+            (ones, (np.concatenate([i, j]), np.concatenate([j, i]))), shape=(n, n), dtype=np.float64
         )
         self.adjacency = adj
         self.degree = np.asarray(adj.sum(axis=1)).reshape(-1)
