@@ -2,7 +2,9 @@
 
 Exit codes **(contract)**: 0 done (a diverged run is a result, reported in the summary);
 2 bad input (one line per problem on stderr, ``path: message``, nothing written); 1 anything
-else (one line ``error: ...`` on stderr). No traceback unless ``--traceback`` is given.
+else (one line ``error: ...`` on stderr); 130 interrupted by Ctrl-C and 143 by SIGTERM, which
+every verb treats as Ctrl-C (one line on stderr). No traceback unless ``--traceback`` is
+given.
 
 Only the standard library is imported at module level, and the package's heavy modules
 (numpy, pandas, simpy, scipy, matplotlib) only once a verb runs, so ``fwat-des --help`` is
@@ -53,7 +55,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="fwat-des",
         description="Discrete-event simulator of free-will arbitrary time (FwAT) consensus "
         "over unreliable networks.",
-        epilog="Exit codes: 0 done (a diverged run is a result), 2 bad input, 1 anything else.",
+        epilog="Exit codes: 0 done (a diverged run is a result), 2 bad input, 1 anything else, "
+        "130 interrupted (Ctrl-C), 143 terminated (SIGTERM).",
     )
     parser.add_argument("--version", action="version", version=f"fwat-des {__version__}")
     parser.add_argument(
@@ -109,41 +112,9 @@ def build_parser() -> argparse.ArgumentParser:
     scenario_args(check)
     check.set_defaults(func=cmd_check)
 
-    sweep = verbs.add_parser(
-        "sweep",
-        help="run a study: a grid of scenario variants with repeats, in parallel",
-        description="Run every grid point of a study (SPEC §6) with its repeats, in parallel. "
-        "Each finished run's row is appended to DIR/runs.parquet at once; a run that fails, "
-        "times out or kills its worker is recorded and the others go on; --resume runs only "
-        "what is missing. Then draws the study's figures and writes DIR/summary.md. Exit "
-        "code 0 when the sweep completes, even if some runs failed.",
-    )
-    sweep.add_argument("study", metavar="STUDY.toml", help="study file (TOML, a [sweep] table)")
-    sweep.add_argument("--out", required=True, metavar="DIR", help="sweep directory")
-    sweep.add_argument(
-        "--workers", type=int, metavar="N", help="worker processes (default: the CPUs available)"
-    )
-    sweep.add_argument(
-        "--resume", action="store_true", help="keep the runs already in DIR, run the missing ones"
-    )
-    sweep.add_argument(
-        "--scheduler",
-        metavar="ADDRESS",
-        help="run on a Dask cluster (needs the [cluster] extra), e.g. tcp://host:8786",
-    )
-    sweep.add_argument(
-        "--timeout", type=float, metavar="SECONDS", help="per-run time limit (run → 'timeout')"
-    )
-    sweep.add_argument(
-        "--full", action="store_true", help="the study's full size ([sweep.full]), not the default"
-    )
-    sweep.add_argument(
-        "--overwrite", action="store_true", help="replace DIR if it exists and is not empty"
-    )
-    sweep.add_argument(
-        "--no-figures", action="store_true", help="do not draw the figures nor write summary.md"
-    )
-    sweep.set_defaults(func=cmd_sweep)
+    from .cli_sweep import add_sweep_parser
+
+    add_sweep_parser(verbs)
 
     plot = verbs.add_parser(
         "plot",
@@ -170,22 +141,25 @@ def main(argv: Sequence[str] | None = None) -> int:
         _err("fwat-des: error: a VERB is required (run, check, sweep, plot)")
         return EXIT_BAD_INPUT
 
+    from .interrupts import exit_code, ignored_signals, signals_as_interrupts
     from .scenario import ScenarioError
 
-    try:
-        return args.func(args)
-    except (ScenarioError, BadInput) as exc:
-        for path, message in exc.errors:
-            _err(f"{path}: {message}" if path else message)
-        return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        _err("error: interrupted")
-        return EXIT_ERROR
-    except Exception as exc:
-        if args.traceback:
-            raise
-        _err(f"error: {_describe(exc)}")
-        return EXIT_ERROR
+    with signals_as_interrupts():  # SIGTERM is Ctrl-C: the verbs clean up after both
+        try:
+            return args.func(args)
+        except (ScenarioError, BadInput) as exc:
+            for path, message in exc.errors:
+                _err(f"{path}: {message}" if path else message)
+            return EXIT_BAD_INPUT
+        except KeyboardInterrupt as exc:
+            with ignored_signals():  # a second Ctrl-C while this is said: no traceback
+                _err(getattr(exc, "message", "interrupted"))
+                return exit_code(exc)
+        except Exception as exc:
+            if args.traceback:
+                raise
+            _err(f"error: {_describe(exc)}")
+            return EXIT_ERROR
 
 
 # --------------------------------------------------------------------------------------
@@ -411,85 +385,6 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 # --------------------------------------------------------------------------------------
 # sweep
-
-
-def cmd_sweep(args: argparse.Namespace) -> int:
-    import time
-
-    from .scenario import ScenarioError
-    from .study import load_study
-
-    errors: list[tuple[str, str]] = []
-    if args.workers is not None and args.workers < 1:
-        errors.append(("--workers", "must be ≥ 1"))
-    if args.timeout is not None and not args.timeout > 0:
-        errors.append(("--timeout", "must be > 0 seconds"))
-    out = Path(os.path.abspath(args.out))
-    if not args.resume:
-        errors += _out_problems(out, args.overwrite, shown=args.out)
-    elif out.exists() and not out.is_dir():
-        errors.append(("--out", f"{args.out} exists and is not a directory"))
-    study = None
-    try:
-        study = load_study(args.study, full=args.full)
-    except ScenarioError as exc:
-        errors.extend(exc.errors)
-    if errors:
-        raise BadInput(errors)
-    assert study is not None
-
-    executor, workers, client = None, args.workers, None
-    if args.scheduler:
-        try:
-            from distributed import Client
-        except ImportError:
-            raise BadInput(
-                [("--scheduler", "needs dask.distributed: pip install 'fwat_des[cluster]'")]
-            ) from None
-        client = Client(args.scheduler, timeout="20s")
-        executor = client.get_executor()
-        workers = max(1, sum(client.nthreads().values()))
-
-    from .sweep import run_study
-
-    if not args.resume and args.overwrite and out.is_dir() and any(out.iterdir()):
-        import shutil
-
-        shutil.rmtree(out)
-    start = time.perf_counter()
-    try:
-        runs = run_study(
-            study,
-            out,
-            executor=executor,
-            workers=workers,
-            resume=args.resume,
-            timeout=args.timeout,
-        )
-    finally:
-        if client is not None:
-            client.close()
-    elapsed = time.perf_counter() - start
-    written = ["runs.parquet", "sweep.json"]
-    if not args.no_figures:
-        written += [p.name for p in _write_sweep_outputs(out, runs)]
-    counts = runs["status"].value_counts()
-    status = ", ".join(
-        f"{int(counts[s])} {s}"
-        for s in ("ok", "diverged", "failed", "crashed", "timeout")
-        if s in counts
-    )
-    _out(f"study      {study.name or args.study}")
-    _out(f"runs       {len(runs)}: {status}")
-    failed = runs[runs["status"].isin(["failed", "crashed", "timeout"])]
-    for _, row in failed.head(5).iterrows():
-        _out(f"  {row['status']:<8} run {row['run_id']}: {row['error']}")
-    if len(failed) > 5:
-        _out(f"  ... and {len(failed) - 5} more (see the error column of runs.parquet)")
-    _out(f"wall time  {elapsed:.1f} s")
-    _out(f"wrote      {out}{os.sep}")
-    _out("           " + " ".join(written))
-    return EXIT_OK
 
 
 def _write_sweep_outputs(directory: Path, runs: Any) -> list[Path]:

@@ -370,7 +370,7 @@ def _axes(grid: Any, cases: Any, errors: list[tuple[str, str]]) -> list[Axis]:
 
 
 def _axis_name_ok(name: Any, where: str, errors: list[tuple[str, str]]) -> bool:
-    reserved = {"repeat", "seed", "status", "error", "run_id"}
+    reserved = {"repeat", "seed", "status", "error", "attempts", "time_limit_s", "run_id"}
     if not isinstance(name, str) or not name:
         errors.append((where, "an axis must be a non-empty dotted path"))
         return False

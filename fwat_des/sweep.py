@@ -2,56 +2,110 @@
 
 ``fd.sweep(sc, grid={...}, repeats=10, executor=None)`` returns one row per run: every axis
 as its own column, ``repeat``, ``seed``, ``status`` (``ok | diverged | failed | crashed |
-timeout``), every metric, the study's measures, ``error`` and ``run_id``. Rows are sorted by
-run identity (grid order, then repeat), never by completion, and each run's seed comes from
-the base seed and the run's identity (:func:`fwat_des.study.run_seed`): 1, 2 or N workers,
-or a Dask cluster, give the same rows (all but ``wall_time_s``).
+timeout``), every metric, the study's measures, ``error``, ``attempts`` (how many times the
+run was started), ``time_limit_s`` (the limit it ran under, null for none) and ``run_id``.
+Rows are sorted by run identity (grid order, then repeat), never by completion, and each
+run's seed comes from the base seed and the run's identity
+(:func:`fwat_des.study.run_seed`): 1, 2 or N workers, or a Dask cluster, give the same rows
+(all but ``wall_time_s`` and ``attempts``). Every column has one Arrow type whatever the
+rows hold (``error`` is always a string column, ...).
 
 Robustness. A run that raises is caught in its worker and recorded ``failed`` with the error
 text. A run over the time limit is stopped in its worker (the engine's progress callback
 checks the clock at every log row, and in a process-pool worker a SIGALRM backs it up) and
-recorded ``timeout``. A run that kills its worker process (``os._exit``, a segfault, the OOM
-killer) breaks a process pool: the pool is restarted, and the runs that were in flight are
-run again one at a time, so that the one that kills its worker again is recorded
-``crashed`` and every other run completes. An executor that loses a task otherwise (a Dask
-``KilledWorker``) records it ``crashed``. The default executor is a process pool on the
-``forkserver`` context (``spawn`` where there is none), so that workers never inherit threads.
+recorded ``timeout``. A run lost to an executor fault is not the run's fault and is run
+again (:mod:`fwat_des.sweep_executor`): a worker killed from outside, a Dask cluster closed
+or unreachable, a ``KilledWorker``. A run that kills its worker process itself (``os._exit``,
+a segfault, the OOM killer) breaks a process pool: the pool is restarted, the runs that were
+in flight are run again one at a time, and the one that kills its worker while alone on
+three attempts is recorded ``crashed``; every other run completes. A run the executor keeps
+losing stops the sweep (:class:`SweepError`) with every finished row saved. The default
+executor is a process pool whose workers exit when the sweep's process dies.
+
+Interrupts. Ctrl-C (or SIGTERM, under the command line) cancels the runs not started at
+once, stops the running ones at their next log row (their workers are ended after 2 s, or
+at a second Ctrl-C) and raises :class:`SweepInterrupted`; every finished row stays saved.
+
+Resume. With ``resume=True`` the rows in ``out`` are kept and only the rest runs: the runs
+not recorded (never run, or lost to an executor fault); the ``timeout`` runs when the time
+limit is now longer than the one they ran out of (or there is none); and, with
+``retry_crashed=True``, the ``crashed`` runs. ``ok``, ``diverged`` and ``failed`` (raised by
+the run itself) are results and are kept.
 
 Test hook (not part of the scenario schema): with the environment variable
 ``FWAT_DES_SWEEP_FAULTS=1`` in the process that starts the sweep, a run whose scenario
-``name`` is ``fault:exit`` kills its worker with ``os._exit``, ``fault:raise`` raises, and
-``fault:hang`` sleeps until its time limit.
+``name`` is ``fault:exit`` kills its worker with ``os._exit``, ``fault:raise`` raises,
+``fault:hang`` sleeps until its time limit (or the sweep stops it), ``fault:stuck`` sleeps
+without calling the progress callback (as a run stuck in one long call would), and
+``fault:slow`` sleeps :data:`SLOW_FAULT_S` seconds before it runs.
 """
 
 from __future__ import annotations
 
+import math
 import os
-import sys
 import time
-from collections import deque
+import warnings
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import FIRST_COMPLETED, BrokenExecutor, Executor, Future, wait
+from concurrent.futures import Executor, Future
+from contextlib import suppress
 from pathlib import Path
 from typing import Any
 
+from .interrupts import Interrupted
 from .scenario import ScenarioError
 from .study import Run, Study, make_study, run_scenario_dict
-from .sweep_store import METRIC_COLUMNS, RUNS, RunStore, read_meta, write_meta
+from .sweep_executor import (
+    CANCELLED,
+    Pool,
+    SweepError,
+    default_workers,
+    drive,
+    saved_text,
+    stop_requested,
+)
+from .sweep_progress import Progress
+from .sweep_store import (
+    META,
+    RunStore,
+    SweepWarning,
+    directory_problems,
+    read_meta,
+    table_schema,
+    write_meta,
+)
 
-__all__ = ["SweepError", "execute_run", "run_study", "sweep", "table_columns"]
+__all__ = [
+    "SweepError",
+    "SweepInterrupted",
+    "SweepWarning",
+    "execute_run",
+    "run_study",
+    "sweep",
+    "table_columns",
+    "table_schema",
+]
 
 FAULTS_ENV = "FWAT_DES_SWEEP_FAULTS"
-FAILED = ("failed", "crashed", "timeout")
-#: this many runs crashing alone, before any run came back, means the workers cannot start
-SYSTEMIC_CRASHES = 3
+#: how long a ``fault:slow`` run sleeps before it runs
+SLOW_FAULT_S = 1.0
 
 
-class SweepError(RuntimeError):
-    """A sweep that could not go on (its executor broke); the rows so far are saved."""
+class SweepInterrupted(Interrupted):
+    """A sweep stopped by Ctrl-C or SIGTERM: ``saved`` of ``total`` runs are recorded in
+    ``directory`` (None: no ``out`` was given, and nothing was kept)."""
+
+    def __init__(self, signum: int, saved: int, total: int, directory: Path | None):
+        self.saved, self.total, self.directory = saved, total, directory
+        super().__init__(signum, f"interrupted: {saved_text(saved, total, directory)}")
 
 
 class RunTimeout(Exception):
     """Raised inside a run that is over its time limit."""
+
+
+class RunStopped(Exception):
+    """Raised inside a run that the sweep asked to stop."""
 
 
 # --------------------------------------------------------------------------------------
@@ -71,6 +125,7 @@ def execute_run(task: Mapping[str, Any]) -> dict[str, Any]:
     out: dict[str, Any] = {"status": "failed", "error": None}
     try:
         with _deadline(limit) as progress:
+            progress(0.0)  # stopped before it began
             sc = load_scenario(task["scenario"], warn=False)
             if task.get("faults"):
                 _inject_fault(sc.name, progress)
@@ -78,6 +133,8 @@ def execute_run(task: Mapping[str, Any]) -> dict[str, Any]:
             out.update({k: v for k, v in res.metrics.items() if k != "status"})
             out.update(apply_measures(res, task.get("measures", ())))
         out["status"] = res.metrics["status"]
+    except RunStopped:
+        out = {"status": CANCELLED, "error": None}
     except RunTimeout:
         out = {"status": "timeout", "error": f"exceeded the time limit of {limit:g} s"}
     except Exception as exc:
@@ -90,21 +147,25 @@ def execute_run(task: Mapping[str, Any]) -> dict[str, Any]:
 
 
 class _deadline:
-    """A progress callback raising :class:`RunTimeout` after ``limit`` seconds (checked at
-    every log row), backed by SIGALRM where the run is on a process's main thread."""
+    """The run's progress callback: raises :class:`RunStopped` once the sweep asks its runs
+    to stop, and :class:`RunTimeout` after ``limit`` seconds (checked at every log row,
+    backed by SIGALRM where the run is on a process's main thread)."""
 
     def __init__(self, limit: float | None):
         self.limit = limit
         self.alarm = False
 
-    def __enter__(self) -> Callable[[float], None] | None:
-        if self.limit is None:
-            return None
-        end = time.monotonic() + self.limit
+    def __enter__(self) -> Callable[[float], None]:
+        end = math.inf if self.limit is None else time.monotonic() + self.limit
 
         def progress(_t: float) -> None:
+            if stop_requested():
+                raise RunStopped
             if time.monotonic() > end:
                 raise RunTimeout
+
+        if self.limit is None:
+            return progress
 
         import signal
         import threading
@@ -127,91 +188,35 @@ class _deadline:
             signal.signal(signal.SIGALRM, self.previous)
 
 
-def _inject_fault(name: str | None, progress: Callable[[float], None] | None) -> None:
+def _inject_fault(name: str | None, progress: Callable[[float], None]) -> None:
     if name == "fault:exit":
         os._exit(70)
     if name == "fault:raise":
         raise RuntimeError("injected fault")
-    if name == "fault:hang":
+    if name == "fault:stuck":
         while True:
             time.sleep(0.01)
-            if progress is not None:
-                progress(0.0)
+    if name in ("fault:hang", "fault:slow"):
+        end = time.monotonic() + (math.inf if name == "fault:hang" else SLOW_FAULT_S)
+        while time.monotonic() < end:
+            time.sleep(0.01)
+            progress(0.0)
 
 
 # --------------------------------------------------------------------------------------
-# executors
-
-
-def _pool_context() -> Any:
-    import multiprocessing as mp
-
-    if "forkserver" in mp.get_all_start_methods():
-        ctx = mp.get_context("forkserver")
-        ctx.set_forkserver_preload(["fwat_des.engine", "fwat_des.sweep", "fwat_des.sweep_measures"])
-        return ctx
-    return mp.get_context("spawn")
-
-
-class _Pool:
-    """The executor a sweep submits to: its own process pool (restartable) or the caller's."""
-
-    def __init__(self, executor: Executor | None, workers: int):
-        self.own = executor is None
-        self.workers = workers
-        self.executor = executor if executor is not None else self._new()
-
-    def _new(self) -> Executor:
-        from concurrent.futures import ProcessPoolExecutor
-
-        return ProcessPoolExecutor(max_workers=self.workers, mp_context=_pool_context())
-
-    def submit(self, task: Mapping[str, Any]) -> Future:
-        return self.executor.submit(execute_run, task)
-
-    def restart(self) -> None:
-        if not self.own:
-            raise SweepError(
-                "the executor broke (a worker died) and is not ours to restart; "
-                "the rows so far are saved: run again with --resume"
-            )
-        self.executor.shutdown(wait=True, cancel_futures=True)
-        self.executor = self._new()
-
-    def close(self, cancel: bool = False) -> None:
-        if self.own:
-            self.executor.shutdown(wait=not cancel, cancel_futures=cancel)
-
-
-def default_workers() -> int:
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not Linux
-        return max(1, os.cpu_count() or 1)
-
-
-# --------------------------------------------------------------------------------------
-# the parent side
+# the table
 
 
 def table_columns(study: Study) -> list[str]:
-    """The columns of the runs table, in order."""
-    from .sweep_measures import measure_columns
-
-    return (
-        [a.name for a in study.axes]
-        + ["repeat", "seed", "status"]
-        + list(METRIC_COLUMNS)
-        + measure_columns(list(study.measures))
-        + ["error", "run_id"]
-    )
+    """The columns of the runs table, in order (their types: :func:`table_schema`)."""
+    return table_schema(study).names
 
 
-def _row(run: Run, result: Mapping[str, Any]) -> dict[str, Any]:
+def _row(run: Run, result: Mapping[str, Any], attempts: int, limit: float | None) -> dict:
     row = dict(run.columns)
     row.update(repeat=run.repeat, seed=run.seed)
     row.update(result)
-    row["run_id"] = run.run_id
+    row.update(attempts=attempts, time_limit_s=limit, run_id=run.run_id)
     return row
 
 
@@ -224,38 +229,21 @@ def _task(study: Study, run: Run, timeout: float | None, faults: bool) -> dict[s
     }
 
 
-class _Progress:
-    """A tqdm bar (runs done, failed, ETA) on stderr, only when asked or on a terminal."""
+def _to_run(row: Mapping[str, Any] | None, limit: float | None, retry_crashed: bool) -> bool:
+    """Whether a run recorded as ``row`` (None: not recorded) runs again under ``resume``."""
+    if row is None:
+        return True
+    if row["status"] == "crashed":
+        return retry_crashed
+    if row["status"] == "timeout":
+        ran_out_of = row.get("time_limit_s")
+        longer = isinstance(ran_out_of, int | float) and limit is not None and limit > ran_out_of
+        return limit is None or longer
+    return False
 
-    def __init__(self, total: int, initial: int, enabled: bool | None):
-        if enabled is None:
-            isatty = getattr(sys.stderr, "isatty", None)
-            enabled = bool(isatty and isatty())
-        self.failed = 0
-        self.bar = None
-        if enabled and total > initial:
-            from tqdm import tqdm
 
-            self.bar = tqdm(
-                total=total,
-                initial=initial,
-                file=sys.stderr,
-                unit="run",
-                desc="sweep",
-                dynamic_ncols=True,
-                smoothing=0.05,
-            )
-
-    def update(self, status: str) -> None:
-        if status in FAILED:
-            self.failed += 1
-        if self.bar is not None:
-            self.bar.set_postfix_str(f"failed {self.failed}", refresh=False)
-            self.bar.update(1)
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
+# --------------------------------------------------------------------------------------
+# the parent side
 
 
 def run_study(
@@ -265,6 +253,7 @@ def run_study(
     executor: Executor | None = None,
     workers: int | None = None,
     resume: bool = False,
+    retry_crashed: bool = False,
     timeout: float | None = None,
     progress: bool | None = None,
 ) -> Any:
@@ -285,11 +274,24 @@ def run_study(
         flight is 2 × workers (default 32).
     resume : bool
         Keep the rows already in ``out`` (same base scenario and measures; the grid and the
-        repeats may have grown) and run only the missing runs.
+        repeats may have grown) and run the rest: what is not recorded, and the ``timeout``
+        runs if the time limit is now longer.
+    retry_crashed : bool
+        With ``resume``: run the runs recorded ``crashed`` again too.
     timeout : float, optional
         Per-run time limit in seconds (default the study's); a run over it is ``timeout``.
     progress : bool, optional
-        Show a progress bar on stderr (default: only when stderr is a terminal).
+        Progress on stderr: a bar on a terminal, otherwise a plain line a minute. Default:
+        the bar on a terminal only.
+
+    Raises
+    ------
+    ScenarioError
+        ``out`` cannot take this study (before anything runs).
+    SweepInterrupted
+        Ctrl-C or SIGTERM; the finished rows are saved in ``out``.
+    SweepError
+        The executor cannot go on; the finished rows are saved in ``out``.
     """
     import tempfile
 
@@ -300,27 +302,40 @@ def run_study(
         scratch = tempfile.TemporaryDirectory(prefix="fwat-sweep-")
         out = scratch.name
     directory = Path(out)
-    directory.mkdir(parents=True, exist_ok=True)
-    order = {run.run_id: run.index for run in study.plan}
-    store = RunStore(directory, table_columns(study), order)
-    if resume and (directory / "sweep.json").is_file():
+    problems = directory_problems(directory, resume, str(directory))
+    if problems:
+        raise ScenarioError(problems)
+    store = RunStore(directory, table_schema(study), study.plan)
+    if resume and (directory / META).is_file():
         _check_resumable(directory, study, store)
-    elif any(directory.iterdir()):
-        raise ScenarioError([("--out", f"{directory} is not empty (use --resume to finish it)")])
+    directory.mkdir(parents=True, exist_ok=True)
     write_meta(directory, study.describe())
-    todo = [run for run in study.plan if run.run_id not in store.rows]
+    todo = [r for r in study.plan if _to_run(store.rows.get(r.run_id), limit, retry_crashed)]
     n_workers = workers or (default_workers() if executor is None else 16)
-    bar = _Progress(len(study.plan), len(study.plan) - len(todo), progress)
+    bar = Progress(len(study.plan), len(study.plan) - len(todo), progress)
+
+    def submit(pool: Pool, run: Run, attempt: int) -> Future:
+        return pool.submit(execute_run, {**_task(study, run, limit, faults), "attempt": attempt})
+
+    def record(run: Run, result: Mapping[str, Any], attempts: int) -> None:
+        row = _row(run, result, attempts, limit)
+        store.record(row)
+        bar.update(row["status"])
+
+    kept = None if scratch is not None else directory
     try:
         if todo:
-            pool = _Pool(executor, n_workers)
-            cancel = True
-            try:
-                _drive(pool, study, todo, store, bar, limit, faults, window=2 * n_workers)
-                cancel = False
-            finally:
-                pool.close(cancel=cancel)
+            drive(Pool(executor, n_workers), todo, submit, record, window=2 * n_workers)
         frame = store.finish()
+    except KeyboardInterrupt as exc:
+        with suppress(KeyboardInterrupt):
+            store.flush()
+        signum = getattr(exc, "signum", 2)
+        raise SweepInterrupted(signum, len(store.rows), len(study.plan), kept) from None
+    except SweepError as exc:
+        with suppress(KeyboardInterrupt):
+            store.flush()
+        raise SweepError(exc.reason, len(store.rows), len(study.plan), kept) from None
     except BaseException:
         store.flush()
         raise
@@ -337,8 +352,9 @@ def _check_resumable(directory: Path, study: Study, store: RunStore) -> None:
         raise ScenarioError(
             [("--resume", f"{directory} holds a sweep of another base scenario or measures")]
         )
-    found = store.load()
-    stray = [rid for rid in found if rid not in store.order]
+    for note in store.load():
+        warnings.warn(note, SweepWarning, stacklevel=3)
+    stray = [rid for rid in store.rows if rid not in store.order]
     if stray:
         raise ScenarioError(
             [
@@ -349,88 +365,6 @@ def _check_resumable(directory: Path, study: Study, store: RunStore) -> None:
                 )
             ]
         )
-
-
-def _drive(
-    pool: _Pool,
-    study: Study,
-    todo: Sequence[Run],
-    store: RunStore,
-    bar: _Progress,
-    limit: float | None,
-    faults: bool,
-    *,
-    window: int,
-) -> None:
-    """Submit ``todo`` keeping ``window`` runs in flight; record each row as it finishes.
-
-    When the pool breaks, the runs in flight become suspects and are run again one at a time
-    on a fresh pool: a suspect that breaks it again alone is the one that is ``crashed``.
-    """
-    queue = deque(todo)
-    suspects: deque[Run] = deque()
-    inflight: dict[Future, Run] = {}
-
-    def record(run: Run, result: Mapping[str, Any]) -> None:
-        row = _row(run, result)
-        store.record(row)
-        bar.update(row["status"])
-
-    def crashed(run: Run, why: str) -> None:
-        record(run, {"status": "crashed", "error": why})
-
-    completed = 0  # runs that came back from a worker
-    solo_crashes = 0
-    while queue or suspects or inflight:
-        if suspects and not inflight:
-            run = suspects.popleft()
-            future = pool.submit(_task(study, run, limit, faults))
-            try:
-                record(run, future.result())
-                completed += 1
-            except BrokenExecutor:
-                crashed(run, "the worker process died while running it")
-                solo_crashes += 1
-                if completed == 0 and solo_crashes >= SYSTEMIC_CRASHES:
-                    raise SweepError(
-                        "every worker process dies before it returns a run: in a script, "
-                        "call the sweep under `if __name__ == '__main__':` (the workers "
-                        "import the main module); the rows so far are saved (--resume)"
-                    ) from None
-                pool.restart()
-            except Exception as exc:
-                crashed(run, f"{type(exc).__name__}: {exc}")
-            continue
-        broken = False
-        while queue and not suspects and len(inflight) < window:
-            run = queue.popleft()
-            try:
-                inflight[pool.submit(_task(study, run, limit, faults))] = run
-            except BrokenExecutor:  # it broke since the last wait: this run never started
-                queue.appendleft(run)
-                broken = True
-                break
-        done, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
-        for future in done:
-            run = inflight.pop(future)
-            try:
-                record(run, future.result())
-                completed += 1
-            except BrokenExecutor:
-                broken = True
-                suspects.append(run)
-            except Exception as exc:
-                crashed(run, f"{type(exc).__name__}: {exc}")
-        if broken:
-            wait(list(inflight))  # a broken pool fails every future it holds
-            for future, run in sorted(inflight.items(), key=lambda kv: kv[1].index):
-                try:
-                    record(run, future.result())
-                except Exception:
-                    suspects.append(run)
-            inflight.clear()
-            suspects = deque(sorted(suspects, key=lambda r: r.index))
-            pool.restart()
 
 
 # --------------------------------------------------------------------------------------
@@ -449,6 +383,7 @@ def sweep(
     workers: int | None = None,
     out: str | Path | None = None,
     resume: bool = False,
+    retry_crashed: bool = False,
     timeout: float | None = None,
     progress: bool | None = None,
 ) -> Any:
@@ -468,7 +403,7 @@ def sweep(
     cases, common_seed, measures
         As in a study file: compound axes (``{name: [{"label": ..., "set": {...}}, ...]}``),
         axes left out of the seed (paired runs), extra columns (``"check"``, ...).
-    out, resume, timeout, progress, workers
+    out, resume, retry_crashed, timeout, progress, workers
         See :func:`run_study`.
 
     Returns
@@ -480,6 +415,8 @@ def sweep(
     ------
     ScenarioError
         For a bad base scenario, axis or value — every problem, before anything runs.
+    SweepInterrupted, SweepError
+        See :func:`run_study`.
     """
     study = make_study(
         sc,
@@ -491,9 +428,11 @@ def sweep(
         timeout=timeout,
     )
     return run_study(
-        study, out, executor=executor, workers=workers, resume=resume, progress=progress
+        study,
+        out,
+        executor=executor,
+        workers=workers,
+        resume=resume,
+        retry_crashed=retry_crashed,
+        progress=progress,
     )
-
-
-def is_sweep_dir(directory: Path) -> bool:
-    return (directory / RUNS).is_file() and (directory / "sweep.json").is_file()

@@ -19,8 +19,8 @@ from fwat_des.cli import main
 from fwat_des.study import make_study, run_seed
 from fwat_des.sweep import FAULTS_ENV, run_study
 
-#: Everything but the wall clock is reproducible.
-VOLATILE = ["wall_time_s"]
+#: Everything but the wall clock is reproducible (the time limit is the caller's choice).
+VOLATILE = ["wall_time_s", "time_limit_s"]
 
 BASE = {
     "seed": 5,
@@ -172,16 +172,16 @@ def test_a_pool_that_breaks_between_a_wait_and_a_submit_loses_no_run(monkeypatch
     test above.) The pool here is threads, broken by hand at the third submit."""
     from concurrent.futures.process import BrokenProcessPool
 
-    from fwat_des.sweep import _Pool
+    from fwat_des.sweep_executor import Pool as _Pool
 
     calls = {"submit": 0, "restart": 0}
     submit, restart = _Pool.submit, _Pool.restart
 
-    def breaking_submit(self, task):
+    def breaking_submit(self, fn, task):
         calls["submit"] += 1
         if calls["submit"] == 3:
             raise BrokenProcessPool("A child process terminated abruptly")
-        return submit(self, task)
+        return submit(self, fn, task)
 
     def counted_restart(self):
         calls["restart"] += 1
