@@ -31,7 +31,14 @@ import sys
 import threading
 from collections import Counter, deque
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from concurrent.futures import FIRST_COMPLETED, BrokenExecutor, CancelledError, Executor, Future
+from concurrent.futures import (
+    ALL_COMPLETED,
+    FIRST_COMPLETED,
+    BrokenExecutor,
+    CancelledError,
+    Executor,
+    Future,
+)
 from concurrent.futures import wait as wait_futures
 from contextlib import suppress
 from pathlib import Path
@@ -58,6 +65,8 @@ LOSS_ATTEMPTS = 3
 SYSTEMIC_CRASHES = 3
 #: seconds the runs in flight get, after an interrupt, to see the stop flag and return
 STOP_GRACE_S = 2.0
+#: seconds between checks that a caller's executor is still there, while runs are in flight
+PROBE_S = 5.0
 #: what a run stopped by the stop flag returns instead of a row (never recorded)
 CANCELLED = "cancelled"
 #: exit status of a worker whose sweep process died
@@ -176,6 +185,19 @@ class Pool:
     def submit(self, fn: Callable[[Any], Any], task: Any) -> Future:
         return self.executor.submit(fn, task)
 
+    def gone(self) -> str | None:
+        """Why the caller's executor can run nothing more (None: it can, as far as we know).
+
+        A Dask client that gave up reconnecting to its scheduler never resolves the futures
+        its executor handed out; its ``status`` says so. (The executor's client is not
+        public: it is looked up by duck typing.)
+        """
+        client = getattr(self.executor, "_client", None)
+        status = getattr(client, "status", None)
+        if status in ("closing", "closed"):
+            return f"the Dask client is {status} (its scheduler is gone)"
+        return None
+
     def restart(self) -> None:
         if not self.own:
             raise SweepError("the executor broke (a worker died) and is not the sweep's to restart")
@@ -193,6 +215,8 @@ class Pool:
         at its next log row), give it ``grace`` seconds, then end its workers. A second
         Ctrl-C cuts the grace short. A caller's executor only has our futures cancelled."""
         futures = list(inflight)
+        if self.gone():
+            return  # nothing to cancel there, and cancelling would only log errors
         for future in futures:
             future.cancel()  # those not started yet
         if not self.own:
@@ -295,7 +319,7 @@ class _Driver:
                     broken = True
                     break
                 self.inflight[future] = run
-            done, _ = wait_futures(list(self.inflight), return_when=FIRST_COMPLETED)
+            done = self.wait(FIRST_COMPLETED)
             for future in sorted(done, key=lambda f: self.inflight[f].index):
                 broken |= self.settle(self.inflight.pop(future), future, alone=False)
             if broken:
@@ -313,10 +337,22 @@ class _Driver:
             self.pool.restart()
             return
         self.inflight[future] = run
-        wait_futures([future])
+        self.wait(ALL_COMPLETED)
         del self.inflight[future]
         if self.settle(run, future, alone=True):
             self.pool.restart()
+
+    def wait(self, until: str) -> set[Future]:
+        """Wait for the runs in flight (the first or all), checking every :data:`PROBE_S`
+        seconds that the executor is still there."""
+        while self.inflight:
+            done, pending = wait_futures(list(self.inflight), timeout=PROBE_S, return_when=until)
+            if (done and until == FIRST_COMPLETED) or not pending:
+                return done
+            why = self.pool.gone()
+            if why:
+                raise SweepError(f"the executor is gone: {why}")
+        return set()
 
     def submit(self, run: Run) -> Future | None:
         try:
@@ -334,7 +370,7 @@ class _Driver:
         """Record, retry or give up on a run whose future is done; True if the pool broke."""
         try:
             result = future.result()
-        except Exception as exc:  # noqa: BLE001 - every executor fault is sorted out here
+        except Exception as exc:  # every executor fault is sorted out in fault()
             return self.fault(run, exc, alone=alone)
         self.completed += 1
         self.record(run, result)

@@ -293,7 +293,7 @@ class RunStore:
 
             try:
                 rows = pq.read_table(path).to_pylist()
-            except Exception as exc:  # noqa: BLE001 - any damage: the journal still holds the rows
+            except Exception as exc:  # any damage: the journal still holds the rows
                 rows = []
                 notes.append(
                     f"{path}: unreadable ({_describe(exc)}); rebuilt from the journal in "

@@ -14,7 +14,9 @@ import subprocess
 import sys
 import threading
 import time
+import types
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 import pandas as pd
@@ -198,6 +200,42 @@ def test_a_closed_dask_cluster_records_no_crash_and_resume_finishes(monkeypatch,
     with cluster() as third, distributed.Client(third) as client:
         whole = fd.sweep(BASE, grid, repeats=4, executor=client.get_executor(), workers=2)
     pd.testing.assert_frame_equal(stable(rows), stable(whole))
+
+
+class VanishedClientExecutor(ThreadPoolExecutor):
+    """What a Dask executor is once its client gave up reconnecting to a scheduler that is
+    gone: the futures it handed out never resolve, and its client says ``closed``."""
+
+    def __init__(self):
+        super().__init__(1)
+        self._client = types.SimpleNamespace(status="running")
+
+    def submit(self, fn, /, *args, **kwargs):
+        self._client.status = "closed"
+        return Future()  # never resolved
+
+
+def test_an_executor_whose_client_is_gone_stops_the_sweep(monkeypatch, tmp_path):
+    """Before, the sweep waited forever on futures that a closed Dask client never
+    resolves (seen with a TCP scheduler closed mid-sweep)."""
+    import fwat_des.sweep_executor as executors
+
+    monkeypatch.setattr(executors, "PROBE_S", 0.05)
+    study = make_study(BASE, {"protocol.law": ["fwat"]}, repeats=2)
+    raised: list[BaseException] = []
+
+    def sweep() -> None:  # in a thread, so that a hang is a failure and not a stuck suite
+        try:
+            run_study(study, tmp_path / "sweep", executor=VanishedClientExecutor())
+        except BaseException as exc:  # looked at below
+            raised.append(exc)
+
+    thread = threading.Thread(target=sweep, daemon=True)
+    thread.start()
+    thread.join(60)
+    assert not thread.is_alive(), "the sweep still waits on futures that never resolve"
+    assert isinstance(raised[0], SweepError), raised
+    assert "the Dask client is closed" in str(raised[0]) and "0 of 2 runs saved" in str(raised[0])
 
 
 @linux_only
