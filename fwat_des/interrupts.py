@@ -61,7 +61,7 @@ def signals_as_interrupts() -> Iterator[None]:
     if not _in_main_thread():
         yield
         return
-    previous = {s: signal.signal(s, _raise_interrupted) for s in STOP_SIGNALS}
+    previous: dict[int, Any] = {s: signal.signal(s, _raise_interrupted) for s in STOP_SIGNALS}
     try:
         yield
     finally:
@@ -85,7 +85,9 @@ def deferred_signals() -> Iterator[None]:
         yield
         return
     caught: list[int] = []
-    previous = {s: signal.signal(s, lambda signum, _f: caught.append(signum)) for s in STOP_SIGNALS}
+    previous: dict[int, Any] = {
+        s: signal.signal(s, lambda signum, _f: caught.append(signum)) for s in STOP_SIGNALS
+    }
     try:
         yield
     finally:
@@ -104,7 +106,7 @@ def ignored_signals() -> Iterator[None]:
     if not _in_main_thread():
         yield
         return
-    previous = {s: signal.signal(s, signal.SIG_IGN) for s in STOP_SIGNALS}
+    previous: dict[int, Any] = {s: signal.signal(s, signal.SIG_IGN) for s in STOP_SIGNALS}
     try:
         yield
     finally:

@@ -211,16 +211,19 @@ class Pool:
             self._release()
 
     def stop(self, inflight: Iterable[Future], grace: float = STOP_GRACE_S) -> None:
-        """Stop at once: cancel what has not started, ask what runs to stop (it sees the flag
-        at its next log row), give it ``grace`` seconds, then end its workers. A second
-        Ctrl-C cuts the grace short. A caller's executor only has our futures cancelled."""
+        """Stop at once: raise the stop flag (a run not started returns as it starts, a
+        running one at its next log row), give the runs ``grace`` seconds, then end the
+        workers. A second Ctrl-C cuts the grace short. A caller's executor only has our
+        futures cancelled."""
         futures = list(inflight)
-        if self.gone():
-            return  # nothing to cancel there, and cancelling would only log errors
-        for future in futures:
-            future.cancel()  # those not started yet
         if not self.own:
+            if not self.gone():  # a gone client's futures cannot be cancelled (it logs errors)
+                for future in futures:
+                    future.cancel()
             return
+        # Our own futures are not cancelled one by one: Python 3.11's pool, broken later,
+        # would fail on them (InvalidStateError in its thread). The runs not started see the
+        # flag as they start, and return at once.
         self.stop_flag.value = 1
         with suppress(KeyboardInterrupt):
             wait_futures(futures, timeout=grace)

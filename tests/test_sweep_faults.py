@@ -302,8 +302,12 @@ def test_a_broken_sweep_without_out_does_not_offer_resume(monkeypatch):
 @linux_only
 @pytest.mark.parametrize(
     ("fault", "signals"),
-    [("fault:hang", [signal.SIGINT]), ("fault:stuck", [signal.SIGINT, signal.SIGINT])],
-    ids=["ctrl-c", "ctrl-c-twice"],
+    [
+        ("fault:hang", [signal.SIGINT]),
+        ("fault:stuck", [signal.SIGINT, signal.SIGINT]),
+        ("fault:hang", [signal.SIGTERM]),
+    ],
+    ids=["ctrl-c", "ctrl-c-twice", "sigterm"],
 )
 def test_ctrl_c_cancels_queued_runs_and_exits_at_once(tmp_path, fault, signals):
     """Ctrl-C at a terminal (SIGINT to the whole group) with four runs done, two running
@@ -311,7 +315,8 @@ def test_ctrl_c_cancels_queued_runs_and_exits_at_once(tmp_path, fault, signals):
     started after the interrupt, and a second Ctrl-C printed tracebacks. Now: exit 130 with
     one line saying what is saved and how to continue, no traceback, no process left.
     ``fault:hang`` sees the stop flag at its next check; ``fault:stuck`` never checks, and
-    the second Ctrl-C ends its workers at once. The 20 s bound is ~10× what it takes."""
+    the second Ctrl-C ends its workers at once. SIGTERM to the group (which kills the
+    workers outright) is the same, with exit 143. The 20 s bound is ~10× what it takes."""
     study = write_study(tmp_path, grid={"name": ["fault:slow", fault]}, repeats=4)
     out = tmp_path / "out"
     proc = start_sweep(study, out, "--workers", "2")
@@ -328,7 +333,7 @@ def test_ctrl_c_cancels_queued_runs_and_exits_at_once(tmp_path, fault, signals):
     finally:
         proc.kill()
         kill_all(tree | descendants(proc.pid))
-    assert proc.returncode == 130, err
+    assert proc.returncode == 128 + signals[0], err
     assert elapsed < 20
     assert "Traceback" not in err
     assert f"interrupted: 4 of 8 runs saved in {out}" in err
