@@ -96,7 +96,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from .interrupts import Interrupted
     from .scenario import ScenarioError
     from .study import load_study
-    from .sweep_store import directory_problems, holds_sweep, recover_swap, staging_dir
+    from .sweep_store import directory_problems, holds_sweep, recover_swap, staging_dir, swap_in
 
     errors: list[tuple[str, str]] = []
     if args.workers is not None and args.workers < 1:
@@ -163,8 +163,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         if not args.no_figures:
             written += [p.name for p in _write_sweep_outputs(target, runs)]
         if staged:
-            from .sweep_store import swap_in
-
             swap_in(target, out)
     except KeyboardInterrupt as exc:
         saved = getattr(exc, "saved", len(study.plan) if runs is not None else None)
