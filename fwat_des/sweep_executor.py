@@ -201,8 +201,18 @@ class Pool:
     def restart(self) -> None:
         if not self.own:
             raise SweepError("the executor broke (a worker died) and is not the sweep's to restart")
+        # End the broken pool's workers first: Python 3.11's pool, while it marks itself
+        # broken, can start one more worker for a concurrent submit and then wait forever
+        # for it to exit, and shutdown() would wait on that.
+        self._kill_workers()
         self.executor.shutdown(wait=True, cancel_futures=True)
         self.executor = self._new()
+
+    def _kill_workers(self) -> None:
+        # concurrent.futures has no public way to end its workers before Python 3.14
+        for process in list((getattr(self.executor, "_processes", None) or {}).values()):
+            with suppress(OSError, ValueError, AttributeError):
+                process.kill()
 
     def close(self) -> None:
         """After a sweep that finished: let the workers exit."""
@@ -228,10 +238,7 @@ class Pool:
         with suppress(KeyboardInterrupt):
             wait_futures(futures, timeout=grace)
         with suppress(KeyboardInterrupt), deferred_signals():
-            # concurrent.futures has no public way to end its workers before Python 3.14
-            for process in list((getattr(self.executor, "_processes", None) or {}).values()):
-                with suppress(OSError, ValueError):
-                    process.kill()
+            self._kill_workers()
             self.executor.shutdown(wait=True, cancel_futures=True)
             self._release()
 

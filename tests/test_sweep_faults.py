@@ -18,6 +18,7 @@ import types
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 import pytest
@@ -42,6 +43,14 @@ def wait_until(condition: Callable[[], bool], timeout: float, step: float = 0.05
             return True
         time.sleep(step)
     return condition()
+
+
+def poll(value: Callable[[], Any], timeout: float, step: float = 0.05) -> Any:
+    """The first value of ``value()`` that is not None, or None after ``timeout`` seconds."""
+    end = time.monotonic() + timeout
+    while (found := value()) is None and time.monotonic() < end:
+        time.sleep(step)
+    return found
 
 
 def children(pid: int) -> list[int]:
@@ -126,21 +135,27 @@ def test_workers_killed_from_outside_lose_no_run(monkeypatch, tmp_path):
     (``fault:slow`` runs take 1 s: a kill lands in one.)"""
     grid = {"name": ["fault:slow"], "network.delay.value": [0.0, 0.004]}
     monkeypatch.delenv(FAULTS_ENV, raising=False)
-    reference = fd.sweep(BASE, grid, repeats=4, workers=1)  # the same seeds, no sleep
+    reference = fd.sweep(BASE, grid, repeats=6, workers=1)  # the same seeds, no sleep
     monkeypatch.setenv(FAULTS_ENV, "1")
-    study = make_study(BASE, grid, repeats=4)
+    study = make_study(BASE, grid, repeats=6)
     out = tmp_path / "sweep"
     kills: list[int] = []
 
+    def a_worker() -> int | None:
+        found = workers_of(os.getpid())
+        return found[0] if found else None
+
     def killer() -> None:
-        for _ in range(4):
+        while len(kills) < 4:
             seen = parts(out)
             if not wait_until(lambda s=seen: parts(out) > s, 60):
                 return
-            if wait_until(lambda: workers_of(os.getpid()), 30):
-                victim = workers_of(os.getpid())[0]
+            victim = poll(a_worker, 30)
+            try:
                 os.kill(victim, signal.SIGKILL)
-                kills.append(victim)
+            except (TypeError, ProcessLookupError):  # none found, or it just ended
+                continue
+            kills.append(victim)
 
     thread = threading.Thread(target=killer, daemon=True)
     thread.start()
