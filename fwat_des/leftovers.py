@@ -3,11 +3,11 @@
 A run is written into a temporary sibling ``.NAME.XXXXXXXX.tmp`` of its directory ``NAME``,
 holding an advisory lock (``fcntl.flock``) on a file inside it while it writes
 (:func:`writer_lock`); the final swap renames the old directory to ``.NAME.hhhhhhhh.old`` for
-an instant, with SIGINT and SIGTERM held back (:func:`signals_deferred`). Any exception removes
-the temporary directory; only a SIGKILL (or a power cut) leaves either behind, and the next
-run into the same parent tidies up (:func:`clean_siblings`): it removes the temporary
-directories no live process holds and puts back an ``.old`` directory whose ``NAME`` is
-missing (else removes it, when it holds only outputs).
+an instant, with SIGINT and SIGTERM held back (:func:`fwat_des.interrupts.deferred_signals`).
+Any exception removes the temporary directory; only a SIGKILL (or a power cut) leaves either
+behind, and the next run into the same parent tidies up (:func:`clean_siblings`): it removes
+the temporary directories no live process holds and puts back an ``.old`` directory whose
+``NAME`` is missing (else removes it, when it holds only outputs).
 """
 
 from __future__ import annotations
@@ -15,13 +15,10 @@ from __future__ import annotations
 import os
 import re
 import shutil
-import signal
-import threading
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
 
 from .outdir import not_written_by, output_verb, run_output_names
 
@@ -141,33 +138,3 @@ def _mtime(path: str | Path) -> float:
         return os.stat(path, follow_symlinks=False).st_mtime
     except OSError:
         return time.time()
-
-
-@contextmanager
-def signals_deferred(signums: Sequence[int] = (signal.SIGINT, signal.SIGTERM)) -> Iterator[None]:
-    """Hold ``signums`` back while the body runs, then deliver each one that came.
-
-    Python handlers are swapped rather than the signals masked: a signal routed to another
-    thread (pyarrow's, a BLAS pool's) would still run the main thread's handler. Only the
-    main thread can do this; elsewhere the body runs unprotected.
-    """
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    caught: list[int] = []
-
-    def hold(signum: int, _frame: Any) -> None:
-        caught.append(signum)
-
-    previous = {}
-    try:
-        for signum in signums:
-            handler = signal.getsignal(signum)
-            if handler is not None:  # None: set outside Python, could not be put back
-                previous[signum] = signal.signal(signum, hold)
-        yield
-    finally:
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
-        for signum in dict.fromkeys(caught):
-            signal.raise_signal(signum)

@@ -200,7 +200,7 @@ def _replace_dir(tmp: Path, out: Path) -> None:
     import shutil
     import uuid
 
-    from .leftovers import signals_deferred
+    from .interrupts import deferred_signals
 
     if not (out.exists() or out.is_symlink()):
         os.rename(tmp, out)
@@ -208,7 +208,7 @@ def _replace_dir(tmp: Path, out: Path) -> None:
     old = out.parent / f".{out.name}.{uuid.uuid4().hex[:8]}.old"
     swapped = False
     try:
-        with signals_deferred():
+        with deferred_signals():
             os.rename(out, old)
             try:
                 os.rename(tmp, out)

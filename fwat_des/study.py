@@ -254,6 +254,7 @@ def make_study(
             errors += exc.errors
     if errors:
         raise ScenarioError(errors)
+    assert base_dict is not None  # (a bad base is an error)
     return Study(
         base=base_dict,
         axes=tuple(axes),
@@ -346,7 +347,8 @@ def _axes(grid: Any, cases: Any, errors: list[tuple[str, str]]) -> list[Axis]:
         if isinstance(items, str | Mapping) or not isinstance(items, Sequence) or not items:
             errors.append((where, "must be a non-empty list of {label, set} tables"))
             continue
-        sets, labels = [], []
+        sets: list[dict[str, Any]] = []
+        case_labels: list[Any] = []
         for k, case in enumerate(items):
             at = f"{where}.{k}"
             if not isinstance(case, Mapping):
@@ -363,14 +365,14 @@ def _axes(grid: Any, cases: Any, errors: list[tuple[str, str]]) -> list[Axis]:
                 errors.append((f"{at}.set", "must be a table of dotted path → value"))
                 sets_k = {}
             sets.append(dict(sets_k))
-            labels.append(label)
-        _duplicates(tuple(labels), where, errors, what="label")
-        axes.append(Axis(name, "case", tuple(sets), tuple(labels)))
+            case_labels.append(label)
+        _duplicates(tuple(case_labels), where, errors, what="label")
+        axes.append(Axis(name, "case", tuple(sets), tuple(case_labels)))
     return axes
 
 
 def _axis_name_ok(name: Any, where: str, errors: list[tuple[str, str]]) -> bool:
-    reserved = {"repeat", "seed", "status", "error", "run_id"}
+    reserved = {"repeat", "seed", "status", "error", "attempts", "time_limit_s", "run_id"}
     if not isinstance(name, str) or not name:
         errors.append((where, "an axis must be a non-empty dotted path"))
         return False
@@ -459,6 +461,7 @@ def _derived_overrides(
     if group == "loss":
         model_pos, model = members.get("loss_model", (None, "bernoulli"))
         if model not in ("bernoulli", "gilbert_elliott"):
+            assert model_pos is not None  # (the default model is a good one)
             problems.append((model_pos, "must be 'bernoulli' or 'gilbert_elliott'"))
             return {}
         rate = number("loss_rate", None, 0.0, 1.0, strict_hi=model == "gilbert_elliott")
@@ -533,12 +536,14 @@ def _plan(
             )
     # an error is the axis value's if every grid point with that value has it, else the point's
     seen: dict[tuple[int, int, str], int] = {}
-    for ks, pos, text in found:
-        if pos is not None:
-            seen[(pos, ks[pos], text)] = seen.get((pos, ks[pos], text), 0) + 1
-    for ks, pos, text in found:
-        if pos is not None and seen[(pos, ks[pos], text)] == len(points) // len(axes[pos].values):
-            errors.append((axes[pos].where(ks[pos]), text))
+    for ks, owner, text in found:
+        if owner is not None:
+            seen[(owner, ks[owner], text)] = seen.get((owner, ks[owner], text), 0) + 1
+    for ks, owner, text in found:
+        if owner is not None and seen[(owner, ks[owner], text)] == len(points) // len(
+            axes[owner].values
+        ):
+            errors.append((axes[owner].where(ks[owner]), text))
         else:
             point = ", ".join(
                 f"{path_key(a.name)} = {_inline(a.labels[k])}"

@@ -384,16 +384,6 @@ def test_an_interrupt_at_the_second_rename_puts_the_old_directory_back(
     assert seed_of(out) == 7 and siblings(out) == []
 
 
-def test_signals_deferred_delivers_after_the_block():
-    seen = []
-    with pytest.raises(KeyboardInterrupt):
-        with leftovers.signals_deferred():
-            signal.raise_signal(signal.SIGINT)
-            seen.append("the block went on")
-    assert seen == ["the block went on"]
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
-
-
 # --------------------------------------------------------------------------------------
 # what a killed run leaves: removed or put back by the next run
 
