@@ -312,8 +312,8 @@ def test_interrupt_anywhere_in_a_run_leaves_the_old_directory_and_no_temporary_o
         raise KeyboardInterrupt
 
     monkeypatch.setattr(importlib.import_module(f"fwat_des.{module}"), function, interrupted)
-    assert main(["run", str(scenario), "--out", str(out), "--overwrite"]) == 1
-    assert "error: interrupted" in capsys.readouterr().err
+    assert main(["run", str(scenario), "--out", str(out), "--overwrite"]) == 130  # 128 + SIGINT
+    assert "interrupted" in capsys.readouterr().err
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
     assert siblings(out) == []
 
@@ -341,8 +341,8 @@ def test_sigterm_while_writing_unwinds_like_an_interrupt(tmp_path, scenario, mon
         assert signal.getsignal(signal.SIGTERM) is net  # main put the caller's handler back
     finally:
         signal.signal(signal.SIGTERM, previous)
-    assert code == 1 and terms == []
-    assert "error: interrupted" in capsys.readouterr().err
+    assert code == 128 + signal.SIGTERM and terms == []
+    assert "interrupted" in capsys.readouterr().err
     assert names(out) == before and seed_of(out) == 7 and siblings(out) == []
 
 
@@ -360,8 +360,8 @@ def test_a_signal_between_the_swap_renames_is_held_until_the_swap_is_done(
             signal.raise_signal(signal.SIGINT)
 
     monkeypatch.setattr(os, "rename", rename)
-    assert run(scenario, out, "--overwrite", "--set", "seed=8") == 1
-    assert "error: interrupted" in capsys.readouterr().err
+    assert run(scenario, out, "--overwrite", "--set", "seed=8") == 130
+    assert "interrupted" in capsys.readouterr().err
     assert seed_of(out) == 8 and (out / outdir.MANIFEST).is_file()
     assert siblings(out) == []
 
@@ -379,7 +379,7 @@ def test_an_interrupt_at_the_second_rename_puts_the_old_directory_back(
         real(src, dst)
 
     monkeypatch.setattr(os, "rename", rename)
-    assert run(scenario, out, "--overwrite", "--set", "seed=8") == 1
+    assert run(scenario, out, "--overwrite", "--set", "seed=8") == 130
     monkeypatch.undo()
     assert seed_of(out) == 7 and siblings(out) == []
 
@@ -483,8 +483,8 @@ def test_a_signal_while_writing_leaves_no_temporary_directory(tmp_path, scenario
     wait_for_writing(proc, out)
     proc.send_signal(signum)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 1, err
-    assert err.strip().endswith("error: interrupted")
+    assert proc.returncode == 128 + signum, err
+    assert err.strip().endswith("interrupted")
     assert siblings(out) == []
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
 
