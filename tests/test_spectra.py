@@ -37,7 +37,11 @@ def dense_abs(n: int, max_degree: int) -> float:
 
 
 def edges_of(g: nx.Graph) -> frozenset[tuple[int, int]]:
-    g = nx.convert_node_labels_to_integers(g)
+    """The edge set on agents 0..n-1: integer nodes keep their labels (networkx 3.2
+    inserts a random regular graph's nodes in edge order, so relabelling by insertion order
+    would permute them); others (a grid's (i, j)) are numbered in sorted order."""
+    if not all(isinstance(v, int) for v in g):
+        g = nx.convert_node_labels_to_integers(g, ordering="sorted")
     return frozenset((min(a, b), max(a, b)) for a, b in g.edges())
 
 
