@@ -16,8 +16,8 @@ import time
 
 from bench_engine import p1_scenario
 
-from fwat_des.graphs import Topology
-from fwat_des.initial import initial_states
+from fwat_des.model.graphs import Topology
+from fwat_des.scenario.initial import initial_states
 
 
 def arithmetic_us(n: int, samples: int) -> float:

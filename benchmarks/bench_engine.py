@@ -193,7 +193,7 @@ def bench_p5(runs, n=100, samples=1000, repeats=3):
     """A study of ``runs`` runs (n agents on the P1 network, ``samples`` samples each, a
     delay grid), with 1 and 2 workers alternately (each a new pool), after a warm-up of the
     pool's imports: medians of ``repeats`` studies each."""
-    from fwat_des.sweep import sweep
+    from fwat_des.studies.sweep import sweep
 
     sc = p1_scenario(n, samples, messages=False)
     grid = {"network.delay.high": [0.001, 0.002, 0.003, 0.004]}

@@ -19,9 +19,9 @@ from array import array
 import simpy
 
 import fwat_des as fd
-from fwat_des.clock import NS_PER_S, to_ns
-from fwat_des.engine import Simulation
-from fwat_des.initial import initial_states
+from fwat_des.engine.simulation import Simulation
+from fwat_des.model.clock import NS_PER_S, to_ns
+from fwat_des.scenario.initial import initial_states
 
 
 def final_states(sc: fd.Scenario) -> list[float]:

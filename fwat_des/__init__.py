@@ -4,16 +4,16 @@ unreliable networks.
 >>> import fwat_des as fd
 >>> sc = fd.load_scenario("scenarios/paper_example1.toml")   # doctest: +SKIP
 >>> res = fd.simulate(sc)                                     # doctest: +SKIP
+
+The parts of the package, and how they depend on each other, are in ARCHITECTURE.md.
 """
 
-from __future__ import annotations
+from typing import TYPE_CHECKING as _TYPE_CHECKING
+from typing import Any as _Any
 
-from typing import TYPE_CHECKING, Any
+from .output.manifest import package_version as _package_version
 
-from .scenario import Scenario, ScenarioError, ScenarioWarning, load_scenario
-from .sweep import sweep  # light: the module fwat_des.sweep and this function share a name
-
-__version__ = "0.1.0"
+__version__ = _package_version()
 
 __all__ = [
     "Result",
@@ -27,24 +27,36 @@ __all__ = [
     "__version__",
 ]
 
-if TYPE_CHECKING:
+if _TYPE_CHECKING:
     from . import reference
-    from .engine import simulate
-    from .results import Result
+    from .engine.simulation import simulate
+    from .output.results import Result
+    from .scenario import Scenario, ScenarioError, ScenarioWarning, load_scenario
+    from .studies.sweep import sweep
+
+#: every name is loaded on first use (pydantic, numpy, simpy, scipy, pandas), so that
+#: ``fwat-des --help`` stays fast
+_LAZY = {
+    "Scenario": ("fwat_des.scenario", "Scenario"),
+    "ScenarioError": ("fwat_des.scenario", "ScenarioError"),
+    "ScenarioWarning": ("fwat_des.scenario", "ScenarioWarning"),
+    "load_scenario": ("fwat_des.scenario", "load_scenario"),
+    "sweep": ("fwat_des.studies.sweep", "sweep"),
+    "simulate": ("fwat_des.engine.simulation", "simulate"),
+    "Result": ("fwat_des.output.results", "Result"),
+    "reference": ("fwat_des.reference", None),
+}
 
 
-def __getattr__(name: str) -> Any:
-    # heavy modules (simpy, scipy, pandas) load on first use, so `fwat-des --help` stays fast
-    if name == "simulate":
-        from .engine import simulate
+def __getattr__(name: str) -> _Any:
+    if name not in _LAZY:
+        raise AttributeError(f"module 'fwat_des' has no attribute {name!r}")
+    import importlib
 
-        return simulate
-    if name == "Result":
-        from .results import Result
+    module, attribute = _LAZY[name]
+    value = importlib.import_module(module)
+    return value if attribute is None else getattr(value, attribute)
 
-        return Result
-    if name == "reference":
-        import importlib
 
-        return importlib.import_module(".reference", __name__)
-    raise AttributeError(f"module 'fwat_des' has no attribute {name!r}")
+def __dir__() -> list[str]:
+    return sorted(__all__)

@@ -63,7 +63,7 @@ def integration_bound(df, scale: float, n: int) -> float:
     accepted steps (``df.attrs["solver_steps"]``). Machine- and version-independent: a
     different rounding changes the steps taken, and the bound counts them.
     """
-    from fwat_des.reference import ATOL, RTOL
+    from fwat_des.reference.solver import ATOL, RTOL
 
     return df.attrs["solver_steps"] * n**0.5 * (RTOL + ATOL) * scale
 

@@ -13,8 +13,9 @@ import pandas as pd
 import pytest
 
 import fwat_des
-from fwat_des import cli, rundir
 from fwat_des.cli import main
+from fwat_des.cli import verbs as cli
+from fwat_des.output import rundir
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 RUN_FILES = (
@@ -287,12 +288,12 @@ def test_diverged_run_is_a_result(tmp_path, capsys):
 
 
 def test_unexpected_error_exits_1_without_traceback(small, tmp_path, capsys, monkeypatch):
-    import fwat_des.engine
+    import fwat_des.engine.simulation
 
     def boom(*args, **kwargs):
         raise RuntimeError("boom")
 
-    monkeypatch.setattr(fwat_des.engine, "simulate", boom)
+    monkeypatch.setattr(fwat_des.engine.simulation, "simulate", boom)
     out = tmp_path / "out"
     assert main(["run", str(small), "--out", str(out)]) == 1
     err = capsys.readouterr().err
@@ -485,9 +486,10 @@ def test_subprocess_run_without_a_terminal(tmp_path):
 
 
 def test_run_engine_option(tmp_path, capsys):
-    from fwat_des import cli, engine
+    from fwat_des.cli import verbs as cli
+    from fwat_des.model import engines
 
-    assert cli.ENGINES == engine.ENGINES
+    assert cli.ENGINES is engines.ENGINES  # (one list: --help reads the engine's own)
     out = tmp_path / "vec"
     base = ["run", "scenarios/paper_example1.toml", "--set", "time.end=0.2", "--no-figures"]
     assert cli.main([*base, "--out", str(out), "--engine", "vector"]) == 0
@@ -507,7 +509,7 @@ def test_run_engine_option(tmp_path, capsys):
 
 
 def test_check_says_which_engine_runs(capsys):
-    from fwat_des import cli
+    from fwat_des.cli import verbs as cli
 
     assert cli.main(["check", "scenarios/paper_example1.toml"]) == 0
     assert capsys.readouterr().out.splitlines()[-1] == (

@@ -8,7 +8,8 @@ import pytest
 from conftest import EXAMPLE1_GRAPHS
 
 import fwat_des as fd
-from fwat_des.graphs import build_graph, laplacian
+from fwat_des.model.graphs import build_graph
+from fwat_des.model.spectra import laplacian
 
 EX1 = {"graphs": EXAMPLE1_GRAPHS, "cycle": {"period": 0.5, "order": ["G1", "G2", "G3"]}}
 RING5 = {"graphs": {"ring": {"generator": "cycle"}}, "schedule": [[0.0, "ring"]]}

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import fwat_des as fd
-from fwat_des.checks import diagnostics
-from fwat_des.engine import Simulation
+from fwat_des.engine.simulation import Simulation
+from fwat_des.scenario.diagnostics import diagnostics
 
 RING = {"graphs": {"r": {"generator": "cycle"}}, "schedule": [[0.0, "r"]]}
 REGULAR = {"graphs": {"g": {"generator": "random_regular", "d": 6}}, "schedule": [[0.0, "g"]]}
@@ -149,7 +149,8 @@ def test_nan_in_a_neighbours_message_ends_the_run_as_diverged(make, monkeypatch,
     diverged already), so it is injected: from t = 0.5 s agent 0's messages carry s = NaN.
     They arrive 1 ms later; its neighbours' inputs are then not finite and the run ends there,
     with finite tables up to that instant and no warning."""
-    from fwat_des import network, schedule
+    from fwat_des.engine import network
+    from fwat_des.engine.cohorts import schedule_fronts
 
     at = 500_000_000  # ns
     if engine == "agents":
@@ -162,15 +163,15 @@ def test_nan_in_a_neighbours_message_ends_the_run_as_diverged(make, monkeypatch,
 
         monkeypatch.setattr(network.Network, "broadcast", corrupt)
     elif engine == "scalar":  # synchronous: the network worked out ahead
-        orig_sending = schedule.ScheduledNetwork.sending
+        orig_sending = schedule_fronts.ScheduledNetwork.sending
 
         def corrupt_sending(self, t_ns):
             pay, cur = orig_sending(self, t_ns)
             return (_Corrupting(pay, cur) if t_ns >= at else pay), cur
 
-        monkeypatch.setattr(schedule.ScheduledNetwork, "sending", corrupt_sending)
+        monkeypatch.setattr(schedule_fronts.ScheduledNetwork, "sending", corrupt_sending)
     else:  # the vector engine's broadcast(links, seq, t, s, x, e); synchronous: scheduled
-        vcls = schedule.ScheduledVectorNetwork
+        vcls = schedule_fronts.ScheduledVectorNetwork
         orig_v = vcls.broadcast
 
         def corrupt(self, links, seq, t_ns, s, x, e):

@@ -23,15 +23,16 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import fwat_des as fd
-from fwat_des import cohort, network_vec, scalar, schedule
-from fwat_des.engine import VECTOR_MIN_AGENTS, Simulation, choose_engine
-from fwat_des.laws import make_law
+from fwat_des.engine.cohorts import network_vec, schedule_fronts
+from fwat_des.engine.simulation import Simulation
+from fwat_des.model.engines import VECTOR_MIN_AGENTS, choose_engine, scalar_runs, vector_runs
+from fwat_des.model.laws import make_law
 
 
 def assert_same_results(sc) -> fd.Result:
     """``sc`` on the agents engine and on each other engine that runs it: identical results."""
     law = make_law(sc.protocol, sc.time.tf)
-    engines = [e for e, fits in (("vector", cohort), ("scalar", scalar)) if fits.supports(law, sc)]
+    engines = [e for e, runs in (("vector", vector_runs), ("scalar", scalar_runs)) if runs(law, sc)]
     assert engines, "no second engine runs this scenario: nothing is compared"
     a = fd.simulate(sc, engine="agents")
     ma = {k: v for k, v in a.metrics.items() if k != "wall_time_s"}
@@ -218,7 +219,7 @@ def test_the_cases_run_both_of_the_scalar_engines_steps():
 def test_short_blocks_give_the_same_results(monkeypatch, case):
     """The scalar engine's network worked out 16 instants at a time (many more block edges,
     messages arriving in a later block than they were sent in): still the agents engine's."""
-    monkeypatch.setattr(schedule.ScheduledNetwork, "BLOCK_MESSAGES", 1)
+    monkeypatch.setattr(schedule_fronts.ScheduledNetwork, "BLOCK_MESSAGES", 1)
     assert_same_results(make_scenario(**CASES[case]))
 
 

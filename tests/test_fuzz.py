@@ -16,9 +16,9 @@ from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
 import fwat_des as fd
-from fwat_des import scalar
-from fwat_des.cohort import supports
-from fwat_des.laws import make_law
+from fwat_des.model.engines import scalar_runs
+from fwat_des.model.engines import vector_runs as supports
+from fwat_des.model.laws import make_law
 
 #: A small valid scenario touching most sections (≈ 100 samples, 3 agents).
 BASE: dict[str, Any] = {
@@ -236,7 +236,7 @@ def fuzz_once(
     law = make_law(sc.protocol, sc.time.tf)
     if supports(law, sc):  # the vector engine, too
         _check_finite(fd.simulate(sc, engine="vector"))
-    if scalar.supports(law, sc):  # auto took the scalar or vector engine: agents too
+    if scalar_runs(law, sc):  # auto took the scalar or vector engine: agents too
         _check_finite(fd.simulate(sc, engine="agents"))
 
 

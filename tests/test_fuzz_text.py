@@ -37,8 +37,8 @@ from hypothesis import strategies as st
 
 import fwat_des as fd
 from fwat_des.cli import main
-from fwat_des.initial import initial_states
-from fwat_des.outdir import MANIFEST
+from fwat_des.output.manifest import MANIFEST
+from fwat_des.scenario.initial import initial_states
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 EXAMPLE1_PATH = SCENARIOS / "paper_example1.toml"
@@ -470,7 +470,7 @@ def test_check_with_a_large_eta_is_quick_and_capped(tmp_path, eta):
     path.write_bytes(mutate(EXAMPLE1, [("token", _token(EXAMPLE1, "eta"), repr(eta))], None))
     code, out, err = cli("check", str(path))
     assert code == 0, err
-    from fwat_des.checks import diagnostics
+    from fwat_des.scenario.diagnostics import diagnostics
 
     d = diagnostics(fd.load_scenario(path, warn=False))
     assert d["roundoff_amplification"] == pytest.approx(math.exp(700.0))
@@ -479,7 +479,8 @@ def test_check_with_a_large_eta_is_quick_and_capped(tmp_path, eta):
 def test_a_stiff_overlay_is_given_up_not_waited_for(tmp_path, monkeypatch):
     """η = 1e5 makes the continuous solution stiff for DOP853: beyond the evaluation budget
     the reference raises, and a run has no overlay (instead of hanging)."""
-    from fwat_des import reference, rundir
+    from fwat_des import reference
+    from fwat_des.output import rundir
 
     path = tmp_path / "scenario.toml"
     path.write_bytes(mutate(EXAMPLE1, [("token", _token(EXAMPLE1, "eta"), "1e5")], None))

@@ -8,7 +8,7 @@ import signal
 import pytest
 
 from fwat_des.cli import main
-from fwat_des.interrupts import (
+from fwat_des.output.interrupts import (
     Interrupted,
     deferred_signals,
     exit_code,
@@ -47,7 +47,7 @@ def test_ignored_signals_ignore_and_restore():
 def test_every_verb_exits_128_plus_the_signal(monkeypatch, tmp_path, capsys):
     """A verb stopped by SIGTERM exits 143 with one line and no traceback (before: exit 1,
     ``error: interrupted``, and SIGTERM was not caught at all)."""
-    import fwat_des.cli as cli
+    from fwat_des.cli import verbs as cli
 
     def stopped(_args):
         os.kill(os.getpid(), signal.SIGTERM)

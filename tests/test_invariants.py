@@ -7,8 +7,8 @@ import pandas as pd
 import pytest
 
 import fwat_des as fd
-from fwat_des.clock import to_ns
-from fwat_des.graphs import Topology
+from fwat_des.model.clock import to_ns
+from fwat_des.model.graphs import Topology
 
 
 def test_fwat_preserves_average_with_ideal_network(make):
@@ -183,7 +183,7 @@ def test_sparse_spectrum_matches_dense():
     the methods' relative tolerance RTOL (twice it, for the dense values' own rounding)."""
     import networkx as nx
 
-    from fwat_des import spectra
+    from fwat_des.model import spectra
 
     g = nx.random_regular_graph(4, 300, seed=2)
     edges = frozenset((min(a, b), max(a, b)) for a, b in g.edges())
@@ -312,7 +312,7 @@ def test_outage_draws_leave_every_other_message_unchanged(make):
 def test_disagreement_is_the_same_whatever_the_row_order(make):
     """``disagreement`` takes a reshape on the engine's row layout and a groupby otherwise:
     both give max_i x_i − min_i x_i per logged t, computed here by hand."""
-    from fwat_des.results import disagreement
+    from fwat_des.output.metrics import disagreement
 
     st = fd.simulate(make(time={"t0": 0.0, "tf": 1.0, "end": 1.0})).states
     by_hand = {t: g.x.max() - g.x.min() for t, g in st.groupby("t")}
@@ -334,7 +334,7 @@ def test_a_run_makes_no_cyclic_garbage_as_it_goes(make, engine):
     and the collector's state is given back as it was."""
     import gc
 
-    from fwat_des.engine import Simulation
+    from fwat_des.engine.simulation import Simulation
 
     def cycles_after(end: float) -> int:
         sc = make(

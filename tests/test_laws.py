@@ -8,9 +8,9 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from fwat_des.clock import to_ns
-from fwat_des.laws import LAWS, make_law
-from fwat_des.scenario import ProtocolSection
+from fwat_des.model.clock import to_ns
+from fwat_des.model.laws import LAWS, make_law
+from fwat_des.scenario.schema import ProtocolSection
 
 PARAMS = {
     "fwat": {"eta": 3.0},
@@ -36,7 +36,7 @@ def per_agent_inputs(law, t, x, adj):
 
 
 def matrix_form(name, t, x, L, B):
-    """SPEC §1.1 in matrix form, written independently of fwat_des.laws."""
+    """SPEC §1.1 in matrix form, written independently of fwat_des.model.laws."""
     p = PARAMS[name]
     g = (p.get("eta") or p.get("kappa") or 0) / (TF - t)
 
@@ -65,7 +65,7 @@ DOUBLE = {"eta": 2.0, "eta2": 2.0, "t1": 3.0}
 
 
 def double_matrix_form(t, x, v, L, *, tf=TF, eta=2.0, eta2=2.0, t1=3.0):
-    """Paper eq. (control_2nd) in matrix form, written independently of fwat_des.laws."""
+    """Paper eq. (control_2nd) in matrix form, written independently of fwat_des.model.laws."""
     g = eta / (tf - t)
     w = np.exp(-L @ x)
     phi1 = -g * L @ w

@@ -15,7 +15,7 @@ import pytest
 from conftest import EXAMPLE1_GRAPHS
 
 import fwat_des as fd
-from fwat_des.checks import diagnostics
+from fwat_des.scenario.diagnostics import diagnostics
 
 EX1 = {"graphs": EXAMPLE1_GRAPHS, "cycle": {"period": 0.5, "order": ["G1", "G2", "G3"]}}
 RING6 = {"graphs": {"ring": {"generator": "cycle"}}, "schedule": [[0.0, "ring"]]}

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import fwat_des as fd
-from fwat_des.checks import diagnostics
+from fwat_des.scenario.diagnostics import diagnostics
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 SWITCHING = {

@@ -17,8 +17,9 @@ from pathlib import Path
 import pytest
 import tomli_w
 
-from fwat_des import engine, leftovers, outdir, rundir
-from fwat_des.cli import main
+from fwat_des.cli import main, outdir
+from fwat_des.engine import simulation as engine
+from fwat_des.output import leftovers, rundir
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "scenarios" / "paper_example1.toml"
@@ -216,8 +217,9 @@ def test_sweep_writes_a_manifest_and_overwrite_then_replaces_it(tmp_path, capsys
 def test_output_names_cover_what_the_figure_writers_draw():
     import pandas as pd
 
-    from fwat_des.plotting import FIGURES
-    from fwat_des.sweep_figures import default_figures, figure_name
+    from fwat_des.output.plotting import FIGURES
+    from fwat_des.studies.figures import figure_name
+    from fwat_des.studies.summary import DEFAULT_FIGURE_NAMES, default_figures
 
     run_names = outdir.run_output_names()
     assert {f"{n}.png" for kinds in FIGURES.values() for n in kinds} <= run_names
@@ -226,7 +228,7 @@ def test_output_names_cover_what_the_figure_writers_draw():
         {a: [0.0, 1.0] for a in "abcd"} | {"status": ["ok", "diverged"]}  # type: ignore[operator]
     )
     drawn = {f"{figure_name(spec)}.png" for spec in default_figures(runs, list("abcd"))}
-    assert drawn == outdir.SWEEP_DEFAULT_FIGURES
+    assert drawn == {f"{name}.png" for name in DEFAULT_FIGURE_NAMES}
 
 
 # --------------------------------------------------------------------------------------
@@ -297,7 +299,11 @@ def test_out_in_a_read_only_directory_exits_2_before_simulating(
 
 @pytest.mark.parametrize(
     "module, function",
-    [("engine", "simulate"), ("rundir", "write_run_files"), ("plotting", "write_figures")],
+    [
+        ("engine.simulation", "simulate"),
+        ("output.rundir", "write_run_files"),
+        ("output.plotting", "write_figures"),
+    ],
 )
 def test_interrupt_anywhere_in_a_run_leaves_the_old_directory_and_no_temporary_one(
     tmp_path, scenario, monkeypatch, capsys, module, function

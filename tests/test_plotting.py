@@ -1,4 +1,4 @@
-"""Figures (fwat_des.plotting): functions of the tables, dispatch on the state columns."""
+"""Figures (fwat_des.output.plotting): functions of the tables, dispatch on the state columns."""
 
 from __future__ import annotations
 
@@ -13,7 +13,9 @@ import pandas as pd
 import pytest
 
 import fwat_des
-from fwat_des import plotting
+import fwat_des.output.metrics
+from fwat_des.output import formation_figures, plotting
+from fwat_des.output.figure_parts import empty_spans
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -92,7 +94,7 @@ def test_plot_disagreement_is_on_a_log_axis(result):
     ax = fig.axes[0]
     assert ax.get_yscale() == "log"
     line = ax.get_lines()[0]
-    spread = fwat_des.results.disagreement(result.states)
+    spread = fwat_des.output.metrics.disagreement(result.states)
     np.testing.assert_allclose(line.get_ydata(), spread.to_numpy())
 
 
@@ -222,7 +224,7 @@ def test_formation_error_is_zero_on_the_target_shape():
         },
         warn=False,
     )
-    err = plotting.formation_error(pd.DataFrame(rows), sc)
+    err = formation_figures.formation_error(pd.DataFrame(rows), sc)
     assert err.loc[1.0] == pytest.approx(0.0, abs=1e-15)
     # at t = 0 agent i is displaced by i along x: Σ_{i<j} |j − i| = 1+2+3+1+2+1 = 10
     assert err.loc[0.0] == pytest.approx(10.0)
@@ -251,8 +253,8 @@ def test_diverged_run_is_marked():
 
 def test_empty_spans_pairs_and_clips():
     ev = [(0.2, "empty_start", ""), (0.4, "empty_end", ""), (0.9, "empty_start", "")]
-    assert plotting._empty_spans(ev, 0.0, 1.0) == [(0.2, 0.4), (0.9, 1.0)]
-    assert plotting._empty_spans([(0.3, "empty_end", "")], 0.0, 1.0) == [(0.0, 0.3)]
+    assert empty_spans(ev, 0.0, 1.0) == [(0.2, 0.4), (0.9, 1.0)]
+    assert empty_spans([(0.3, "empty_end", "")], 0.0, 1.0) == [(0.0, 0.3)]
 
 
 def test_matplotlib_is_loaded_only_when_plotting(tmp_path):
@@ -261,7 +263,8 @@ def test_matplotlib_is_loaded_only_when_plotting(tmp_path):
     env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
     code = (
         "import sys, numpy as np, pandas as pd\n"
-        "import fwat_des, fwat_des.plotting as p, fwat_des.results, fwat_des.engine\n"
+        "import fwat_des, fwat_des.output.plotting as p, fwat_des.output.results\n"
+        "import fwat_des.engine.simulation, fwat_des.output.metrics\n"
         "assert 'matplotlib' not in sys.modules\n"
         "s = pd.DataFrame({'t': [0.0, 0.0, 1.0, 1.0], 'agent': [0, 1, 0, 1],\n"
         "                  'x': [0.0, 1.0, 0.5, 0.5], 'u': 0.0})\n"

@@ -10,11 +10,12 @@ import pytest
 from conftest import BASE
 
 import fwat_des as fd
-from fwat_des.agent import sample_times
-from fwat_des.engine import Simulation
-from fwat_des.initial import initial_states
-from fwat_des.network import DELAYS, Network
-from fwat_des.streams import KINDS, BufferedDraws, StreamBank, seed_words, stream
+from fwat_des.engine.agent import sample_times
+from fwat_des.engine.network import Network
+from fwat_des.engine.simulation import Simulation
+from fwat_des.model.links import DELAYS
+from fwat_des.model.streams import KINDS, BufferedDraws, StreamBank, seed_words, stream
+from fwat_des.scenario.initial import initial_states
 
 LONG = {"time": {"tf": 4.0, "end": 8.0}, "log": {"every": 100}}
 

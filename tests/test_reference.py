@@ -20,9 +20,9 @@ from conftest import EXAMPLE1_GRAPHS as EXAMPLE1
 from scipy.linalg import expm
 
 import fwat_des.reference as ref
-from fwat_des.clock import log_times_ns
-from fwat_des.initial import initial_states
+from fwat_des.model.clock import log_times_ns
 from fwat_des.scenario import apply_overrides, load_scenario
+from fwat_des.scenario.initial import initial_states
 
 LAW_PARAMS = {
     "fwat": {"eta": 3.0},

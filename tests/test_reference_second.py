@@ -18,10 +18,10 @@ import pytest
 from scipy.integrate import quad, solve_ivp
 
 import fwat_des.reference as ref
-import fwat_des.reference_second as ref2
-from fwat_des.clock import log_times_ns
-from fwat_des.initial import initial_states
+import fwat_des.reference.second_sampled as ref2
+from fwat_des.model.clock import log_times_ns
 from fwat_des.scenario import apply_overrides, load_scenario
+from fwat_des.scenario.initial import initial_states
 
 RING = [[0, 1], [1, 2], [2, 3], [3, 0]]
 PATH = [[0, 1], [1, 2], [2, 3]]

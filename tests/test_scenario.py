@@ -21,7 +21,6 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from fwat_des.scenario import (
-    LAW_PARAMETERS,
     Scenario,
     ScenarioError,
     ScenarioWarning,
@@ -29,6 +28,7 @@ from fwat_des.scenario import (
     load_scenario,
     parse_override,
 )
+from fwat_des.scenario.schema import LAW_PARAMETERS
 
 # Example 1 of the paper, every section written out so that each can be mutated.
 BASE: dict[str, Any] = {

@@ -74,7 +74,7 @@ def test_example2_claims():
 def test_formation_claims():
     """README: the square is formed by tf (faithful and realistic); the realistic one late,
     with the tracking unfinished at t1, and arriving at speed."""
-    from fwat_des.plotting import formation_error
+    from fwat_des.output.formation_figures import formation_error
 
     sc = fd.load_scenario(SCENARIOS / "paper_formation.toml")
     res = fd.simulate(sc)
@@ -89,7 +89,7 @@ def test_formation_claims():
     assert formation_error(st, real_sc).loc[real_sc.time.tf] < 1e-5
     e_t1 = np.hypot(st.ex, st.ey)[st.t == real_sc.protocol.t1].max()
     assert e_t1 > 1.0
-    from fwat_des.results import disagreement
+    from fwat_des.output.metrics import disagreement
 
     spread = disagreement(st, real_sc)
     first_below = spread[spread < 1e-3 * spread.iloc[0]].index.min()

@@ -14,11 +14,10 @@ import numpy as np
 import pytest
 from conftest import scenario_dict
 
-from fwat_des import sizes
 from fwat_des.cli import main
-from fwat_des.scenario import ScenarioError, load_scenario
-from fwat_des.study import load_study
-from fwat_des.tomlfile import MAX_FILE_BYTES
+from fwat_des.scenario import ScenarioError, load_scenario, sizes
+from fwat_des.scenario.tomlfile import MAX_FILE_BYTES
+from fwat_des.studies.study import load_study
 
 pytestmark = pytest.mark.filterwarnings("ignore:protocol.eta")
 
@@ -111,7 +110,7 @@ def test_random_link_models_cost_more_per_edge():
 def test_expected_edges_are_the_generated_counts():
     """Exact for the deterministic generators and regular graphs; for Erdős–Rényi the count
     is binomial(n(n−1)/2, p): within 5σ."""
-    from fwat_des.graphs import build_graph
+    from fwat_des.model.graphs import build_graph
 
     sc = load_scenario(
         scenario_dict(
@@ -260,14 +259,14 @@ def test_check_s_first_sample_needs_no_dense_laplacian(monkeypatch):
     Each entry of Lx sums three terms of size ≤ 2 max|x|: its error is ≤ ~4 eps; exp and the
     second product keep relative errors of a few eps·(1 + |s|), |s| ≤ 2: rel 1e-12 is ~1000
     times that."""
-    from fwat_des import graphs
-    from fwat_des.checks import diagnostics
-    from fwat_des.initial import initial_states
+    from fwat_des.model import spectra
+    from fwat_des.scenario.diagnostics import diagnostics
+    from fwat_des.scenario.initial import initial_states
 
     def no_dense(edges, n):
         raise AssertionError(f"a dense Laplacian of {n} agents")
 
-    monkeypatch.setattr(graphs, "laplacian", no_dense)
+    monkeypatch.setattr(spectra, "laplacian", no_dense)
     n = 5000
     sc = load_scenario(
         one_graph({"generator": "cycle"}, n, **{"agents.x0": {"uniform": [0.0, 1.0]}}),
@@ -327,8 +326,8 @@ def test_many_empty_intervals_load_in_linear_time():
 def test_overlapping_empty_intervals_empty_exactly_their_union():
     """The segments' emptiness is unchanged: an instant is empty iff some interval holds it
     (checked against that rule on overlapping, touching and nested intervals)."""
-    from fwat_des.clock import to_ns
-    from fwat_des.graphs import Topology
+    from fwat_des.model.clock import to_ns
+    from fwat_des.model.graphs import Topology
 
     rng = np.random.default_rng(3)
     starts = rng.uniform(0.0, 3.5, 40)

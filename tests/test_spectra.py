@@ -1,4 +1,4 @@
-"""Spectra of graph Laplacians (fwat_des.spectra): exact values of the graphs that have them,
+"""Spectra of graph Laplacians (fwat_des.model.spectra): exact values of the graphs that have them,
 agreement with dense eigvalsh, bounded effort and a stated fallback, one computation per
 distinct graph, only where used.
 
@@ -21,10 +21,10 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from fwat_des import spectra
-from fwat_des.graphs import gnp_edges, laplacian
+from fwat_des.model import spectra
+from fwat_des.model.graphs import gnp_edges
+from fwat_des.model.spectra import RTOL, laplacian
 from fwat_des.scenario import ScenarioError, ScenarioWarning, load_scenario
-from fwat_des.spectra import RTOL
 
 pytestmark = pytest.mark.filterwarnings("ignore:protocol.eta")
 
@@ -206,7 +206,7 @@ def _grid_scenario(**extra):
 
 def test_an_unconverged_lambda2_is_a_warning_bounds_in_check_and_no_metric(monkeypatch):
     from fwat_des import simulate
-    from fwat_des.checks import diagnostics
+    from fwat_des.scenario.diagnostics import diagnostics
 
     monkeypatch.setattr(spectra, "FACTOR_MAX_ENTRIES", 0)
     monkeypatch.setattr(spectra, "MAX_OPERATOR_CALLS", 5)
@@ -244,7 +244,7 @@ def test_erdos_renyi_graphs_are_networkx_s_own():
 
 
 def test_random_regular_graphs_are_networkx_s_own_and_a_hopeless_one_is_refused(monkeypatch):
-    from fwat_des import graphs
+    from fwat_des.model import graphs
 
     spec = type("Spec", (), {"generator": "random_regular", "d": 4, "seed": 3})()
     assert graphs._generate("g", spec, 40, 0) == edges_of(nx.random_regular_graph(4, 40, seed=3))
@@ -260,7 +260,7 @@ def test_random_regular_graphs_are_networkx_s_own_and_a_hopeless_one_is_refused(
 
 def test_the_deterministic_generators_give_networkx_s_graphs():
     """They build their edge sets directly: the same as networkx's."""
-    from fwat_des import graphs
+    from fwat_des.model import graphs
 
     for n in (1, 2, 3, 10):
         for gen, make in (

@@ -18,7 +18,7 @@ import pytest
 
 import fwat_des as fd
 from fwat_des.cli import main
-from fwat_des.study import load_study
+from fwat_des.studies.study import load_study
 
 #: A small valid base scenario (validated only: nothing here runs it).
 BASE_TOML = """\

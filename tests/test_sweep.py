@@ -16,8 +16,8 @@ import tomli_w
 
 import fwat_des as fd
 from fwat_des.cli import main
-from fwat_des.study import make_study, run_seed
-from fwat_des.sweep import FAULTS_ENV, run_study
+from fwat_des.studies.study import make_study, run_seed
+from fwat_des.studies.sweep import FAULTS_ENV, run_study
 
 #: Everything but the wall clock is reproducible (the time limit is the caller's choice).
 VOLATILE = ["wall_time_s", "time_limit_s"]
@@ -172,7 +172,7 @@ def test_a_pool_that_breaks_between_a_wait_and_a_submit_loses_no_run(monkeypatch
     test above.) The pool here is threads, broken by hand at the third submit."""
     from concurrent.futures.process import BrokenProcessPool
 
-    from fwat_des.sweep_executor import Pool as _Pool
+    from fwat_des.studies.executor import Pool as _Pool
 
     calls = {"submit": 0, "restart": 0}
     submit, restart = _Pool.submit, _Pool.restart

@@ -25,8 +25,8 @@ import pytest
 from test_sweep import BASE, stable, write_study
 
 import fwat_des as fd
-from fwat_des.study import make_study
-from fwat_des.sweep import FAULTS_ENV, SweepError, run_study
+from fwat_des.studies.study import make_study
+from fwat_des.studies.sweep import FAULTS_ENV, SweepError, run_study
 
 ROOT = Path(__file__).resolve().parents[1]
 linux_only = pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="reads /proc")
@@ -233,7 +233,7 @@ class VanishedClientExecutor(ThreadPoolExecutor):
 def test_an_executor_whose_client_is_gone_stops_the_sweep(monkeypatch, tmp_path):
     """Before, the sweep waited forever on futures that a closed Dask client never
     resolves (seen with a TCP scheduler closed mid-sweep)."""
-    import fwat_des.sweep_executor as executors
+    import fwat_des.studies.executor as executors
 
     monkeypatch.setattr(executors, "PROBE_S", 0.05)
     study = make_study(BASE, {"protocol.law": ["fwat"]}, repeats=2)
@@ -290,7 +290,7 @@ def test_a_dask_worker_killed_from_outside_is_run_again(monkeypatch, tmp_path):
 def test_an_interrupted_sweep_without_out_does_not_offer_resume(monkeypatch):
     """``fd.sweep(..., out=None)`` keeps nothing: its interrupt must not say the rows are
     saved or offer --resume."""
-    from fwat_des.sweep import SweepInterrupted
+    from fwat_des.studies.sweep import SweepInterrupted
 
     monkeypatch.setenv(FAULTS_ENV, "1")
     main = threading.main_thread().ident

@@ -19,8 +19,8 @@ from test_sweep import BASE, CountingExecutor, stable, write_study
 
 import fwat_des as fd
 from fwat_des.cli import main
-from fwat_des.study import make_study
-from fwat_des.sweep import FAULTS_ENV, run_study
+from fwat_des.studies.study import make_study
+from fwat_des.studies.sweep import FAULTS_ENV, run_study
 
 ROOT = Path(__file__).resolve().parents[1]
 GRID = {"network.delay.value": [0.0, 0.004], "protocol.law": ["fwat", "pal"]}
@@ -217,7 +217,7 @@ def test_resume_never_says_use_resume(tmp_path, finished, capsys):
 
 
 def test_plain_progress_lines_where_stderr_is_not_a_terminal(tmp_path, monkeypatch, capsys):
-    import fwat_des.sweep_progress as progress
+    import fwat_des.studies.progress as progress
 
     monkeypatch.setattr(progress, "PLAIN_PROGRESS_S", 0.0)  # a line per run
     study = write_study(tmp_path, grid={"protocol.law": ["fwat", "pal"]}, repeats=2)
@@ -276,7 +276,7 @@ def test_an_interrupted_overwrite_keeps_the_old_study_and_resumes_the_new(
 
 
 def test_a_swap_cut_between_its_renames_is_undone(tmp_path):
-    from fwat_des.sweep_store import recover_swap
+    from fwat_des.studies.store import recover_swap
 
     out, aside = tmp_path / "out", tmp_path / ".out.old"
     aside.mkdir()

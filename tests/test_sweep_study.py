@@ -12,8 +12,9 @@ from test_sweep import BASE
 
 import fwat_des as fd
 from fwat_des.cli import main
-from fwat_des.study import load_study, make_study, run_scenario_dict
-from fwat_des.sweep_figures import plot_heatmap, plot_lines, summary_markdown
+from fwat_des.studies.figures import plot_heatmap, plot_lines
+from fwat_des.studies.study import load_study, make_study, run_scenario_dict
+from fwat_des.studies.summary import summary_markdown
 
 STUDIES = Path(__file__).resolve().parents[1] / "scenarios" / "studies"
 PNG = b"\x89PNG\r\n\x1a\n"

@@ -18,7 +18,7 @@ LOSSY = {"network.loss.model": "bernoulli", "network.loss.p": 0.3}
 
 @pytest.fixture(scope="module")
 def good_run():
-    from fwat_des.pytest_plugin import scenario_dict
+    from fwat_des.testing.pytest_plugin import scenario_dict
 
     sc = fd.load_scenario(scenario_dict("fwat", graph="example1", **{"time.tf": 2.0}), warn=False)
     return fd.simulate(sc)

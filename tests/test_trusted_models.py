@@ -25,7 +25,7 @@ import tomli_w
 
 import fwat_des as fd
 from fwat_des import reference
-from fwat_des.schema import EdgesGraph, Scenario, TopologySection
+from fwat_des.scenario.schema import EdgesGraph, Scenario, TopologySection
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLE1 = ROOT / "scenarios" / "paper_example1.toml"
@@ -146,7 +146,7 @@ def test_a_valid_copy_runs_as_the_original(sc):
 
 
 def test_the_loaded_scenario_is_not_validated_again(sc, monkeypatch):
-    import fwat_des.scenario as scenario_module
+    import fwat_des.scenario.load as scenario_module
 
     def fail(*args: Any, **kwargs: Any) -> Scenario:
         raise AssertionError("validated again")
@@ -266,7 +266,7 @@ def test_to_dict_is_the_file_with_its_defaults():
 
 
 def test_study_fingerprint_is_the_digest_of_the_plain_base():
-    from fwat_des.study import load_study
+    from fwat_des.studies.study import load_study
 
     study = load_study(ROOT / "scenarios" / "studies" / "sampling.toml")
     measures = ["check", "end_window", "first_sample"]  # the study file's

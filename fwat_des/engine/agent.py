@@ -1,0 +1,242 @@
+"""The SimPy process of one agent: sample, send, compute, hold.
+
+The life of one sample of agent i at instant t (integer ns), all in :meth:`Agent.run`:
+
+1. *phase 1* (:meth:`Agent.sense_and_send`), when i's sample event fires (a timeout shared
+   by the agents sampling at t, :meth:`fwat_des.engine.simulation.Simulation.sample`): i senses the
+   relative states of its current neighbours — exactly, with Gaussian noise, or, with
+   ``sensing.mode = "messages"``, from the states in the freshest messages that arrived before
+   t — and, if the law needs messages, broadcasts ``s_i`` to its current neighbours
+   (:meth:`fwat_des.engine.network.Network.broadcast`).
+2. i waits on the instant's shared *phase-2* event, scheduled behind every sample event of
+   the same instant, so that every message due at t — zero-delay messages sent in phase 1 by
+   agents sampling at t included — has been delivered before anyone computes.
+3. *phase 2* (:meth:`Agent.compute_and_hold`): i reads the freshest message it holds from each
+   current neighbour, computes u_i with its law, applies the guards (``freeze_before``,
+   ``input_limit``), checks it, and holds it (:meth:`commit` of its dynamics) until its next
+   sample.
+
+A non-finite input or a state beyond ``log.blowup`` is not committed: it ends the run as
+diverged (:meth:`fwat_des.engine.simulation.Simulation.diverge`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Generator, Iterator
+from typing import TYPE_CHECKING, Any, cast
+
+from ..model.clock import to_ns
+from ..model.dynamics import DoubleIntegrator, SingleIntegrator
+from ..model.streams import BufferedDraws, stream
+from .network import Network
+
+if TYPE_CHECKING:
+    from simpy.events import Event
+
+    from ..model.laws import SecondOrderLaw
+    from .simulation import Simulation
+
+
+def sample_times(sim: Simulation, i: int) -> Iterator[int]:
+    """Agent i's sample instants ``t0 + o_i + k·h (+ jitter)`` up to ``end`` (integer ns)."""
+    sc = sim.scenario
+    h = to_ns(sc.sampling.period)
+    offsets = sc.sampling.offsets
+    if offsets == "zero":
+        o = 0
+    elif offsets == "random":
+        o = min(int(stream(sc.seed, "offset", i).integers(0, h)), h - 1)
+    else:
+        o = to_ns(offsets[i])
+    base = sim.t0_ns + o
+    if sc.sampling.jitter == 0:
+        return iter(range(base, sim.end_ns + 1, h))
+    draws = BufferedDraws(stream(sc.seed, "jitter", i), lambda r, size: r.uniform(-1, 1, size))
+    return _jittered(base, h, to_ns(sc.sampling.jitter), draws, sim.t0_ns, sim.end_ns)
+
+
+def noise_draws(sc, i: int) -> BufferedDraws:
+    """Agent i's sensing-noise draws: standard normals from its own stream."""
+    return BufferedDraws(stream(sc.seed, "noise", i), lambda r, size: r.standard_normal(size))
+
+
+def _jittered(base: int, h: int, jitter_ns: int, draws: BufferedDraws, t0: int, end: int):
+    """``base + k·h`` each moved by its jitter draw, kept in ``[t0, end]`` and increasing."""
+    prev = t0 - 1
+    k = 0
+    while True:
+        t = max(base + k * h + round(draws.next() * jitter_ns), t0, prev + 1)
+        if t > end:
+            return
+        yield t
+        prev = t
+        k += 1
+
+
+class SampledAgent:
+    """What both agents of the agents engine share: the clock (:meth:`run`), the sensing noise,
+    the message numbers, the largest input, and the network (the agents engine's
+    :class:`fwat_des.engine.network.Network`); :class:`Agent` and :class:`SecondOrderAgent`
+    live the two phases."""
+
+    def __init__(self, sim: Simulation, i: int):
+        self.sim = sim
+        self.i = i
+        sc = sim.scenario
+        network = sim.network
+        assert isinstance(network, Network), "the agents engine's network is network.Network"
+        self.network = network
+        self.noise = sc.sensing.noise
+        self.noise_draws = noise_draws(sc, i) if self.noise > 0 else None
+        self.sense_by_messages = sc.sensing.mode == "messages"
+        self.sends = sim.law.sends or self.sense_by_messages
+        self.seq = 0
+        self.max_abs_input = 0.0
+
+    def run(self) -> Generator[Event, Any, None]:
+        sim = self.sim
+        for t in sample_times(sim, self.i):
+            yield sim.sample(t)
+            self.sense_and_send(t)
+            yield sim.phase2(t)
+            self.compute_and_hold(t)
+
+    def noisy(self, measurements: list[float]) -> list[float]:
+        if self.noise_draws is None:
+            return measurements
+        return [m + self.noise * self.noise_draws.next() for m in measurements]
+
+    def sense_and_send(self, t: int) -> None:
+        """Phase 1 at ``t``: sense, and broadcast if the law or the sensing needs messages."""
+        raise NotImplementedError
+
+    def compute_and_hold(self, t: int) -> None:
+        """Phase 2 at ``t``: read the messages held, compute the input, hold it."""
+        raise NotImplementedError
+
+
+class Agent(SampledAgent):
+    """Agent i with single-integrator dynamics and a first-order law: its sensing, its
+    messages, its law, its held input."""
+
+    def __init__(self, sim: Simulation, i: int):
+        super().__init__(sim, i)
+        dynamics = sim.dynamics
+        assert isinstance(dynamics, SingleIntegrator), "a first-order law: single integrators"
+        self.dynamics = dynamics
+        # what phase 1 measured, used in phase 2 of the same instant
+        self._s = 0.0
+        self._rel: list[float] = []
+
+    # phase 1 ---------------------------------------------------------------------------
+    def sense_and_send(self, t: int) -> None:
+        sim, i = self.sim, self.i
+        nbrs = sim.topology.neighbours(t)[i]
+        value = self.dynamics.value
+        xi = value(i, t)
+        if self.sense_by_messages:
+            held = self.network.held_all(i, nbrs, t, inclusive=False)
+            rel = [msg[1] - xi for msg in held]
+        else:
+            rel = [value(j, t) - xi for j in nbrs]
+        if self.noise_draws is not None:
+            rel = self.noisy(rel)
+        s = 0.0
+        for r in rel:
+            s += r
+        self._s, self._rel = s, rel
+        if self.sends and nbrs:
+            self.network.broadcast(i, nbrs, self.seq, t, (s, xi))
+        self.seq += 1
+
+    # phase 2 ---------------------------------------------------------------------------
+    def compute_and_hold(self, t: int) -> None:
+        sim, i = self.sim, self.i
+        law = sim.law
+        if law.sends:
+            held = self.network.held_all(i, sim.topology.neighbours(t)[i], t)
+            received = [msg[0] for msg in held]
+        else:
+            received = []
+        try:
+            u = law.input(t, self._s, self._rel, received)
+        except (OverflowError, ZeroDivisionError):
+            u = math.nan
+        u = sim.guarded(t, u)
+        x = self.dynamics.value(i, t)
+        if not (math.isfinite(u) and math.isfinite(x) and abs(x) <= sim.blowup):
+            sim.diverge(t, f"agent {i}: u = {u:.6g}, x = {x:.6g}")
+            return
+        if abs(u) > self.max_abs_input:
+            self.max_abs_input = abs(u)
+        self.dynamics.commit(i, t, u)
+
+
+class SecondOrderAgent(SampledAgent):
+    """Agent i with double-integrator (or unicycle-hand) dynamics and ``fwat-double``.
+
+    Per coordinate c it senses ``s_i = Σ_j (x_j − x_i)`` and ``r_i = Σ_j (v_j − v_i)`` on the
+    consensus variable x − x*, broadcasts ``(s_i, r_i)`` (and, for ``sensing.mode =
+    "messages"``, its own x and v), and in phase 2 computes ``(u, e)`` per coordinate from the
+    ``(s_j, r_j)`` it holds. The coordinates are decoupled (L ⊗ I2: the exponentials are
+    element-wise).
+    """
+
+    def __init__(self, sim: Simulation, i: int):
+        super().__init__(sim, i)
+        dynamics = sim.dynamics
+        assert isinstance(dynamics, DoubleIntegrator), "a second-order law: double integrators"
+        self.dynamics = dynamics
+        # a law of order 2 (make_law): it has input2
+        self.law = cast("SecondOrderLaw", sim.law)
+        self.dims = dynamics.dims
+        # what phase 1 measured, per coordinate, used in phase 2 of the same instant
+        self._s: tuple[float, ...] = ()
+        self._r: tuple[float, ...] = ()
+
+    def sense_and_send(self, t: int) -> None:
+        sim, i, dims = self.sim, self.i, self.dims
+        nbrs = sim.topology.neighbours(t)[i]
+        dyn = self.dynamics
+        xi, vi = dyn.value(i, t), dyn.velocity(i, t)
+        if self.sense_by_messages:
+            held = self.network.held_all(i, nbrs, t, inclusive=False)
+            pairs = [(msg[2], msg[3]) for msg in held]
+        else:
+            pairs = [(dyn.value(j, t), dyn.velocity(j, t)) for j in nbrs]
+        s: list[float] = []
+        r: list[float] = []
+        for c in range(dims):
+            s.append(sum(self.noisy([xj[c] - xi[c] for xj, _ in pairs])))
+            r.append(sum(self.noisy([vj[c] - vi[c] for _, vj in pairs])))
+        self._s, self._r = tuple(s), tuple(r)
+        if self.sends and nbrs:
+            self.network.broadcast(i, nbrs, self.seq, t, (self._s, self._r, xi, vi))
+        self.seq += 1
+
+    def compute_and_hold(self, t: int) -> None:
+        sim, i = self.sim, self.i
+        msgs = self.network.held_all(i, sim.topology.neighbours(t)[i], t)
+        dyn = self.dynamics
+        vi = dyn.velocity(i, t)
+        us: list[float] = []
+        es: list[float] = []
+        for c in range(self.dims):
+            received = [(m[0][c], m[1][c]) for m in msgs]
+            try:
+                u, e = self.law.input2(t, self._s[c], self._r[c], vi[c], received)
+            except (OverflowError, ZeroDivisionError):
+                u, e = math.nan, math.nan
+            us.append(sim.guarded(t, u))
+            es.append(e)
+        pos = dyn.position(i, t)
+        values = [*us, *pos, *vi]
+        # blowup is judged on positions (the hand for unicycles), as in the reference
+        if not all(math.isfinite(v) for v in values) or max(map(abs, pos)) > sim.blowup:
+            sim.diverge(t, f"agent {i}: u = {us}, position = {pos}, velocity = {vi}")
+            return
+        size = max(map(abs, us))
+        if size > self.max_abs_input:
+            self.max_abs_input = size
+        dyn.commit(i, t, tuple(us), tuple(es))

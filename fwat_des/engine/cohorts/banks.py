@@ -1,0 +1,174 @@
+"""Every directed link's message fates — delay and loss, drawn from the link's own keyed
+streams — for many links at once (:class:`LinkBanks`): exactly the values
+:class:`fwat_des.engine.network.Link` draws one message at a time (the models of
+:mod:`fwat_des.model.links`, through :class:`fwat_des.model.streams.StreamBank`). Both vector
+networks draw from them: :mod:`.schedule` (a synchronous run, worked out ahead) and
+:mod:`.network_vec` (partial cohorts)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ...model.clock import NS_PER_S
+from ...model.links import DELAYS, ConstantDelay
+from ...model.streams import StreamBank
+from ...scenario.schema import Scenario
+from ..network import (
+    link_specs,
+    outages_ns,
+)
+
+#: values buffered in one bank, over all its rows (≈ 64 MB of doubles)
+BANK_VALUES = 2**23
+
+
+def bank_block(rows: int, draws_needed: int) -> int:
+    """Values per row: up to 256, fewer for very many rows or short runs (speed only)."""
+    return max(2, min(256, BANK_VALUES // max(rows, 1), draws_needed))
+
+
+class LinkBanks:
+    """Every directed link of the schedule's graphs, numbered, with its delay and loss models
+    (banks of its streams' draws, :class:`fwat_des.model.streams.StreamBank`) and its outages."""
+
+    def __init__(self, sc: Scenario, pairs: list[tuple[int, int]], samples_per_agent: int):
+        self.n_links = L = len(pairs)
+        arr = np.array(pairs, dtype=np.int64).reshape(L, 2)
+        self.src, self.dst = arr[:, 0].copy(), arr[:, 1].copy()
+        self.index = {p: k for k, p in enumerate(pairs)}
+        net = sc.network
+        overrides = {(lk.src, lk.dst): lk for lk in net.links}
+        specs = [link_specs(net, overrides.get(p)) for p in pairs]
+        delay_spec, loss_spec = [d for d, _ in specs], [lo for _, lo in specs]
+        # outages: (start, end, links or None for all)
+        self.outages = [
+            (a, b, None if key is None else np.array([self.index.get(key, -1)]))
+            for key, spans in outages_ns(sc).items()
+            for a, b in spans
+        ]
+        self._setup_delays(sc.seed, arr, delay_spec, samples_per_agent)
+        self._setup_losses(sc.seed, arr, loss_spec, samples_per_agent)
+
+    # models: links grouped by their (shared) spec object -----------------------------------
+    @staticmethod
+    def _groups(specs: list[Any]) -> list[tuple[Any, np.ndarray]]:
+        by_id: dict[int, tuple[Any, list[int]]] = {}
+        for k, spec in enumerate(specs):
+            by_id.setdefault(id(spec), (spec, []))[1].append(k)
+        return [(spec, np.array(rows, dtype=np.int64)) for spec, rows in by_id.values()]
+
+    def _setup_delays(self, seed, pairs, specs, samples):
+        self.delay_const = np.zeros(self.n_links, dtype=np.int64)
+        self.delay_groups = []  # (links, bank)
+        for spec, links in self._groups(specs):
+            model = DELAYS[spec.model](spec, None)
+            if isinstance(model, ConstantDelay):  # (uses_rng False: no stream)
+                self.delay_const[links] = model.value_ns
+                continue
+            self.delay_const[links] = model.offset_ns
+            block = bank_block(self.n_links, samples)
+            self.delay_groups.append(
+                (links, StreamBank(seed, "delay", pairs[links], model.raw, block, model.scale))
+            )
+        self._delay_rows = self._row_maps(self.delay_groups)
+
+    def _setup_losses(self, seed, pairs, specs, samples):
+        L = self.n_links
+        self.bern_groups = []  # (links, bank, p)
+        self.ge_groups = []  # (links, bank, loss_good, loss_bad, p_gb, p_bg, bad)
+
+        def uniforms(rng, out):
+            rng.random(out=out)
+
+        for spec, links in self._groups(specs):
+            if spec.model == "none":
+                continue
+            if spec.model == "bernoulli":
+                bank = StreamBank(seed, "loss", pairs[links], uniforms, bank_block(L, samples))
+                self.bern_groups.append((links, bank, spec.p))
+            else:  # gilbert_elliott: one draw for the first state, two per message
+                bank = StreamBank(
+                    seed, "loss", pairs[links], uniforms, bank_block(L, 2 * samples + 1)
+                )
+                total = spec.p_gb + spec.p_bg
+                p_bad = spec.p_gb / total if total > 0 else 0.0
+                bad = bank.take(np.arange(len(links)))[:, 0] < p_bad
+                self.ge_groups.append(
+                    (links, bank, spec.loss_good, spec.loss_bad, spec.p_gb, spec.p_bg, bad)
+                )
+        self._bern_rows = self._row_maps(self.bern_groups)
+        self._ge_rows = self._row_maps(self.ge_groups)
+
+    def _row_maps(self, groups) -> tuple[np.ndarray, np.ndarray] | None:
+        """For each link: its group (−1 if none) and its row in the group's bank."""
+        if not groups:
+            return None
+        group = np.full(self.n_links, -1, dtype=np.int64)
+        row = np.zeros(self.n_links, dtype=np.int64)
+        for g, (links, *_rest) in enumerate(groups):
+            group[links] = g
+            row[links] = np.arange(len(links))
+        return group, row
+
+    def _select(self, links: np.ndarray, rows_map, g: int, group_links: np.ndarray):
+        """(positions in ``links`` of group g's links or None for all of them, bank rows)."""
+        if len(group_links) == self.n_links:  # the group is every link: rows are link ids
+            return None, links
+        group, row = rows_map
+        sel = np.flatnonzero(group[links] == g)
+        return sel, row[links[sel]]
+
+    def _lost_ge(self, links: np.ndarray) -> np.ndarray:
+        """The Gilbert–Elliott links' next message each: lost? (the others: False)."""
+        lost = np.zeros(len(links), dtype=bool)
+        for g, (group_links, bank, good, bad_p, p_gb, p_bg, bad) in enumerate(self.ge_groups):
+            sel, rows = self._select(links, self._ge_rows, g, group_links)
+            u = bank.take(rows, 2)
+            state = bad[rows]
+            out = u[:, 0] < np.where(state, bad_p, good)
+            bad[rows] = state ^ (u[:, 1] < np.where(state, p_bg, p_gb))
+            if sel is None:
+                lost = out
+            else:
+                lost[sel] = out
+        return lost
+
+    def fates(self, links: np.ndarray, t_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The delays (ns) and losses of the messages on each of ``links`` (distinct) sent at
+        each of the instants ``t_ns`` (increasing), shape (len(t_ns), len(links)): each link's
+        next draws, a bank block at a time. Both are drawn for every message, so that neither
+        stream depends on the other; a message sent in one of its link's outages is lost
+        whatever its draw."""
+        count = len(t_ns)
+        d = np.repeat(self.delay_const[links][None, :], count, axis=0)
+        lost = np.zeros((count, len(links)), dtype=bool)
+        step = min(
+            [bank.block for _l, bank, *_r in self.delay_groups + self.bern_groups] or [count]
+        )
+        for c0 in range(0, count, step):
+            c = min(step, count - c0)
+            for g, (group_links, bank) in enumerate(self.delay_groups):
+                sel, rows = self._select(links, self._delay_rows, g, group_links)
+                draw = np.rint(bank.take_block(rows, c) * NS_PER_S).astype(np.int64)
+                if sel is None:
+                    d[c0 : c0 + c] += draw
+                else:
+                    d[c0 : c0 + c, sel] += draw
+            for g, (group_links, bank, p) in enumerate(self.bern_groups):
+                sel, rows = self._select(links, self._bern_rows, g, group_links)
+                out = bank.take_block(rows, c) < p
+                if sel is None:
+                    lost[c0 : c0 + c] = out
+                else:
+                    lost[c0 : c0 + c, sel] = out
+        if self.ge_groups:  # a Markov chain: message by message
+            for c in range(count):
+                lost[c] |= self._lost_ge(links)
+        for lo, hi, jammed in self.outages:
+            during = (t_ns >= lo) & (t_ns < hi)
+            if during.any():
+                on = slice(None) if jammed is None else np.isin(links, jammed)
+                lost[np.ix_(during, np.arange(len(links))[on])] = True
+        return d, lost

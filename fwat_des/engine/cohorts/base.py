@@ -1,0 +1,93 @@
+"""What both cohort engines share: the cohort agent — a SimPy process per agent that keeps
+its own clock and, at each of its sample instants, joins that instant's cohort — and
+:class:`Joining`, the cohorts' membership (every agent at every instant in a synchronous run;
+whoever samples then, otherwise)."""
+
+from __future__ import annotations
+
+from collections.abc import Generator
+from typing import TYPE_CHECKING, Any
+
+from ..agent import sample_times
+
+if TYPE_CHECKING:
+    from simpy.events import Event
+
+    from ..simulation import Simulation
+
+
+class CohortAgent:
+    """Agent i in the vector engine: its clock, as a SimPy process."""
+
+    __slots__ = ("sim", "i")
+
+    def __init__(self, sim: Simulation, i: int):
+        self.sim = sim
+        self.i = i
+
+    @property
+    def max_abs_input(self) -> float:
+        return float(self.sim.cohorts.max_abs[self.i])
+
+    def run(self) -> Generator[Event, Any, None]:
+        sim, i = self.sim, self.i
+        cohorts = sim.cohorts
+        sample, samples = sim.sample, sim.samples
+        if not sim.synchronous:
+            join = cohorts.join
+            for t in sample_times(sim, i):
+                ev = samples.get(t)  # sim.sample(t), inline
+                yield ev if ev is not None else sample(t)
+                join(t, i)
+            return
+        # synchronous (Joining): every agent samples at every instant. The first agent to ask
+        # for an instant's sample event makes it; the last (n − 1) forgets it, steps them all
+        # and writes the instant's log row, if there is one (the step has checked every state
+        # and input it committed; a run that diverged stops before its row)
+        last = i == len(cohorts.everyone) - 1
+        step, everyone = cohorts.step, cohorts.everyone
+        rows, log_row, snapshot = sim.rows_by_step, sim.log_row, sim.dynamics.snapshot
+        new_sample = sim.sample_event
+        for t in sample_times(sim, i):
+            ev = samples.get(t)
+            if ev is None:
+                ev = samples[t] = new_sample(t)
+            yield ev
+            if last:
+                del samples[t]
+                step(t, everyone)
+                row = rows.get(t)
+                if row is not None and sim.diverged_at is None:
+                    log_row(row, t, snapshot(t))
+
+
+class Joining:
+    """How agents join their instant's cohort, and when its step runs (both cohort engines).
+
+    The step runs at the instant's phase-2 event, with the members in the order they joined.
+    In a synchronous run (no offsets, no jitter) every agent samples at every instant, so the
+    cohort is everyone, in index order, and the step runs as soon as agent n − 1 resumes at the
+    instant's sample event (:meth:`CohortAgent.run`): the other agents' resumes at that event do
+    nothing, so their order does not matter, and nothing scheduled between the sample events
+    (priority 1) and phase 2 (priority 2) of an instant changes a state or a message.
+    """
+
+    sim: Simulation
+
+    def init_joining(self, n: int) -> None:
+        self.everyone = list(range(n))
+        self._members: dict[int, list[int]] = {}
+
+    def step(self, t_ns: int, members: list[int]) -> None:
+        raise NotImplementedError
+
+    def join(self, t_ns: int, i: int) -> None:
+        """Agent i samples at ``t_ns`` (a run with offsets or jitter)."""
+        members = self._members.get(t_ns)
+        if members is None:
+            members = self._members[t_ns] = [i]
+            self.sim.phase2(t_ns).callbacks.append(
+                lambda _ev: self.step(t_ns, self._members.pop(t_ns))
+            )
+        else:
+            members.append(i)

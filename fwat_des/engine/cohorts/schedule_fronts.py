@@ -1,0 +1,203 @@
+"""The two front ends of a synchronous run's scheduled network (:mod:`.schedule`): the same
+calls as :class:`fwat_des.engine.network.Network`, with the payloads in lists
+(:class:`ScheduledNetwork`, the scalar engine) or in arrays (:class:`ScheduledVectorNetwork`,
+the vector engine). A broadcast stores the senders' payloads for the instant; a read applies
+the block's hold changes due by then, then reads the held payloads."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .schedule import NO_IDS, Schedule
+
+
+class ScheduledNetwork(Schedule):
+    """The scalar engine's front end (:mod:`fwat_des.engine.cohorts.scalar`):
+    :class:`fwat_des.engine.network.Network`'s calls, with payloads as they are sent (one per sender
+    and instant) and, per link, the held
+    payload in a list."""
+
+    def __init__(self, sc, topology, t0_ns: int, h_ns: int, end_ns: int, *, sends: bool):
+        super().__init__(sc, topology, t0_ns, h_ns, end_ns, sends=sends)
+        self.held: list[Any] = [None] * self.n_links  # per link: the held payload, or None
+        self.held_k: list[int] = [0] * self.n_links  # per link: the held message's send instant
+        # the payloads sent at instants pay_base, pay_base + 1, ..., n slots per instant (by
+        # sender), kept while a message sent then may still be read; the current instant's
+        # slots start at cur
+        self.pay: list[Any] = []
+        self.pay_base = 0
+        self.cur = 0
+        # the block's hold changes: links, their payloads' slots, their send instants
+        self._ul: list[int] = []
+        self._slot: list[int] = []
+        self._uk: list[int] = []
+        self._ins: dict[int, list[list[int]]] = {}  # id(neighbour lists) -> in-links
+
+    def broadcast_many(self, srcs, adj, seq, t_ns: int, payloads) -> None:
+        """Agents ``srcs`` send their ``payloads`` to their neighbours at ``t_ns``
+        (:meth:`fwat_des.engine.network.Network.broadcast_many`): the block has the messages
+        already; the payloads are kept for their reads."""
+        pay, cur = self.sending(t_ns)
+        for i, payload in zip(srcs, payloads, strict=True):
+            pay[cur + i] = payload
+
+    def held_many(
+        self, dsts, adj, t_ns: int, *, inclusive: bool = True, field: int
+    ) -> list[list[Any]]:
+        """Field ``field`` of the payloads each of ``dsts`` holds from each of its neighbours
+        ``adj[i]`` at ``t_ns`` (arrivals up to ``t_ns``, or strictly before it), in order,
+        skipping those it holds none from (never heard, or heard longer ago than ``max_age``):
+        :meth:`fwat_des.engine.network.Network.held_many`."""
+        held, ins = self.holding(adj, t_ns, inclusive=inclusive)
+        f = field
+        if self.max_age_ns == math.inf:
+            return [[p[f] for p in map(held.__getitem__, ins[i]) if p is not None] for i in dsts]
+        oldest = t_ns - self.max_age_ns
+        t0, h, held_k = self.t0, self.h, self.held_k
+        return [
+            [held[k][f] for k in ins[i] if held[k] is not None and t0 + held_k[k] * h >= oldest]
+            for i in dsts
+        ]
+
+    def sending(self, t_ns: int) -> tuple[list[Any], int]:
+        """Where the payloads sent at ``t_ns`` go: sender i's is ``pay[cur + i]``, for callers
+        that put them there themselves
+        (:meth:`fwat_des.engine.cohorts.scalar.ScalarCohorts.step_fwat`)."""
+        if t_ns != self.cur_t:
+            self._at(t_ns)
+        return self.pay, self.cur
+
+    def holding(self, adj, t_ns: int, *, inclusive: bool = True):
+        """What is held at ``t_ns`` (arrivals up to it, or strictly before): the payload per
+        link (``None``: nothing yet) and, per receiver, the links from its neighbours
+        ``adj[i]``, in neighbour order. Ages are not checked: see :meth:`held_many`."""
+        if t_ns != self.cur_t:
+            self._at(t_ns)
+        upto = self.upd_end[self.rp0 + inclusive]
+        if self.applied < upto:
+            self._apply(upto)
+        ins = self._ins.get(id(adj))
+        if ins is None:
+            ids = self.link_id
+            ins = self._ins[id(adj)] = [[ids[(j, i)] for j in nbrs] for i, nbrs in enumerate(adj)]
+        return self.held, ins
+
+    def _instant(self, k: int) -> None:
+        self.cur = (k - self.pay_base) * self.n
+
+    def _prepare(self, carried: np.ndarray) -> None:
+        t0, h, n = self.t0, self.h, self.n
+        uk = (self.upd_sent - t0) // h
+        # forget the payloads no message still to be read was sent with; room for the block's
+        keep = min(self.k0, int(uk.min())) if len(uk) else self.k0
+        if len(self.fl[1]):
+            keep = min(keep, int(self.fl[1].min() - t0) // h)
+        if keep > self.pay_base:
+            del self.pay[: (keep - self.pay_base) * n]
+            self.pay_base = keep
+        self.pay.extend([None] * ((self.k1 - self.k0) * n))
+        self._ul = self.upd_link.tolist()
+        self._slot = ((uk - self.pay_base) * n + self.banks.src[self.upd_link]).tolist()
+        if self.max_age_ns != math.inf:
+            self._uk = uk.tolist()
+
+    def _apply(self, upto: int) -> None:
+        held, pay, ul, slot = self.held, self.pay, self._ul, self._slot
+        if self.max_age_ns == math.inf:  # (the held messages' ages are never asked)
+            for m in range(self.applied, upto):
+                held[ul[m]] = pay[slot[m]]
+        else:
+            held_k, uk = self.held_k, self._uk
+            for m in range(self.applied, upto):
+                link = ul[m]
+                held[link] = pay[slot[m]]
+                held_k[link] = uk[m]
+        self.applied = upto
+
+    def _forget(self, links: list[int]) -> None:
+        for k in links:
+            self.held[k] = None
+
+
+class ScheduledVectorNetwork(Schedule):
+    """The vector engine's front end (:mod:`fwat_des.engine.cohorts.vector`):
+    :class:`fwat_des.engine.cohorts.network_vec. VectorNetwork`'s calls and arrays (``index``,
+    ``held_x``, ``held_e``, :meth:`usable`), with
+    the block's payloads in arrays, one row per message."""
+
+    def __init__(self, sc, topology, t0_ns, h_ns, end_ns, *, sends: bool):
+        super().__init__(sc, topology, t0_ns, h_ns, end_ns, sends=sends)
+        self.index = self.link_id
+        self.src = self.banks.src
+        L = self.n_links
+        self.held = np.zeros(L, dtype=bool)
+        self.held_sent = np.zeros(L, dtype=np.int64)
+        self.held_x, self.held_e = np.zeros(L), np.zeros(L)
+        # the block's payloads (x, e^s), one row per message: first those in flight at its
+        # start (``_carried``, their ids in order), then its own, in send order
+        self._px, self._pe = np.zeros(0), np.zeros(0)
+        self._carried = NO_IDS
+        self._first = 0  # the block's first message id
+        self._rows = NO_IDS  # the hold changes' payload rows
+        self._width = 0
+
+    def broadcast(self, links, seq, t_ns: int, s, x, e) -> None:
+        """Messages on ``links`` (the instant's, in send order) sent at ``t_ns``, carrying the
+        senders' ``x`` and ``e`` (one entry per link): kept for their reads."""
+        if t_ns != self.cur_t:
+            self._at(t_ns)
+        A = self._width
+        if len(links) != A:
+            raise RuntimeError(f"{len(links)} messages sent at {t_ns} ns, the block has {A}")
+        r = len(self._carried) + (self.rp0 // 2) * A
+        self._px[r : r + A] = x
+        self._pe[r : r + A] = e
+
+    def deliver(self, t_ns: int, *, inclusive: bool = True) -> None:
+        """The hold changes due by the read at ``t_ns`` (phase 2; phase 1 if not inclusive)."""
+        if t_ns != self.cur_t:
+            self._at(t_ns)
+        self._apply(self.upd_end[self.rp0 + inclusive])
+
+    def usable(self, links: np.ndarray, t_ns: int) -> np.ndarray:
+        """Whether the receiver holds a message on each of ``links`` young enough to use."""
+        ok = self.held[links]
+        if not math.isinf(self.max_age_ns):
+            ok &= (t_ns - self.held_sent[links]) <= self.max_age_ns
+        return ok
+
+    def _prepare(self, carried: np.ndarray) -> None:
+        carried = np.sort(carried)
+        C, first = len(carried), self.block_first_id
+        # the carried messages' payloads, from the previous block's rows
+        prev_first, prev_carried = self._first, self._carried
+        rows = np.where(
+            carried >= prev_first,
+            len(prev_carried) + carried - prev_first,
+            np.searchsorted(prev_carried, carried),
+        )
+        self._width = A = 0 if self.block_lost is None else self.block_lost.shape[1]
+        size = C + (self.k1 - self.k0) * A
+        px, pe = np.empty(size), np.empty(size)
+        px[:C], pe[:C] = self._px[rows], self._pe[rows]
+        self._px, self._pe, self._carried, self._first = px, pe, carried, first
+        ids = self.upd_id
+        self._rows = np.where(ids >= first, C + ids - first, np.searchsorted(carried, ids))
+
+    def _apply(self, upto: int) -> None:
+        lo = self.applied
+        if upto <= lo:
+            return
+        links, rows = self.upd_link[lo:upto], self._rows[lo:upto]
+        self.held[links] = True
+        if self.max_age_ns != math.inf:  # (the held messages' ages are never asked)
+            self.held_sent[links] = self.upd_sent[lo:upto]
+        self.held_x[links] = self._px[rows]
+        self.held_e[links] = self._pe[rows]
+        self.applied = upto
+
+    def _forget(self, links: list[int]) -> None:
+        self.held[np.array(links, dtype=np.int64)] = False

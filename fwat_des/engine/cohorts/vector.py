@@ -1,0 +1,205 @@
+"""The vector engine: the samples of one instant, of every agent sampling at it, in one pass.
+
+Agents are SimPy processes here too (:class:`CohortAgent`): each keeps its own clock (offsets,
+jitter, :func:`fwat_des.engine.agent.sample_times`) and, at each of its sample instants, joins that
+instant's *cohort*. The life of one sample — :mod:`fwat_des.engine.agent`'s two phases — is then
+lived by all members together, at the instant's phase-2 event (in a synchronous run, when
+agent n − 1 wakes at the instant's sample event: :class:`Joining`), as numpy operations over them
+(:meth:`Cohorts.step`):
+
+1. *phase 1*: every member's state and its neighbours' (lazy closed forms,
+   :class:`~fwat_des.model.dynamics.SingleIntegratorArrays`); the relative measurements (exact, with
+   noise, or from messages that arrived before t) and their sums s_i, added neighbour by
+   neighbour in neighbour order as ``agent.py`` adds them; the messages, in the order the
+   per-agent engine sends them (``network.broadcast``:
+   :class:`~fwat_des.engine.cohorts.schedule_fronts.ScheduledVectorNetwork` in a synchronous run,
+   :class:`~fwat_des.engine.cohorts.network_vec.VectorNetwork` with offsets or jitter);
+2. the arrivals due at t, zero-delay messages of this instant included (``network.deliver``);
+3. *phase 2*: the law for all members (``Law.inputs``), the guards, the divergence check,
+   and the commit of the held inputs.
+
+Doing every member's phase 1 at the phase-2 event changes nothing: phase 1 reads states at t
+(closed forms, order-free) and messages that arrived strictly before t, and nothing between
+the sample events (priority 1) and the phase-2 event (priority 2) of one instant changes
+either. The numbers are the per-agent engine's, bit for bit (``tests/test_engines.py`` runs
+both on the same scenarios); only the cost differs: a few dozen numpy operations per instant
+instead of a few Python calls per message.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, cast
+
+import numpy as np
+
+from ...model.dynamics import SingleIntegratorArrays
+from ...model.laws import exps
+from ...model.streams import StreamBank
+from .banks import bank_block
+from .base import Joining
+from .network_vec import VectorNetwork
+from .schedule import directed_pairs
+from .schedule_fronts import ScheduledVectorNetwork
+
+if TYPE_CHECKING:
+    from ...model.laws import VectorLaw
+    from ..simulation import Simulation
+
+
+class _Neighbourhood:
+    """One graph's neighbour lists as padded arrays (agents × max degree): ``nb`` (a pad is
+    the agent itself, so a pad's exact relative state is 0), ``ok`` (real neighbours), the
+    links out of and into each agent, and the send order (agent, then neighbour)."""
+
+    def __init__(self, adj: list[list[int]], net: VectorNetwork | ScheduledVectorNetwork):
+        n = len(adj)
+        self.n = n
+        self.deg = np.array([len(a) for a in adj], dtype=np.int64)
+        self.dmax = k = int(self.deg.max()) if n else 0
+        self.nb = np.repeat(np.arange(n, dtype=np.int64)[:, None], k, axis=1)
+        self.out_link = np.full((n, k), -1, dtype=np.int64)
+        self.in_link = np.full((n, k), -1, dtype=np.int64)
+        index = net.index
+        for i, row in enumerate(adj):
+            for c, j in enumerate(row):
+                self.nb[i, c] = j
+                self.out_link[i, c] = index[(i, j)]
+                self.in_link[i, c] = index[(j, i)]
+        self.ok = np.arange(k)[None, :] < self.deg[:, None]
+        self._all = np.arange(n, dtype=np.int64)
+        self._full = _Members(self, None)
+
+    def of(self, members: np.ndarray) -> _Members:
+        """The arrays restricted to ``members`` (in their order)."""
+        if len(members) == self.n and np.array_equal(members, self._all):
+            return self._full
+        return _Members(self, members)
+
+
+class _Members:
+    """A cohort's rows of a :class:`_Neighbourhood` (the whole arrays for every agent)."""
+
+    def __init__(self, hood: _Neighbourhood, M: np.ndarray | None):
+        def rows(a: np.ndarray) -> np.ndarray:
+            return a if M is None else a[M]
+
+        self.nb, self.ok, self.deg = rows(hood.nb), rows(hood.ok), rows(hood.deg)
+        self.in_link = rows(hood.in_link)
+        self.send_row, send_col = np.nonzero(self.ok)  # member order, then neighbour order
+        self.send_link = rows(hood.out_link)[self.send_row, send_col]
+
+
+class Cohorts(Joining):
+    """The vector engine's shared state and the step of one instant."""
+
+    def __init__(self, sim: Simulation):
+        sc = sim.scenario
+        self.sim = sim
+        n = sc.agents.n
+        topo = sim.topology
+        h = sim.h_ns
+        samples = (sim.end_ns - sim.t0_ns) // h + 2
+        self.law = cast("VectorLaw", sim.law)  # (choose_engine: vector_runs(law))
+        self.by_messages = sc.sensing.mode == "messages"
+        self.sends = self.law.sends or self.by_messages
+        # a synchronous run's network is worked out ahead (fwat_des.engine.cohorts.schedule); a
+        # partial cohort's (offsets, jitter) instant by instant
+        # (fwat_des.engine.cohorts.network_vec)
+        self.network: ScheduledVectorNetwork | VectorNetwork
+        if sim.synchronous:
+            self.network = ScheduledVectorNetwork(
+                sc, topo, sim.t0_ns, h, sim.end_ns, sends=self.sends
+            )
+        else:
+            self.network = VectorNetwork(sc, directed_pairs(topo), samples)
+        self.noise = sc.sensing.noise
+        self.noise_bank = None
+        if self.noise > 0:
+            dmax = max(topo.max_degree(), 1)
+            block = max(bank_block(n, samples * dmax), dmax)
+            ids = np.arange(n).reshape(n, 1)
+            self.noise_bank = StreamBank(
+                sc.seed, "noise", ids, lambda r, out: r.standard_normal(out=out), block
+            )
+        self.seq = np.zeros(n, dtype=np.int64)
+        self.max_abs = np.zeros(n)
+        self._hoods: dict[int, _Neighbourhood] = {}
+        self._everyone = np.arange(n, dtype=np.int64)
+        self.init_joining(n)
+
+    def dynamics(self, initial, t0_ns: int) -> SingleIntegratorArrays:
+        self.dyn = SingleIntegratorArrays(initial, t0_ns)
+        return self.dyn
+
+    def hood(self, t_ns: int) -> _Neighbourhood:
+        adj = self.sim.topology.neighbours(t_ns)
+        hood = self._hoods.get(id(adj))
+        if hood is None:
+            hood = self._hoods[id(adj)] = _Neighbourhood(adj, self.network)
+        return hood
+
+    def step(self, t_ns: int, members: list[int]) -> None:
+        if members is self.everyone:
+            M = self._everyone
+        else:
+            M = np.fromiter(members, dtype=np.int64)
+        # overflow and NaN are results here (reported as divergence), not warnings
+        with np.errstate(all="ignore"):
+            self._step(t_ns, M)
+
+    def _step(self, t: int, M: np.ndarray) -> None:
+        sim, net, law = self.sim, self.network, self.law
+        hood = self.hood(t)
+        g = hood.of(M)
+        m, k = len(M), hood.dmax
+        xt = self.dyn.values(t)
+        xi = xt[M]
+        # phase 1: sense ---------------------------------------------------------------
+        if self.by_messages:
+            net.deliver(t, inclusive=False)
+            ok = g.ok & net.usable(g.in_link, t) if k else g.ok
+            rel = net.held_x[g.in_link] - xi[:, None] if k else np.zeros((m, 0))
+            count = ok.sum(axis=1)
+        else:
+            ok = g.ok
+            rel = xt[g.nb] - xi[:, None]
+            count = g.deg
+        exact_pads = not self.by_messages and self.noise_bank is None
+        if self.noise_bank is not None and k and count.max() > 0:
+            draws = self.noise_bank.take(M, count)
+            col = np.cumsum(ok, axis=1) - 1 if self.by_messages else np.arange(k)[None, :]
+            col = np.clip(np.broadcast_to(col, (m, k)), 0, draws.shape[1] - 1)
+            rel = rel + self.noise * np.take_along_axis(draws, col, axis=1)
+        if not (exact_pads and np.isfinite(rel).all()):
+            rel = np.where(ok, rel, 0.0)
+        # a pad's term is exactly 0.0 now, and x + 0.0 == x: the sums are agent.py's, which
+        # adds the terms one by one, in neighbour order, to 0.0
+        s = np.zeros(m)
+        for c in range(k):
+            s += rel[:, c]
+        es = exps(s) if law.uses_exp else None
+        # phase 1: send ----------------------------------------------------------------
+        if self.sends and len(g.send_row):
+            r = g.send_row
+            e = es[r] if es is not None else np.zeros(len(r))
+            net.broadcast(g.send_link, self.seq[M][r], t, s[r], xi[r], e)
+        self.seq[M] += 1
+        # phase 2: read what is held, compute, hold ---------------------------------------
+        if law.sends and k:
+            net.deliver(t, inclusive=True)
+            rok = g.ok & net.usable(g.in_link, t)
+            esj = net.held_e[g.in_link]
+        else:
+            rok, esj = np.zeros((m, 0), dtype=bool), np.zeros((m, 0))
+        u = law.inputs(t, s, es, count, rok, esj)
+        if t >= sim.freeze_ns:
+            u = np.zeros(m)
+        elif sim.input_limit is not None:
+            u = np.clip(u, -sim.input_limit, sim.input_limit)
+        good = np.isfinite(u) & np.isfinite(xi) & (np.abs(xi) <= sim.blowup)
+        if not good.all():
+            b = int(np.argmin(good))
+            sim.diverge(t, f"agent {M[b]}: u = {float(u[b]):.6g}, x = {float(xi[b]):.6g}")
+            M, u, xi = M[good], u[good], xi[good]
+        self.max_abs[M] = np.maximum(self.max_abs[M], np.abs(u))
+        self.dyn.commit_many(M, t, xi, u)

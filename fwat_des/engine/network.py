@@ -1,0 +1,359 @@
+"""The network: delay and loss models, per-directed-link state, mailboxes, the message log.
+
+The life of one message, all in this file:
+
+1. **send** (:meth:`Network.broadcast`, called by the sender at its sample instant, to each
+   current neighbour): the link draws a delay (always, so the delay stream never depends on
+   losses) and a loss decision (Gilbert–Elliott advances once per message). A message sent
+   in one of the link's *outages* (``network.outages``, ``network.links.*.outages``: a loss
+   burst with p = 1) is lost whatever the draw. A lost message is logged ``lost``; otherwise
+   it goes into the link's ``pending`` list stamped with ``arrives_at = sent_at + delay`` —
+   data, not a SimPy event.
+2. **arrival** is processed lazily, in arrival order, whenever the receiver reads the link
+   (:meth:`Link.deliver_until`), when the link is removed, or when the run ends. A message
+   newer (by send time) than everything delivered before on this link becomes the held one
+   (``delivered``); an older one is discarded (``stale``).
+3. **link removed** while the message is in flight (:meth:`Network.remove_edge`): arrivals
+   before the removal instant are delivered first, the receiver forgets the held message, and
+   what is still in flight is dropped (``link_down``) or, with ``on_link_removed = "deliver"``,
+   left to arrive.
+4. **end of run** (:meth:`Network.finish`): arrivals up to the stop time are delivered; the
+   rest are ``in_flight``.
+
+Timing of same-instant messages: a message arriving exactly at a sample instant is delivered
+*between* the two phases of that instant (after the senders of phase 1, before anyone computes
+in phase 2): phase-1 reads see arrivals strictly before now, phase-2 reads arrivals up to now.
+Only sensing by messages reads in phase 1; otherwise a zero-delay message on a link with
+nothing in flight is delivered as it is sent — the same held message, status and time, without
+a trip through ``pending`` (the ideal network of the paper's examples).
+"""
+
+from __future__ import annotations
+
+import math
+from array import array
+from bisect import insort
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ..model.clock import NS_PER_S, to_ns
+from ..model.links import DELAYS, LOSSES
+from ..model.streams import stream
+from ..scenario.schema import Scenario
+
+STATUSES = ("delivered", "lost", "stale", "link_down", "in_flight")
+DELIVERED, LOST, STALE, LINK_DOWN, IN_FLIGHT = range(5)
+
+
+# ---------------------------------------------------------------------------------------------
+# the message log: one row of 6 integers per message (48 bytes), made columns at the end
+
+
+class MessageLog:
+    """Every message sent, as rows ``(src, dst, seq, sent_at, arrives_at, status)`` of one flat
+    integer array; or, with ``record=False``, only the counts. A message's id is the index of
+    its status in ``rows``: its status changes in place."""
+
+    WIDTH = 6
+
+    def __init__(self, record: bool):
+        self.record = record
+        self.counts = [0] * len(STATUSES)
+        self.sent = 0
+        self.rows = array("q")
+
+    def set_status(self, msg_id: int, old: int, new: int) -> None:
+        self.counts[old] -= 1
+        self.counts[new] += 1
+        if msg_id >= 0:
+            self.rows[msg_id] = new
+
+    def frame(self) -> pd.DataFrame:
+        r = np.frombuffer(self.rows, dtype=np.int64) if self.rows else np.zeros(0, np.int64)
+        r = r.reshape(-1, self.WIDTH)
+        # copies: the table must not pin the array
+        return message_frame(
+            r[:, 0].astype(np.int32),
+            r[:, 1].astype(np.int32),
+            r[:, 2].copy(),
+            r[:, 3].copy(),
+            r[:, 4].copy(),
+            r[:, 5].astype(np.int8),
+        )
+
+
+def message_frame(src, dst, seq, sent_at, arrives_at, status) -> pd.DataFrame:
+    """The ``messages`` table from the log's integer columns, which the table may
+    keep (not copied: tens of millions of rows)."""
+    arrives = arrives_at / NS_PER_S
+    arrives[(status != DELIVERED) & (status != STALE)] = np.nan
+    columns = {
+        "src": src.astype(np.int64),
+        "dst": dst.astype(np.int64),
+        "seq": np.asarray(seq, dtype=np.int64),
+        "sent_at": sent_at / NS_PER_S,
+        "arrives_at": arrives,
+        "status": pd.Categorical.from_codes(status, categories=pd.Index(STATUSES), validate=False),
+    }
+    return pd.DataFrame(columns, copy=False)  # (copy=True would stack same-typed columns)
+
+
+# ---------------------------------------------------------------------------------------------
+# links
+
+
+def _arrival_order(m: tuple) -> tuple[int, int]:
+    return m[0], m[1]
+
+
+def link_specs(net, override) -> tuple[Any, Any]:
+    """A directed link's (delay, loss) specs: its ``[[network.links]]`` override's, else the
+    ``[network]`` defaults."""
+    if override is None:
+        return net.delay, net.loss
+    delay = override.delay if override.delay is not None else net.delay
+    return delay, override.loss if override.loss is not None else net.loss
+
+
+def outages_ns(sc: Scenario) -> dict[tuple[int, int] | None, list[tuple[int, int]]]:
+    """``network.outages`` (key None: every link) and each link's own, in integer ns."""
+    out: dict[tuple[int, int] | None, list[tuple[int, int]]] = {}
+    if sc.network.outages:
+        out[None] = [(to_ns(a), to_ns(b)) for a, b in sc.network.outages]
+    for lk in sc.network.links:
+        if lk.outages:
+            out[(lk.src, lk.dst)] = [(to_ns(a), to_ns(b)) for a, b in lk.outages]
+    return out
+
+
+#: messages whose fates (delay, loss) a link draws at a time
+FATE_BLOCK = 256
+
+
+class Link:
+    """One directed link src → dst: its models, its messages in flight, the held message."""
+
+    __slots__ = (
+        "src",
+        "dst",
+        "delay",
+        "loss",
+        "outages",
+        "fates",
+        "next_fate",
+        "pending",
+        "held_sent",
+        "held",
+        "newest_sent",
+    )
+
+    def __init__(self, src: int, dst: int, delay, loss, outages=()):
+        self.src = src
+        self.dst = dst
+        self.delay = delay
+        self.loss = loss
+        self.outages = tuple(outages)  # [start, end) in ns: every message sent is lost
+        self.fates = array("q")  # the next messages' fates (:meth:`fate`), from next_fate on
+        self.next_fate = 0
+        self.pending: list[tuple[int, int, Any, int]] = []  # (arrives, sent, payload, id)
+        self.held: Any = None  # payload of the held (newest delivered) message, or None
+        self.held_sent = 0
+        self.newest_sent = -(2**62)  # send time of the newest message ever delivered
+
+    def fate(self) -> int:
+        """The next message's fate by the link's models: its delay in ns, or ``~delay`` (< 0)
+        if the loss model loses it. Both are drawn for every message, so that neither stream
+        depends on the other; they are drawn :data:`FATE_BLOCK` messages at a time."""
+        k = self.next_fate
+        if k == len(self.fates):
+            d = self.delay.block_ns(FATE_BLOCK)
+            self.fates = array("q", np.where(self.loss.block(FATE_BLOCK), ~d, d).tobytes())
+            k = 0
+        self.next_fate = k + 1
+        return self.fates[k]
+
+    def deliver_until(self, t_ns: int, log: MessageLog, *, inclusive: bool = True) -> None:
+        """Process, in arrival order, the messages arriving before (or at) ``t_ns``.
+
+        ``pending`` is kept sorted by (arrival, send time), so the due messages are a prefix.
+        """
+        pending = self.pending
+        limit = t_ns if inclusive else t_ns - 1
+        if not pending or pending[0][0] > limit:
+            return
+        if pending[-1][0] <= limit:
+            due, self.pending = pending, []
+        else:
+            k = 1
+            while pending[k][0] <= limit:
+                k += 1
+            due, self.pending = pending[:k], pending[k:]
+        counts, rows = log.counts, log.rows
+        for _arrives, sent, payload, msg_id in due:
+            if sent > self.newest_sent:
+                self.newest_sent = sent
+                self.held_sent = sent
+                self.held = payload
+                new = DELIVERED
+            else:
+                new = STALE
+            counts[IN_FLIGHT] -= 1  # MessageLog.set_status, inline: once per message
+            counts[new] += 1
+            if msg_id >= 0:
+                rows[msg_id] = new
+
+
+class Network:
+    """All directed links of the scenario, created on first use."""
+
+    def __init__(self, sc: Scenario):
+        self.seed = sc.seed
+        self.net = sc.network
+        self.overrides = {(lk.src, lk.dst): lk for lk in sc.network.links}
+        self.drop_on_removal = sc.network.on_link_removed == "drop"
+        self.max_age_ns = math.inf if math.isinf(sc.network.max_age) else to_ns(sc.network.max_age)
+        self.log = MessageLog(sc.log.messages)
+        self.outages = outages_ns(sc)
+        # a zero-delay message to a link with nothing in flight is delivered as it is sent
+        # when nothing reads a link between the two phases of an instant (module docstring)
+        self.deliver_at_send = sc.sensing.mode != "messages"
+        self.links: dict[tuple[int, int], Link] = {}
+        # inbox[i][j] is the link j → i
+        self.inbox: list[dict[int, Link]] = [{} for _ in range(sc.agents.n)]
+        # _out[i]: (the neighbour list i last broadcast to, its links i → j in that order)
+        self._out: list[tuple[list[int], list[Link]] | None] = [None] * sc.agents.n
+
+    def link(self, src: int, dst: int) -> Link:
+        link = self.links.get((src, dst))
+        if link is None:
+            dspec, lspec = link_specs(self.net, self.overrides.get((src, dst)))
+            dcls, lcls = DELAYS[dspec.model], LOSSES[lspec.model]
+            delay = dcls(dspec, stream(self.seed, "delay", src, dst) if dcls.uses_rng else None)
+            loss = lcls(lspec, stream(self.seed, "loss", src, dst) if lcls.uses_rng else None)
+            jams = self.outages.get(None, []) + self.outages.get((src, dst), [])
+            link = Link(src, dst, delay, loss, jams)
+            self.links[(src, dst)] = link
+            self.inbox[dst][src] = link
+        return link
+
+    def broadcast(self, src: int, dsts: list[int], seq: int, t_ns: int, payload: Any) -> None:
+        """Agent ``src`` sends ``payload`` to each of its current neighbours ``dsts``, in order:
+        each message's fate is drawn, it is logged, and unless lost it joins its link's
+        ``pending`` list, sorted by (arrival, send time)."""
+        # the links of one neighbour list, found once: topology keeps one list per graph
+        out = self._out[src]
+        if out is None or out[0] is not dsts:
+            out = (dsts, [self.links.get((src, d)) or self.link(src, d) for d in dsts])
+            self._out[src] = out
+        log = self.log
+        counts, rows = log.counts, log.rows if log.record else None
+        at_send = self.deliver_at_send
+        log.sent += len(dsts)
+        for link in out[1]:
+            k = link.next_fate  # link.fate(), inline
+            fates = link.fates
+            if k == len(fates):
+                fate = link.fate()
+            else:
+                link.next_fate = k + 1
+                fate = fates[k]
+            # the fate is drawn even in an outage: the streams never shift
+            if fate < 0 or (link.outages and any(a <= t_ns < b for a, b in link.outages)):
+                status = LOST
+                arrives = t_ns + (~fate if fate < 0 else fate)
+            elif fate == 0 and at_send and not link.pending:
+                status = DELIVERED  # deliver_until's, now: it is the newest ever sent
+                arrives = t_ns
+                link.newest_sent = link.held_sent = t_ns
+                link.held = payload
+            else:
+                status = IN_FLIGHT
+                arrives = t_ns + fate
+            counts[status] += 1
+            if rows is not None:  # the log's row; the status is its last field
+                rows.extend((src, link.dst, seq, t_ns, arrives, status))
+            if status != IN_FLIGHT:
+                continue
+            msg = (arrives, t_ns, payload, len(rows) - 1 if rows is not None else -1)
+            pending = link.pending
+            # sends on a link are strictly increasing in time, so a message arriving no
+            # earlier than the last goes last
+            if not pending or pending[-1][0] <= arrives:
+                pending.append(msg)
+            else:
+                insort(pending, msg, key=_arrival_order)
+
+    def broadcast_many(self, srcs, adj, seq, t_ns: int, payloads) -> None:
+        """:meth:`broadcast` of each of ``srcs`` with neighbours, in order: ``adj[i]``,
+        ``seq[i]`` and its payload (the scalar engine's cohorts)."""
+        for i, payload in zip(srcs, payloads, strict=True):
+            if adj[i]:
+                self.broadcast(i, adj[i], seq[i], t_ns, payload)
+
+    def held_many(self, dsts, adj, t_ns: int, *, inclusive: bool = True, field: int):
+        """Field ``field`` of the payloads of :meth:`held_all`, for each of ``dsts`` from its
+        neighbours ``adj[i]``, in order."""
+        return [
+            [p[field] for p in self.held_all(i, adj[i], t_ns, inclusive=inclusive)] for i in dsts
+        ]
+
+    def held_all(self, dst: int, srcs, t_ns: int, *, inclusive: bool = True) -> list[Any]:
+        """The payloads ``dst`` holds from each of ``srcs`` at ``t_ns``, in order, skipping
+        those it holds none from (never heard, or heard longer ago than ``max_age``)."""
+        inbox, max_age = self.inbox[dst], self.max_age_ns
+        limit = t_ns if inclusive else t_ns - 1
+        out = []
+        for src in srcs:
+            link = inbox.get(src)
+            if link is None:
+                continue
+            pending = link.pending
+            if pending and pending[0][0] <= limit:
+                link.deliver_until(t_ns, self.log, inclusive=inclusive)
+            held = link.held
+            if held is not None and t_ns - link.held_sent <= max_age:
+                out.append(held)
+        return out
+
+    def remove_edges(self, edges: list[tuple[int, int]], t_ns: int) -> None:
+        for i, j in edges:
+            self.remove_edge(i, j, t_ns)
+
+    def remove_edge(self, i: int, j: int, t_ns: int) -> None:
+        """The undirected edge {i, j} disappears at ``t_ns``."""
+        for src, dst in ((i, j), (j, i)):
+            link = self.links.get((src, dst))
+            if link is None:
+                continue
+            link.deliver_until(t_ns, self.log, inclusive=False)
+            link.held = None  # the receiver forgets its neighbour's message
+            if self.drop_on_removal and link.pending:
+                for _a, _s, _p, msg_id in link.pending:
+                    self.log.set_status(msg_id, IN_FLIGHT, LINK_DOWN)
+                link.pending = []
+
+    def finish(self, t_ns: int) -> None:
+        """Deliver what arrives by ``t_ns``; whatever is still travelling stays in flight."""
+        for link in self.links.values():
+            link.deliver_until(t_ns, self.log, inclusive=True)
+
+    def counts(self) -> dict[str, int]:
+        return message_counts(self.log)
+
+
+def message_counts(log) -> dict[str, int]:
+    """The message metrics from a log's ``sent`` and ``counts`` by status."""
+    c = log.counts
+    return {
+        "messages_sent": log.sent,
+        "messages_delivered": c[DELIVERED],
+        "messages_lost": c[LOST],
+        "messages_stale": c[STALE],
+        "messages_link_down": c[LINK_DOWN],
+        "messages_in_flight": c[IN_FLIGHT],
+    }
+
+
+__all__ = ["Network", "Link", "MessageLog", "STATUSES"]

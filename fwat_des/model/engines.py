@@ -1,0 +1,82 @@
+"""The engines and what each can run: the rule ``simulate(engine="auto")`` follows.
+
+Three engines live the same life of a sample and give the same numbers, bit for bit
+(:mod:`fwat_des.engine`): ``"agents"`` runs any dynamics and any law; ``"scalar"`` single
+integrators with a first-order law; ``"vector"`` single integrators with a law that has a
+vectorised form (``inputs``). ``"auto"`` takes, for synchronous sampling (no offsets, no
+jitter), the vector engine from :data:`VECTOR_MIN_AGENTS` agents on and the scalar engine
+below (or for the other first-order laws); the agents engine otherwise.
+
+Plain functions of a scenario and its law (duck-typed): the load-time size estimate, the
+command line and the engine all read the same rule.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+#: the values of ``simulate(engine=...)`` and ``fwat-des run --engine``
+ENGINES = ("auto", "agents", "scalar", "vector")
+#: below this many agents the per-agent engine is faster than numpy's per-call overhead
+VECTOR_MIN_AGENTS = 16
+
+
+def synchronous(sc: Any) -> bool:
+    """Every agent samples at t0 + k·h exactly: no offsets, no jitter."""
+    return sc.sampling.offsets == "zero" and sc.sampling.jitter == 0
+
+
+def vector_runs(law: Any, sc: Any) -> bool:
+    """Whether the vector engine runs this scenario: single integrators, a law with
+    ``inputs``."""
+    return sc.agents.dynamics == "single" and hasattr(law, "inputs")
+
+
+def scalar_runs(law: Any, sc: Any) -> bool:
+    """Whether the scalar engine runs this scenario: single integrators, a first-order law."""
+    return sc.agents.dynamics == "single" and law.order == 1
+
+
+def choose_engine(sc: Any, law: Any, engine: str) -> str:
+    """The engine that runs ``sc`` for ``simulate(engine=engine)``; ValueError for an engine
+    that cannot run it as written (never a silent substitute)."""
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {', '.join(ENGINES)}, not {engine!r}")
+    fits = vector_runs(law, sc)
+    if engine == "vector" and not fits:
+        from .laws import vector_laws_text
+
+        raise ValueError(
+            f"the vector engine runs single integrators with the {vector_laws_text()} law; "
+            f"this scenario has {sc.agents.dynamics} agents and law {sc.protocol.law}"
+        )
+    if engine == "scalar" and not scalar_runs(law, sc):
+        raise ValueError(
+            "the scalar engine runs single integrators with a first-order law; "
+            f"this scenario has {sc.agents.dynamics} agents and law {sc.protocol.law}"
+        )
+    if engine == "auto":
+        sync = synchronous(sc)
+        if fits and sync and sc.agents.n >= VECTOR_MIN_AGENTS:
+            return "vector"
+        return "scalar" if sync and scalar_runs(law, sc) else "agents"
+    return engine
+
+
+def why_engine(sc: Any, law: Any) -> str:
+    """Which engine ``auto`` takes for ``sc``, and why (a line of ``fwat-des check``)."""
+    from .laws import vector_laws_text
+
+    engine = choose_engine(sc, law, "auto")
+    if engine == "vector":
+        return "engine: vector (each instant's samples in one numpy pass; the default here)"
+    if engine == "scalar":
+        why = (
+            f"below {VECTOR_MIN_AGENTS} synchronous agents"
+            if vector_runs(law, sc)
+            else f"the vector engine runs {vector_laws_text()}"
+        )
+        return f"engine: scalar (each instant's samples in one Python pass; {why})"
+    if sc.agents.dynamics == "single":
+        return "engine: agents (unsynchronised clocks: each agent samples on its own)"
+    return "engine: agents (the scalar and vector engines run single integrators)"

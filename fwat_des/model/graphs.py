@@ -1,0 +1,287 @@
+"""Named graphs and the topology schedule (graph at t, switches, empty intervals); their
+spectra come from :mod:`fwat_des.model.spectra`."""
+
+from __future__ import annotations
+
+import bisect
+import itertools
+import random
+import time
+from dataclasses import dataclass
+from functools import cached_property
+from typing import TYPE_CHECKING
+
+import networkx as nx
+import numpy as np
+
+from .clock import to_ns, to_s
+from .errors import ScenarioError, path_key
+from .spectra import Eigenvalue, Spectrum, is_connected, lambda2, lambda_max, spectrum
+from .streams import name_id, stream
+
+if TYPE_CHECKING:
+    from ..scenario.schema import Scenario
+
+Edge = tuple[int, int]
+
+
+def build_graph(name: str, spec, n: int, seed: int) -> frozenset[Edge]:
+    """The undirected edge set ``{(i, j): i < j}`` of a named graph.
+
+    A random generator without its own ``seed`` draws from the scenario's stream keyed
+    ``("graph", crc32(name))``.
+    """
+    if getattr(spec, "edges", None) is not None:  # an explicit edge list, else a generator
+        return frozenset((min(i, j), max(i, j)) for i, j in spec.edges)
+    key = (name, spec.model_dump_json(), n, seed)
+    edges = _GENERATED.get(key)
+    if edges is None:
+        if len(_GENERATED) >= 64:
+            _GENERATED.clear()
+        edges = _GENERATED[key] = _generate(name, spec, n, seed)
+    return edges
+
+
+#: generated graphs, remembered: a scenario's graphs are built by its checks and again by each
+#: run (a 10 000-agent random regular graph takes networkx ~0.3 s)
+_GENERATED: dict[tuple[str, str, int, int], frozenset[Edge]] = {}
+
+
+def _generate(name: str, spec, n: int, seed: int) -> frozenset[Edge]:
+    gen = spec.generator
+    if gen == "cycle":
+        return frozenset(_path_edges(n)) | ({(0, n - 1)} if n > 2 else set())
+    if gen == "path":
+        return frozenset(_path_edges(n))
+    if gen == "complete":
+        return frozenset(itertools.combinations(range(n), 2))
+    if gen == "star":
+        return frozenset((0, j) for j in range(1, n))
+    own = spec.seed
+    if own is None:
+        own = int(stream(seed, "graph", name_id(name)).integers(0, 2**31 - 1))
+    if gen == "erdos_renyi":
+        return gnp_edges(n, spec.p, own)
+    if gen == "random_regular":
+        g = nx.random_regular_graph(spec.d, n, seed=_Deadline(own, name, spec.d, n))
+    elif gen == "random_geometric":
+        g = nx.random_geometric_graph(n, spec.radius, seed=own)
+    else:  # pragma: no cover - the schema admits no other
+        raise ValueError(gen)
+    return frozenset((min(i, j), max(i, j)) for i, j in g.edges() if i != j)
+
+
+#: seconds a random regular graph may take to draw, beyond 10 µs an edge (networkx's own
+#: rate): its generator restarts until a pairing works, which for d near n takes hours
+REGULAR_TIME_LIMIT_S = 60.0
+
+
+class _Deadline(random.Random):
+    """``random.Random(seed)`` (networkx draws from it exactly as from the int seed) that
+    raises :class:`ScenarioError` once the draw has taken too long: networkx calls
+    ``shuffle`` once per pairing pass and per restart."""
+
+    def __init__(self, seed: int, name: str, d: int, n: int):
+        super().__init__(seed)
+        self.where = (name, d, n)
+        self.deadline = time.monotonic() + REGULAR_TIME_LIMIT_S + 1e-5 * n * d / 2
+
+    def shuffle(self, x) -> None:
+        if time.monotonic() > self.deadline:
+            name, d, n = self.where
+            message = (
+                f"no {d}-regular graph on n = {n} agents drawn in {REGULAR_TIME_LIMIT_S:g} s "
+                "(networkx's generator restarts ever more often as d nears n); use a smaller d"
+            )
+            raise ScenarioError([(f"topology.graphs.{path_key(name)}.d", message)])
+        super().shuffle(x)
+
+
+def _path_edges(n: int):
+    return zip(range(n - 1), range(1, n), strict=True)
+
+
+def gnp_edges(n: int, p: float, seed: int) -> frozenset[Edge]:
+    """The edges of ``networkx.gnp_random_graph(n, p, seed=seed)``, drawn in numpy.
+
+    networkx draws ``random.Random(seed).random()`` for every pair ``(i, j)``, i < j, in
+    lexicographic order, and keeps the pair when the draw is < p: n(n − 1)/2 draws in Python
+    (10 minutes at n = 10⁵). ``numpy.random.RandomState([seed])`` is the same Mersenne Twister
+    seeded the same way (``init_by_array`` of the seed's 32-bit words) and ``random_sample``
+    makes its doubles as ``random()`` does, so the same draws come out a row at a time, ~20
+    times faster, and give the same graph (tests/test_spectra.py compares them).
+    """
+    if p <= 0:
+        return frozenset()
+    if p >= 1:
+        return frozenset(itertools.combinations(range(n), 2))
+    draws = np.random.RandomState([seed])  # a private stream, as networkx's own
+    edges: list[Edge] = []
+    for i in range(n - 1):
+        kept = np.flatnonzero(draws.random_sample(n - 1 - i) < p)
+        if len(kept):
+            edges.extend(zip(itertools.repeat(i), (kept + (i + 1)).tolist(), strict=False))
+    return frozenset(edges)
+
+
+@dataclass(frozen=True)
+class Segment:
+    """A half-open interval ``[start_ns, stop_ns)`` with one graph in force."""
+
+    start_ns: int
+    stop_ns: int
+    graph: str | None  # the scheduled graph's name
+    empty: bool  # inside an empty interval: no edges whatever the schedule
+
+
+class Topology:
+    """The piecewise-constant topology over ``[t0, end]``.
+
+    ``neighbours(t_ns)`` is the list of sorted neighbour lists in force at ``t_ns`` (a switch
+    takes effect at its instant). ``segments`` lists every interval; ``changes`` the instants
+    where the edge set or the schedule changes.
+    """
+
+    def __init__(self, scenario: Scenario):
+        sc = scenario
+        n = sc.agents.n
+        self.n = n
+        t0, end = to_ns(sc.time.t0), to_ns(sc.time.end_time)
+        self.graphs: dict[str, frozenset[Edge]] = {
+            name: build_graph(name, spec, n, sc.seed) for name, spec in sc.topology.graphs.items()
+        }
+        steps = _schedule_steps(sc, t0, end)
+        self.used_graphs: list[str] = list(dict.fromkeys(name for _, name in steps))
+        empties = sorted((to_ns(a), to_ns(b)) for a, b in sc.topology.empty_intervals)
+        instants = {t for t, _ in steps} | {t for iv in empties for t in iv}
+        cuts = sorted(t for t in instants if t0 <= t <= end) + [max(end, t0) + 1]
+        step_times = [t for t, _ in steps]
+        in_empty = _union(empties)
+        empty_starts = [s for s, _ in in_empty]
+        segs: list[Segment] = []
+        for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+            name = steps[bisect.bisect_right(step_times, a) - 1][1]
+            k = bisect.bisect_right(empty_starts, a) - 1  # the last union interval from ≤ a
+            empty = k >= 0 and a < in_empty[k][1]
+            if segs and segs[-1].graph == name and segs[-1].empty == empty:
+                segs[-1] = Segment(segs[-1].start_ns, b, name, empty)
+            else:
+                segs.append(Segment(a, b, name, empty))
+        self.segments = segs
+        self.starts = [s.start_ns for s in segs]
+        self._adj = {name: _adjacency(edges, n) for name, edges in self.graphs.items()}
+        self._no_edges: list[list[int]] = [[] for _ in range(n)]
+        self.empty_intervals_ns = empties
+        self._last: tuple[int, int, list[list[int]]] = (0, 0, self._no_edges)
+
+    def segment_index(self, t_ns: int) -> int:
+        return max(bisect.bisect_right(self.starts, t_ns) - 1, 0)
+
+    def neighbours_of_segment(self, k: int) -> list[list[int]]:
+        seg = self.segments[k]
+        return self._no_edges if seg.empty or seg.graph is None else self._adj[seg.graph]
+
+    def neighbours(self, t_ns: int) -> list[list[int]]:
+        # every agent asks at every sample: remember the segment of the last answer
+        lo, hi, adj = self._last
+        if lo <= t_ns < hi:
+            return adj
+        k = self.segment_index(t_ns)
+        seg = self.segments[k]
+        adj = self.neighbours_of_segment(k)
+        if seg.start_ns <= t_ns < seg.stop_ns:
+            self._last = (seg.start_ns, seg.stop_ns, adj)
+        return adj
+
+    def edges_of_segment(self, k: int) -> frozenset[Edge]:
+        seg = self.segments[k]
+        return frozenset() if seg.empty or seg.graph is None else self.graphs[seg.graph]
+
+    def edges_at(self, t_ns: int) -> frozenset[Edge]:
+        return self.edges_of_segment(self.segment_index(t_ns))
+
+    @cached_property
+    def spectra(self) -> dict[str, Spectrum]:
+        """λ2, λmax and connectedness of every graph, scheduled or not (``check``'s report)."""
+        return {name: spectrum(edges, self.n) for name, edges in self.graphs.items()}
+
+    def lambda2(self, name: str) -> Eigenvalue:
+        """λ2 of graph ``name`` (computed once per distinct edge set)."""
+        return lambda2(self.graphs[name], self.n)
+
+    def connected(self, name: str) -> bool:
+        return self.n <= 1 or is_connected(self.graphs[name], self.n)
+
+    def lambda2_min(self) -> float:
+        """λ̄2: the smallest λ2 over the schedule's non-empty graphs (0 if none); where a λ2
+        could not be computed to tolerance, its lower bound (:mod:`fwat_des.model.spectra`)."""
+        vals = [self.lambda2(g).value for g in self.used_graphs if self.graphs[g]]
+        return min(vals) if vals else 0.0
+
+    def lambda2_min_converged(self) -> bool:
+        """Whether every λ2 behind :meth:`lambda2_min` was computed to tolerance."""
+        return all(self.lambda2(g).converged for g in self.used_graphs if self.graphs[g])
+
+    def max_degree(self) -> int:
+        """The largest number of neighbours any agent has in any of the schedule's graphs."""
+        return max((len(row) for g in self.used_graphs for row in self._adj[g]), default=0)
+
+    def lambda_max(self) -> float:
+        """The largest λmax over the schedule's graphs."""
+        vals = [lambda_max(self.graphs[g], self.n).value for g in self.used_graphs]
+        return max(vals) if vals else 0.0
+
+    def events(self) -> list[tuple[float, str, str]]:
+        """Switches and empty-interval bounds inside ``(t0, end]`` as ``(t, kind, detail)``."""
+        out: list[tuple[int, int, str, str]] = []
+        prev = self.segments[0]
+        for seg in self.segments[1:]:
+            if seg.graph != prev.graph:
+                out.append((seg.start_ns, 1, "switch", f"{prev.graph} -> {seg.graph}"))
+            prev = seg
+        t0, stop = self.segments[0].start_ns, self.segments[-1].stop_ns
+        for a, b in self.empty_intervals_ns:
+            if t0 <= a < stop:
+                out.append((a, 0, "empty_start", f"[{to_s(a):g}, {to_s(b):g})"))
+            if t0 <= b < stop:
+                out.append((b, 2, "empty_end", f"[{to_s(a):g}, {to_s(b):g})"))
+        out.sort()
+        return [(to_s(t), kind, detail) for t, _, kind, detail in out]
+
+
+def _union(intervals: list[tuple[int, int]]) -> list[tuple[int, int]]:
+    """Sorted half-open intervals merged into disjoint ones covering the same instants (an
+    instant's emptiness is then one bisection, not a scan of every interval)."""
+    out: list[tuple[int, int]] = []
+    for s, e in intervals:
+        if out and s <= out[-1][1]:
+            out[-1] = (out[-1][0], max(out[-1][1], e))
+        else:
+            out.append((s, e))
+    return out
+
+
+def _adjacency(edges: frozenset[Edge], n: int) -> list[list[int]]:
+    adj: list[list[int]] = [[] for _ in range(n)]
+    for i, j in edges:
+        adj[i].append(j)
+        adj[j].append(i)
+    for row in adj:
+        row.sort()
+    return adj
+
+
+def _schedule_steps(sc: Scenario, t0: int, end: int) -> list[tuple[int, str]]:
+    """The schedule as ``[(start_ns, graph)]`` from t0, covering ``[t0, end]``."""
+    topo = sc.topology
+    if topo.schedule is not None:
+        return [(to_ns(t), name) for t, name in topo.schedule]
+    assert topo.cycle is not None
+    period = to_ns(topo.cycle.period)
+    order = topo.cycle.order
+    steps = []
+    k = 0
+    while t0 + k * period <= end:
+        steps.append((t0 + k * period, order[k % len(order)]))
+        k += 1
+    return steps

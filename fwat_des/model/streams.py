@@ -1,0 +1,246 @@
+"""Random streams keyed by what they are for.
+
+Every random thing draws from its own generator, ``SeedSequence(seed, spawn_key=(kind, *ids))``,
+so that adding an agent or a link leaves every other stream unchanged, and no result depends on
+process count or event order. There is no global random state anywhere in fwat_des.
+
+The ``kind`` codes are part of the reproducibility contract; never renumber them.
+"""
+
+from __future__ import annotations
+
+import zlib
+from array import array
+
+import numpy as np
+from numpy.random.bit_generator import ISeedSequence
+from numpy.typing import NDArray
+
+#: kind → integer code used as the first element of the spawn key
+KINDS: dict[str, int] = {
+    "x0": 1,  # initial state of agent i
+    "v0": 2,  # initial velocity of agent i
+    "position0": 3,  # initial body position of robot i
+    "graph": 4,  # a random graph without its own seed (id: crc32 of its name)
+    "delay": 5,  # delays on directed link i → j
+    "loss": 6,  # losses on directed link i → j
+    "offset": 7,  # clock offset of agent i
+    "jitter": 8,  # sampling jitter of agent i
+    "noise": 9,  # sensing noise of agent i
+}
+
+
+def stream(seed: int, kind: str, *ids: int) -> np.random.Generator:
+    """The generator for ``kind`` and entity ``ids`` under scenario ``seed``."""
+    key = (KINDS[kind], *(int(i) for i in ids))
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=key)))
+
+
+def name_id(name: str) -> int:
+    """A stable integer id for a named entity (used for named graphs)."""
+    return zlib.crc32(name.encode("utf-8"))
+
+
+class BufferedDraws:
+    """Draws from one stream in blocks, handed out one at a time.
+
+    The values handed out depend only on the stream (the block size is fixed), never on when
+    they are asked for, so buffering changes speed only. A block is kept as a C array of
+    doubles (8 bytes a value, not a list of float objects): a run holds two blocks per link.
+    """
+
+    __slots__ = ("_rng", "_draw", "_block", "_buf", "_pos")
+
+    def __init__(self, rng: np.random.Generator, draw, block: int = 256):
+        self._rng = rng
+        self._draw = draw
+        self._block = block
+        self._buf: array | list[float] = []
+        self._pos = 0
+
+    def next(self) -> float:
+        if self._pos >= len(self._buf):
+            block = self._draw(self._rng, self._block)
+            self._buf = array("d", np.ascontiguousarray(block, dtype=np.float64).tobytes())
+            self._pos = 0
+        value = self._buf[self._pos]
+        self._pos += 1
+        return value
+
+
+# ---------------------------------------------------------------------------------------------
+# many streams at once: the same generators as :func:`stream`, seeded without one Python-level
+# SeedSequence per stream (≈ 14 µs a stream, SeedSequence and PCG64, against ≈ 2 µs: 0.17 s
+# against 0.03 s for the 12 000 link streams of a 1000-agent 6-regular network)
+
+_MASK32 = 0xFFFFFFFF
+_INIT_A, _MULT_A = 0x43B0D7E5, 0x931E8875
+_INIT_B, _MULT_B = 0x8B51F9DD, 0x58F38DED
+_MIX_L, _MIX_R = 0xCA01F9DD, 0x4973F715
+
+
+def _words(n: int) -> list[int]:
+    """An integer as little-endian uint32 words, as ``SeedSequence`` reads it (0 → [0])."""
+    if n < 0:
+        raise ValueError("seeds and stream ids must be non-negative")
+    out = [n & _MASK32]
+    n >>= 32
+    while n:
+        out.append(n & _MASK32)
+        n >>= 32
+    return out
+
+
+def _entropy_columns(seed: int, kind: int, ids: np.ndarray) -> list[np.ndarray]:
+    """The assembled entropy of ``SeedSequence(seed, spawn_key=(kind, *row))`` for every row
+    of ``ids``, as one uint32 column per word (each id must fit one word)."""
+    run = _words(seed)
+    run += [0] * (4 - len(run))  # a spawn key pads the run entropy to the pool size
+    m = ids.shape[0]
+    cols = [np.full(m, w, dtype=np.uint32) for w in (*run, kind)]
+    cols += [np.ascontiguousarray(ids[:, c], dtype=np.uint32) for c in range(ids.shape[1])]
+    return cols
+
+
+def seed_words(seed: int, kind: str, ids) -> np.ndarray:
+    """``SeedSequence(seed, spawn_key=(kind, *row)).generate_state(4, np.uint64)`` for every
+    row of ``ids`` — the words PCG64 is seeded from — shape (rows, 4).
+
+    NumPy's ``SeedSequence`` mixing (a fixed sequence of 32-bit hashes) is run on columns, one
+    numpy operation for all streams at once. ``tests/test_randomness.py`` checks the result
+    against NumPy bit for bit.
+    """
+    ids = np.asarray(ids, dtype=np.int64).reshape(len(ids), -1)
+    if ids.size and (ids.min() < 0 or ids.max() > _MASK32):
+        raise ValueError("stream ids must fit in 32 bits")
+    entropy = _entropy_columns(seed, KINDS[kind], ids)
+    const = _INIT_A
+
+    def hashmix(value: NDArray[np.uint32]) -> NDArray[np.uint32]:
+        nonlocal const
+        value = value ^ np.uint32(const)
+        const = (const * _MULT_A) & _MASK32
+        value = value * np.uint32(const)
+        return value ^ (value >> np.uint32(16))
+
+    def mix(x: NDArray[np.uint32], y: NDArray[np.uint32]) -> NDArray[np.uint32]:
+        r = np.uint32(_MIX_L) * x - np.uint32(_MIX_R) * y
+        return r ^ (r >> np.uint32(16))
+
+    pool = [hashmix(entropy[i]) for i in range(4)]
+    for src in range(4):
+        for dst in range(4):
+            if src != dst:
+                pool[dst] = mix(pool[dst], hashmix(pool[src]))
+    for word in entropy[4:]:
+        for dst in range(4):
+            pool[dst] = mix(pool[dst], hashmix(word))
+    # generate_state(4, uint64): eight uint32 words cycling over the pool, paired little-endian
+    const = _INIT_B
+    out = np.empty((len(ids), 8), dtype=np.uint32)
+    for k in range(8):
+        value = pool[k % 4] ^ np.uint32(const)
+        const = (const * _MULT_B) & _MASK32
+        value = value * np.uint32(const)
+        out[:, k] = value ^ (value >> np.uint32(16))
+    return out.astype("<u4").view("<u8").astype(np.uint64)
+
+
+class _Words(ISeedSequence):
+    """A seed sequence whose state is already known (from :func:`seed_words`)."""
+
+    __slots__ = ("words",)
+
+    def __init__(self, words: np.ndarray):
+        self.words = words
+
+    def generate_state(self, n_words, dtype=np.uint32):
+        return self.words
+
+
+def _generator(words: np.ndarray) -> np.random.Generator:
+    """The generator :func:`stream` gives, from its :func:`seed_words` row."""
+    # (a BitGenerator takes any ISeedSequence; NumPy's stubs name only SeedSequence)
+    return np.random.Generator(np.random.PCG64(_Words(words)))  # type: ignore[arg-type]
+
+
+def streams(seed: int, kind: str, ids) -> list[np.random.Generator]:
+    """``[stream(seed, kind, *row) for row in ids]``, seeded together (≈ 7× faster)."""
+    return [_generator(w) for w in seed_words(seed, kind, ids)]
+
+
+class StreamBank:
+    """The buffered draws of many streams of one kind (``stream(seed, kind, *ids[r])`` for
+    row r), handed out to many rows at once: ``raw(rng, out)`` draws, ``scale`` (optional)
+    maps raw draws to values element-wise.
+
+    Row r's values are exactly those :class:`BufferedDraws` would hand out from its stream: a
+    row holds a block of draws and a position; a row that runs short is topped up by drawing
+    the missing values from its own generator, and draws of a NumPy distribution concatenate,
+    so block sizes change speed only.
+    """
+
+    def __init__(self, seed: int, kind: str, ids, raw, block: int = 256, scale=None):
+        ids = np.asarray(ids, dtype=np.int64).reshape(len(ids), -1)
+        self._words = seed_words(seed, kind, ids)
+        self._rngs: list[np.random.Generator | None] = [None] * len(ids)
+        self._raw = raw  # raw(rng, out): fill ``out`` with the stream's next draws
+        self._scale = scale  # element-wise map of raw draws to values, or None
+        self.block = block
+        # values × rows: rows drawn from together (links sending at one instant) sit side by
+        # side at the same position, so a gather reads a few cache lines, not one per row
+        self.rows = len(ids)
+        self.buf = np.empty((block, len(ids)))
+        self.pos = np.full(len(ids), block, dtype=np.int64)  # empty: filled on first use
+
+    def _refill(self, rows: np.ndarray) -> None:
+        block, buf, pos, rngs = self.block, self.buf, self.pos, self._rngs
+        p_rows = pos[rows]
+        for p in np.unique(p_rows).tolist():  # rows at one position: one 2-D copy (usually all)
+            same = rows[p_rows == p]
+            fresh = np.empty((len(same), p))
+            for k, r in enumerate(same.tolist()):
+                rng = rngs[r]
+                if rng is None:  # the row's generator: stream(seed, kind, *ids[r]), cheaply
+                    rng = rngs[r] = _generator(self._words[r])
+                self._raw(rng, fresh[k])
+            if self._scale is not None:
+                fresh = self._scale(fresh)
+            keep = block - p
+            if keep:
+                buf[:keep, same] = buf[p:, same]
+            buf[keep:, same] = fresh.T
+            pos[same] = 0
+
+    def take(self, rows: np.ndarray, k: int | np.ndarray = 1) -> np.ndarray:
+        """The next ``k`` draws of each row in ``rows`` (distinct rows), shape (len(rows), K)
+        with K = max(k); entries past a row's own k are not its draws. ``k`` ≤ ``block``."""
+        pos = self.pos
+        kmax = (int(np.max(k)) if len(rows) else 0) if np.ndim(k) else int(k)
+        if not len(rows):
+            return np.empty((0, kmax))
+        p = np.take(pos, rows)
+        if int(p.max()) + kmax > self.block and (p + k > self.block).any():
+            self._refill(rows[p + k > self.block])
+            p = np.take(pos, rows)
+        if kmax == 1:  # (a row asked for no draw may sit past its block: read anything)
+            at = p if np.ndim(k) == 0 else np.minimum(p, self.block - 1)
+            out = np.take(self.buf.reshape(-1), at * self.rows + rows)[:, None]
+        else:
+            idx = np.minimum(p[:, None] + np.arange(kmax), self.block - 1)
+            out = self.buf[idx, rows[:, None]]
+        np.put(pos, rows, p + k)
+        return out
+
+    def take_block(self, rows: np.ndarray, k: int) -> np.ndarray:
+        """:meth:`take` of ``k`` draws for each of ``rows``, transposed: shape (k, len(rows))."""
+        if not len(rows):
+            return np.empty((k, 0))
+        p = np.take(self.pos, rows)
+        p0 = int(p[0])
+        if p0 + k > self.block or not (p == p0).all():
+            return self.take(rows, k).T
+        # every row at one position (rows sent together): a slice of values, then the rows
+        out = np.take(self.buf[p0 : p0 + k], rows, axis=1)
+        np.put(self.pos, rows, p0 + k)
+        return out

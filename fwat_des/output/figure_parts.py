@@ -1,0 +1,188 @@
+"""The pieces every figure of a run shares: the figure or given axes, the time axis with its
+markings (switches, empty intervals, tf, t1, divergence), the continuous-time overlay line,
+the legend and title."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    import pandas as pd
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    from ..scenario.schema import Scenario
+
+
+#: Figure size (inches) and resolution of the PNGs.
+FIGSIZE = (6.4, 3.8)
+DPI = 120
+#: Above this many agents the lines are coloured by a colormap and there is no legend.
+MAX_LEGEND_AGENTS = 10
+#: Above this many switches the switch instants are not drawn (they would grey the plot out).
+MAX_SWITCH_LINES = 400
+
+SWITCH_COLOR = "0.55"
+EMPTY_COLOR = "0.88"
+TF_COLOR = "0.15"
+DIVERGED_COLOR = "#c0392b"
+
+
+def reference_line(ax: Axes, x: Any, y: Any, *, labelled: bool = True, lw: float = 0.8) -> None:
+    """The continuous-time solution drawn over a run: thin black dashes."""
+    ax.plot(
+        x, y, color="black", lw=lw, ls=(0, (3, 3)), label="continuous time" if labelled else None
+    )
+
+
+def root_figure(ax: Axes) -> Figure:
+    """The figure ``ax`` is drawn in (for an axes of a subfigure, the figure that holds it)."""
+    return ax.figure.figure
+
+
+def new_figure(ax: Axes | None) -> tuple[Figure, Axes]:
+    if ax is not None:
+        return root_figure(ax), ax
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=FIGSIZE, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig, fig.add_subplot()
+
+
+def t1_of(scenario: Scenario | None) -> float | None:
+    if scenario is None or scenario.protocol.law != "fwat-double":
+        return None
+    return scenario.protocol.t1
+
+
+def time_axis(
+    ax: Axes, t: Any, events: pd.DataFrame, tf: float, *, t1: float | None = None
+) -> None:
+    """x limits, switches, empty intervals, t1 (end of tracking), tf and divergence."""
+    lo = float(t.min()) if len(t) else 0.0
+    hi = float(t.max()) if len(t) else tf
+    hi = max(hi, lo)
+    xt = ax.get_xaxis_transform()  # x in data, y in axes fraction
+    ev = event_list(events)
+
+    switches = [s for s, kind, _ in ev if kind == "switch" and lo <= s <= hi]
+    if 0 < len(switches) <= MAX_SWITCH_LINES:
+        ax.vlines(
+            switches,
+            0,
+            1,
+            transform=xt,
+            colors=SWITCH_COLOR,
+            lw=0.6,
+            alpha=0.7,
+            zorder=1.0,
+            label="graph switch",
+        )
+
+    label: str | None = "no edges"
+    for a, b in empty_spans(ev, lo, hi):
+        ax.axvspan(a, b, color=EMPTY_COLOR, lw=0, zorder=0, label=label)
+        label = None
+
+    marks = [(tf, r"$t_f$", "--")] + ([(t1, r"$t_1$", ":")] if t1 is not None else [])
+    for when, text, style in marks:
+        ax.axvline(when, color=TF_COLOR, ls=style, lw=1.0, zorder=1.5)
+        ax.annotate(
+            text,
+            xy=(when, 1.0),
+            xycoords=xt,
+            xytext=(0, 2),
+            textcoords="offset points",
+            ha="center",
+            va="bottom",
+            fontsize=11,
+        )
+
+    right = max(hi, tf)  # a run that stopped early (diverged) still shows where tf is
+    if not right > lo:
+        right = lo + 1.0
+    for s, kind, _ in ev:
+        if kind == "diverged":
+            ax.axvline(s, color=DIVERGED_COLOR, ls=":", lw=1.4, zorder=2, label="diverged")
+            left_half = s < lo + 0.5 * (right - lo)
+            ax.annotate(
+                f"diverged at t = {s:.4g} s",
+                xy=(s, 0.5),
+                xycoords=xt,
+                xytext=(5 if left_half else -5, 0),
+                textcoords="offset points",
+                ha="left" if left_half else "right",
+                va="center",
+                color=DIVERGED_COLOR,
+                fontsize=9,
+            )
+
+    ax.set_xlim(lo, right)
+    ax.set_xlabel(r"time $t$ (s)")
+    if len(switches) > MAX_SWITCH_LINES:
+        ax.text(
+            0.99,
+            0.01,
+            f"{len(switches)} graph switches (not drawn)",
+            transform=ax.transAxes,
+            ha="right",
+            va="bottom",
+            fontsize=7,
+            color="0.4",
+        )
+
+
+def markers(t: Any) -> dict[str, Any]:
+    """Dots on a line with few points (a run that diverged early), else nothing."""
+    return {"marker": "o", "ms": 3.5} if len(t) < 30 else {}
+
+
+def event_list(events: pd.DataFrame | None) -> list[tuple[float, str, str]]:
+    if events is None or len(events) == 0:
+        return []
+    rows = zip(events["t"], events["kind"], events["detail"], strict=True)
+    return sorted((float(t), str(k), "" if d is None else str(d)) for t, k, d in rows)
+
+
+def empty_spans(
+    ev: list[tuple[float, str, str]], lo: float, hi: float
+) -> list[tuple[float, float]]:
+    """Empty-graph intervals from paired ``empty_start``/``empty_end`` events, clipped to the
+    plotted range (an interval that starts before the table or outlasts it is still shaded)."""
+    spans = []
+    start: float | None = None
+    for s, kind, _ in ev:
+        if kind == "empty_start":
+            if start is None:
+                start = s
+        elif kind == "empty_end":
+            spans.append((lo if start is None else start, s))
+            start = None
+    if start is not None:
+        spans.append((start, hi))
+    return [(max(a, lo), min(b, hi)) for a, b in spans if min(b, hi) > max(a, lo)]
+
+
+def finish(ax: Axes, title: str | None, *, legend: bool, note: str | None = None) -> None:
+    for side in ("top", "right"):
+        ax.spines[side].set_visible(False)
+    ax.grid(True, which="major", color="0.92", lw=0.6)
+    ax.set_axisbelow(True)
+    if title:
+        ax.set_title(title, fontsize=10, loc="left", pad=16)
+    if legend:
+        handles, labels = ax.get_legend_handles_labels()
+        if handles:
+            ax.legend(
+                handles,
+                labels,
+                loc="upper left",
+                bbox_to_anchor=(1.01, 1.0),
+                frameon=False,
+                fontsize=8.5,
+                handlelength=1.8,
+            )
+    if note:
+        ax.text(0.99, 0.98, note, transform=ax.transAxes, ha="right", va="top", fontsize=8)

@@ -1,0 +1,149 @@
+"""Figures over time of a run's tables: states, disagreement (log scale), velocities and the
+tracking error of double integrators."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    import pandas as pd
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    from ..scenario.schema import Scenario
+
+
+from .figure_parts import (
+    MAX_LEGEND_AGENTS,
+    finish,
+    markers,
+    new_figure,
+    reference_line,
+    t1_of,
+    time_axis,
+)
+
+
+def plot_states(
+    states: pd.DataFrame,
+    events: pd.DataFrame,
+    *,
+    tf: float,
+    ax: Axes | None = None,
+    column: str = "x",
+    ylabel: str | None = None,
+    title: str | None = None,
+    reference: pd.DataFrame | None = None,
+    scenario: Scenario | None = None,
+) -> Figure:
+    """Each agent's ``column`` (default the state x) against t, as the paper's Fig. 3b.
+
+    Graph switches are thin grey vertical lines, empty-graph intervals are shaded, tf is a
+    dashed line labelled t_f, and a divergence is marked in red. ``reference`` (a table like
+    ``states``, e.g. :func:`fwat_des.reference.continuous`) is drawn over it in thin black
+    dashes, labelled "continuous time".
+    """
+    import numpy as np
+
+    fig, ax = new_figure(ax)
+    wide = (
+        states.drop_duplicates(["t", "agent"], keep="last")
+        .pivot(index="t", columns="agent", values=column)
+        .sort_index()
+    )
+    t = wide.index.to_numpy(dtype=float)
+    n = wide.shape[1]
+    if n > MAX_LEGEND_AGENTS:
+        from matplotlib import colormaps
+
+        colors = colormaps["viridis"](np.linspace(0.0, 0.95, n))
+        lines = ax.plot(t, wide.to_numpy(dtype=float), lw=0.9, **markers(t))
+        for line, color in zip(lines, colors, strict=True):
+            line.set_color(color)
+    else:
+        for agent in wide.columns:
+            y = wide[agent].to_numpy(dtype=float)
+            ax.plot(t, y, lw=1.5, label=f"agent {agent}", **markers(t))
+    if reference is not None and column in reference.columns and len(reference):
+        ref = reference.pivot(index="t", columns="agent", values=column).sort_index()
+        rt = ref.index.to_numpy(dtype=float)
+        for k, agent in enumerate(ref.columns):
+            reference_line(ax, rt, ref[agent].to_numpy(dtype=float), labelled=k == 0)
+    time_axis(ax, t, events, tf, t1=t1_of(scenario))
+    ax.set_ylabel(ylabel or rf"${column}_i(t)$")
+    finish(ax, title, legend=True, note=f"{n} agents" if n > MAX_LEGEND_AGENTS else None)
+    return fig
+
+
+def plot_disagreement(
+    states: pd.DataFrame,
+    events: pd.DataFrame,
+    *,
+    tf: float,
+    ax: Axes | None = None,
+    title: str | None = None,
+    reference: pd.DataFrame | None = None,
+    scenario: Scenario | None = None,
+) -> Figure:
+    """The disagreement max_i x_i − min_i x_i against t, on a log axis, with the same markings.
+
+    A log axis cannot show zero: values below 1e-16 of the largest (round-off level) are drawn
+    at that floor, which is then marked; a disagreement that is zero throughout is said so.
+    ``reference`` (a continuous-time table) adds its disagreement in thin black dashes.
+    """
+    import numpy as np
+
+    from .metrics import disagreement
+
+    fig, ax = new_figure(ax)
+    spread = disagreement(states, scenario)
+    t = spread.index.to_numpy(dtype=float)
+    d = spread.to_numpy(dtype=float)
+    finite = np.isfinite(d)
+    t, d = t[finite], d[finite]
+    ax.set_yscale("log")
+    top = float(d.max()) if len(d) else 0.0
+    if top > 0:
+        floor = max(top * 1e-16, float(np.finfo(float).tiny))
+        clipped = d < floor
+        ax.plot(t, np.maximum(d, floor), color="C0", lw=1.6, label="simulated", **markers(t))
+        if reference is not None and len(reference):
+            ref = disagreement(reference, scenario)
+            reference_line(
+                ax, ref.index.to_numpy(dtype=float), np.maximum(ref.to_numpy(dtype=float), floor)
+            )
+        if clipped.any():
+            ax.axhline(floor, color="0.4", lw=0.8, ls=":", label="below round-off (drawn here)")
+    else:
+        ax.set_ylim(1e-16, 1.0)
+        ax.text(
+            0.5,
+            0.5,
+            "disagreement is 0 throughout",
+            transform=ax.transAxes,
+            ha="center",
+            va="center",
+            color="0.3",
+        )
+    time_axis(ax, t, events, tf, t1=t1_of(scenario))
+    ax.set_ylabel(r"disagreement  max$_i\,x_i$ − min$_i\,x_i$")
+    finish(ax, title, legend=True)
+    return fig
+
+
+def plot_velocity(states: pd.DataFrame, events: pd.DataFrame, **kw: Any) -> Figure:
+    """v_i(t) for double integrators (paper Fig. 4b)."""
+    kw.pop("reference", None)
+    return plot_states(states, events, column="v", ylabel=r"$v_i(t)$", **kw)
+
+
+def plot_tracking(states: pd.DataFrame, events: pd.DataFrame, **kw: Any) -> Figure:
+    """The tracking error e = v + φ1 of each agent (paper Fig. 4a, "z"); for formations the
+    norm of the 2-vector. Held between samples like the input."""
+    kw.pop("reference", None)
+    if "ex" in states.columns:
+        import numpy as np
+
+        states = states.assign(e=np.hypot(states["ex"], states["ey"]))
+        return plot_states(states, events, column="e", ylabel=r"$\|e_i(t)\|$", **kw)
+    return plot_states(states, events, column="e", ylabel=r"$e_i(t) = v_i + \phi_{1,i}$", **kw)

@@ -1,0 +1,81 @@
+"""What the study figures and tables show of the runs table: a metric's values over a
+selection of runs, their median and quartiles, rates (divergence, failure), and the labels of
+axes and values."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+
+RATES = ("divergence_rate", "failure_rate")
+FAILED = ("failed", "crashed", "timeout")
+
+
+def select(runs: pd.DataFrame, where: Mapping[str, Any] | None) -> pd.DataFrame:
+    for axis, value in (where or {}).items():
+        runs = runs[runs[axis] == value]
+    return runs
+
+
+def metric_values(runs: pd.DataFrame, metric: str) -> Any:
+    """Per run: the metric (failed runs NaN; diverged or never-settled +inf), or the 0/1 of a
+    rate."""
+    import numpy as np
+
+    status = runs["status"].astype(str)
+    if metric == "divergence_rate":
+        return np.where(status.isin(FAILED), np.nan, (status == "diverged").astype(float))
+    if metric == "failure_rate":
+        return status.isin(FAILED).astype(float).to_numpy()
+    v = runs[metric].astype("Float64").to_numpy(dtype=float, na_value=np.nan)
+    v[np.isnan(v) & ~status.isin(FAILED).to_numpy()] = np.inf
+    v[status.isin(FAILED).to_numpy()] = np.nan
+    return v
+
+
+def stats(values: Any, metric: str) -> tuple[float, float, float]:
+    """(centre, q25, q75): the mean for a rate, else the median and the quartiles."""
+    import numpy as np
+
+    v = np.asarray(values, dtype=float)
+    v = v[~np.isnan(v)]
+    if len(v) == 0:
+        return math.nan, math.nan, math.nan
+    if metric in RATES:
+        m = float(v.mean())
+        return m, m, m
+    q = np.quantile(v, [0.25, 0.75], method="nearest")
+    return float(np.median(v)), float(q[0]), float(q[1])
+
+
+def levels(runs: pd.DataFrame, axis: str | None) -> list[Any]:
+    if axis is None:
+        return [None]
+    return list(dict.fromkeys(runs[axis].tolist()))  # grid order (the table is in grid order)
+
+
+def axis_label(axis: str) -> str:
+    return {
+        "network.delay.value": "delay (s)",
+        "loss_rate": "mean loss rate",
+        "empty_start": "empty interval start (s)",
+        "empty_length": "empty interval length (s)",
+        "sampling.period": "sampling period h (s)",
+        "protocol.eta": "η",
+        "agents.x0.uniform.1": "initial spread s (x0 ~ U[0, s])",
+    }.get(axis, axis)
+
+
+def fmt_value(v: Any) -> str:
+    if isinstance(v, float):
+        if v == 0:
+            return "0"
+        if math.isinf(v):
+            return "∞"
+        return f"{v:.3g}"
+    return str(v)

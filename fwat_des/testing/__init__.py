@@ -1,0 +1,29 @@
+"""Testing protocols and scenarios with pytest: assertion helpers and the pytest plugin.
+
+Each helper takes a :class:`fwat_des.Result` (what :func:`fwat_des.simulate` returns) and
+raises :class:`AssertionError` with a message naming what failed, where and by how much
+(``asserts``). The pytest plugin (``pytest_plugin``, registered through the ``pytest11``
+entry point when the package is installed) adds the fixtures ``fwat_scenario``,
+``fwat_graphs`` and ``fwat_rng``.
+
+>>> import fwat_des as fd
+>>> from fwat_des.testing import assert_consensus_by
+>>> res = fd.simulate(fd.load_scenario("scenarios/paper_example1.toml"))  # doctest: +SKIP
+>>> assert_consensus_by(res, t=4.0, tol=1e-6)                             # doctest: +SKIP
+
+Imports: everything below the command line (the references, for the lock-step oracle).
+"""
+
+from .asserts import (
+    assert_average_preserved,
+    assert_consensus_by,
+    assert_matches_reference,
+    assert_messages_conserved,
+)
+
+__all__ = [
+    "assert_average_preserved",
+    "assert_consensus_by",
+    "assert_matches_reference",
+    "assert_messages_conserved",
+]
