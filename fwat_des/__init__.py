@@ -16,12 +16,16 @@ from .output.manifest import package_version as _package_version
 __version__ = _package_version()
 
 __all__ = [
+    "Law",
+    "LawParams",
     "Result",
     "Scenario",
     "ScenarioError",
     "ScenarioWarning",
     "load_scenario",
+    "load_plugin",
     "reference",
+    "register_law",
     "simulate",
     "sweep",
     "__version__",
@@ -30,6 +34,10 @@ __all__ = [
 if _TYPE_CHECKING:
     from . import reference
     from .engine.simulation import simulate
+    from .model.law_base import Law
+    from .model.laws import register_law
+    from .model.params import LawParams
+    from .model.plugins import load_plugin
     from .output.results import Result
     from .scenario import Scenario, ScenarioError, ScenarioWarning, load_scenario
     from .studies.sweep import sweep
@@ -42,6 +50,10 @@ _LAZY = {
     "ScenarioWarning": ("fwat_des.scenario", "ScenarioWarning"),
     "load_scenario": ("fwat_des.scenario", "load_scenario"),
     "sweep": ("fwat_des.studies.sweep", "sweep"),
+    "Law": ("fwat_des.model.law_base", "Law"),
+    "LawParams": ("fwat_des.model.params", "LawParams"),
+    "register_law": ("fwat_des.model.laws", "register_law"),
+    "load_plugin": ("fwat_des.model.plugins", "load_plugin"),
     "simulate": ("fwat_des.engine.simulation", "simulate"),
     "Result": ("fwat_des.output.results", "Result"),
     "reference": ("fwat_des.reference", None),

@@ -500,6 +500,7 @@ def test_run_engine_option(tmp_path, capsys):
     assert cli.main(args) == 2
     err = capsys.readouterr().err
     assert "--engine: the vector engine runs single integrators" in err
+    assert "law 'finite-time' has no vectorised form" in err
     assert "Traceback" not in err and not bad.exists()
     second = [*base[:2], "--out", str(bad), "--engine", "scalar", "--set", "time.end=0.2"]
     second[1] = "scenarios/paper_formation.toml"
@@ -527,8 +528,8 @@ def test_check_says_which_engine_runs(capsys):
     finite += ["--set", "protocol.alpha=0.5"]
     assert cli.main(["check", "scenarios/paper_example1.toml", *ring, *finite]) == 0
     assert capsys.readouterr().out.splitlines()[-1] == (
-        "engine: scalar (each instant's samples in one Python pass; "
-        "the vector engine runs fwat, pal, pt-linear or linear)"
+        "engine: scalar (each instant's samples in one Python pass; law 'finite-time' has "
+        "no vectorised form: the vector engine runs fwat, pal, pt-linear or linear)"
     )
     assert (
         cli.main(["check", "scenarios/paper_example1.toml", "--set", "sampling.jitter=1e-5"]) == 0

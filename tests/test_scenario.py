@@ -20,6 +20,7 @@ import tomli_w
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from fwat_des.model.laws import LAWS
 from fwat_des.scenario import (
     Scenario,
     ScenarioError,
@@ -28,7 +29,6 @@ from fwat_des.scenario import (
     load_scenario,
     parse_override,
 )
-from fwat_des.scenario.schema import LAW_PARAMETERS
 
 # Example 1 of the paper, every section written out so that each can be mutated.
 BASE: dict[str, Any] = {
@@ -705,10 +705,22 @@ def test_loaded_fields():
     assert load_scenario(mutate(BASE, [("network.max_age", 0.5)])).network.max_age == 0.5
 
 
-def test_law_parameters_are_fields():
-    for law, params in LAW_PARAMETERS.items():
-        for name in params:
-            assert name in Scenario.model_fields["protocol"].annotation.model_fields, (law, name)
+def test_a_law_s_parameters_are_its_protocol_keys():
+    """Each shipped law loads with exactly its ``Params`` fields in ``[protocol]`` and gives
+    them back; the keys of the other laws are accepted beside them (a study sweeping
+    ``protocol.law`` keeps all), and a key no law declares is refused."""
+    values = {"eta": 3.0, "eta2": 2.0, "t1": 3.0, "kappa": 2.0, "k": 1.0, "alpha": 0.5}
+    values |= {"a": 1.0, "b": 1.0, "mu": 0.5, "nu": 2.0}
+    for name, cls in LAWS.items():
+        own = {k: values[k] for k in cls.parameters}
+        base = mutate(BASE, DOUBLE) if cls.order == 2 else BASE
+        sc = load_scenario(mutate(base, [("protocol", {"law": name, **own})]), warn=False)
+        assert sc.protocol.law_params() == own, name
+    every = {"law": "fwat", **values}
+    assert load_scenario(mutate(BASE, [("protocol", every)]), warn=False).protocol.eta == 3.0
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(mutate(BASE, [("protocol.etta", 3.0)]), warn=False)
+    assert info.value.errors == [("protocol.etta", "unknown key")]
 
 
 # --------------------------------------------------------------------------------------

@@ -292,10 +292,12 @@ def _pydantic_plain(value: Any) -> Any:
 )
 def test_to_dict_agrees_with_pydantic_serialisation(path):
     sc = fd.load_scenario(path, {"provenance": {"source": path}}, warn=False)
-    # pydantic's own serialiser, tuples made lists: how to_dict was computed before
+    # pydantic's own serialiser, tuples made lists: how to_dict was computed before (the
+    # same tables and values; the law's parameters, pydantic's extras, follow ``law``)
     want = _pydantic_plain(sc.model_dump(mode="python", exclude_none=True))
     got = sc.to_dict()
-    assert json.dumps(got) == json.dumps(want)
+    assert json.dumps(got, sort_keys=True) == json.dumps(want, sort_keys=True)
+    assert list(got["protocol"]) == ["law", *sc.protocol.law_params(), "guard"]
     assert tomllib.loads(tomli_w.dumps(got)) == got  # plain TOML types throughout
     assert fd.load_scenario(got, warn=False) == sc
 

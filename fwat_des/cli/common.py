@@ -19,6 +19,35 @@ class BadInput(Exception):
         super().__init__("; ".join(f"{p}: {m}" for p, m in errors))
 
 
+def plugin_option(parser: Any) -> None:
+    """``--plugin MODULE``, repeatable: what it imports registers laws and models."""
+    parser.add_argument(
+        "--plugin",
+        dest="plugins",
+        action="append",
+        default=[],
+        metavar="MODULE",
+        help="import a module (by name, or a .py file) that registers laws or network models "
+        "before reading the scenario; repeatable. Installed packages' entry points need none",
+    )
+
+
+def load_plugins(specs: list[str]) -> None:
+    """Import each ``--plugin``; BadInput naming every one that fails."""
+    if not specs:
+        return
+    from ..model.plugins import PluginError, load_plugin
+
+    errors = []
+    for spec in specs:
+        try:
+            load_plugin(spec)
+        except PluginError as exc:
+            errors.append(("--plugin", str(exc)))
+    if errors:
+        raise BadInput(errors)
+
+
 def write_sweep_outputs(directory: Path, runs: Any) -> list[Path]:
     from ..studies.store import read_meta
     from ..studies.summary import write_sweep_outputs

@@ -24,7 +24,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from .common import EXIT_ERROR, EXIT_OK, BadInput, _err, _out
+from .common import EXIT_ERROR, EXIT_OK, BadInput, _err, _out, plugin_option
 from .common import write_sweep_outputs as _write_sweep_outputs
 
 STATUS_ORDER = ("ok", "diverged", "failed", "crashed", "timeout")
@@ -45,6 +45,7 @@ def add_sweep_parser(verbs: Any) -> None:
     )
     sweep.add_argument("study", metavar="STUDY.toml", help="study file (TOML, a [sweep] table)")
     sweep.add_argument("--out", required=True, metavar="DIR", help="sweep directory")
+    plugin_option(sweep)
     sweep.add_argument(
         "--workers", type=int, metavar="N", help="worker processes (default: the CPUs available)"
     )

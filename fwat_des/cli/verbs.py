@@ -22,7 +22,17 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..model.engines import ENGINES  # (a light module: --help stays fast)
-from .common import EXIT_BAD_INPUT, EXIT_ERROR, EXIT_OK, BadInput, _describe, _err, _out
+from .common import (
+    EXIT_BAD_INPUT,
+    EXIT_ERROR,
+    EXIT_OK,
+    BadInput,
+    _describe,
+    _err,
+    _out,
+    load_plugins,
+    plugin_option,
+)
 from .common import write_sweep_outputs as _write_sweep_outputs
 
 if TYPE_CHECKING:
@@ -66,6 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
             "or --set 'topology.empty_intervals=[[1.0, 1.5]]' (VALUE in TOML syntax; a bare "
             "word is a string); repeatable",
         )
+        plugin_option(p)
 
     run = verbs.add_parser(
         "run",
@@ -139,6 +150,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     with signals_as_interrupts():  # SIGTERM is Ctrl-C: the verbs clean up after both
         try:
+            load_plugins(getattr(args, "plugins", []))
             return args.func(args)
         except (ScenarioError, BadInput) as exc:
             for path, message in exc.errors:

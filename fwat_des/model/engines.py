@@ -27,9 +27,9 @@ def synchronous(sc: Any) -> bool:
 
 
 def vector_runs(law: Any, sc: Any) -> bool:
-    """Whether the vector engine runs this scenario: single integrators, a law with
-    ``inputs``."""
-    return sc.agents.dynamics == "single" and hasattr(law, "inputs")
+    """Whether the vector engine runs this scenario: single integrators, a law with its own
+    ``inputs`` (not one inherited from a class whose ``input`` it changed)."""
+    return sc.agents.dynamics == "single" and law.order == 1 and bool(law.has_inputs)
 
 
 def scalar_runs(law: Any, sc: Any) -> bool:
@@ -46,9 +46,14 @@ def choose_engine(sc: Any, law: Any, engine: str) -> str:
     if engine == "vector" and not fits:
         from .laws import vector_laws_text
 
+        lacks = (
+            f"law '{sc.protocol.law}' has no vectorised form (its own inputs())"
+            if sc.agents.dynamics == "single" and law.order == 1
+            else f"this scenario has {sc.agents.dynamics} agents and law {sc.protocol.law}"
+        )
         raise ValueError(
-            f"the vector engine runs single integrators with the {vector_laws_text()} law; "
-            f"this scenario has {sc.agents.dynamics} agents and law {sc.protocol.law}"
+            f"the vector engine runs single integrators with a law that has a vectorised form "
+            f"({vector_laws_text()}); {lacks}"
         )
     if engine == "scalar" and not scalar_runs(law, sc):
         raise ValueError(
@@ -74,7 +79,8 @@ def why_engine(sc: Any, law: Any) -> str:
         why = (
             f"below {VECTOR_MIN_AGENTS} synchronous agents"
             if vector_runs(law, sc)
-            else f"the vector engine runs {vector_laws_text()}"
+            else f"law '{sc.protocol.law}' has no vectorised form: "
+            f"the vector engine runs {vector_laws_text()}"
         )
         return f"engine: scalar (each instant's samples in one Python pass; {why})"
     if sc.agents.dynamics == "single":

@@ -1,140 +1,55 @@
-"""Control laws, per agent.
+"""The shipped control laws, per agent, and the registry of laws (:data:`LAWS`).
 
-A law is one small class with one method: given what agent i sensed and received at a sample
-instant, return u_i. The engine calls it from :mod:`fwat_des.engine.agent`; the matrix forms that
-the engine is checked against live, separately, in :mod:`fwat_des.reference`.
+Each law is one class on :class:`~fwat_des.model.law_base.Law` (the contract is written
+there); the shipped laws are registered exactly as a user's law is. The matrix forms the
+engine is checked against live, separately, in :mod:`fwat_des.reference`.
 
-Contract (checked by ``tests/test_laws.py`` for every entry of :data:`LAWS`):
-
-``u = law.input(t_ns, s, rel, received)`` where
-
-* ``t_ns`` — the sample instant on the integer clock;
-* ``s`` — the relative-state sum ``s_i = Σ_{j∈N_i} (x_j − x_i)`` agent i sensed;
-* ``rel`` — the individual relative measurements ``x_j − x_i`` (same order as ``N_i``);
-* ``received`` — the ``s_j`` carried by the freshest usable message of each neighbour that has
-  one (neighbours never heard from contribute no term).
-
-``law.sends`` says whether the law needs messages (only ``fwat`` here). A law with a prescribed
-time returns 0 for ``t ≥ tf`` (decided on the integer clock). Exponentials overflow to ``inf`` (like
-numpy); the agent reports a non-finite input as divergence, unless ``input_limit`` saturates it.
+Imports: model.law_base, model.params, model.plugins.
 """
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, ClassVar, Protocol
+from typing import TYPE_CHECKING, Annotated, Any, TypeVar
 
 import numpy as np
+from pydantic import Field, StrictFloat
 
 from .clock import NS_PER_S, to_ns
+from .law_base import EXP_MAX, Law, SecondOrderLaw, VectorLaw, _definer, exp, exps
+from .params import Instant, LawParams, PosFloat
+from .plugins import PluginError, Registry
 
 if TYPE_CHECKING:
     from ..scenario.schema import ProtocolSection
 
-#: above this e^y is taken as inf (math.exp raises from ≈ 709.7827)
-EXP_MAX = 709.78
+__all__ = [
+    "EXP_MAX",
+    "LAWS",
+    "Law",
+    "SecondOrderLaw",
+    "VectorLaw",
+    "exp",
+    "exps",
+    "law_class",
+    "make_law",
+    "register_law",
+]
 
 
-def exp(y: float) -> float:
-    """``math.exp`` that overflows to ``inf`` (as numpy does) instead of raising."""
-    return math.exp(y) if y < EXP_MAX else math.inf
+class _Eta(LawParams):
+    eta: PosFloat
 
 
-def exps(values: np.ndarray) -> np.ndarray:
-    """:func:`exp` of each value: the same numbers as the scalar law computes (``np.exp`` may
-    differ from ``math.exp`` in the last bit)."""
-    big = ~(values < EXP_MAX)  # as exp(): NaN too (the scalar law never sees one)
-    out = np.fromiter(map(math.exp, np.where(big, 0.0, values).tolist()), float, len(values))
-    out[big] = math.inf
-    return out
-
-
-class Law:
-    """Base class: stores the parameters and the time gain g = c/(tf − t) (capped by ``gain_cap``).
-
-    A law may also have ``inputs(t_ns, s, es, count, ok, esj)``: :meth:`input` for many agents at
-    once (the vector engine, :mod:`fwat_des.engine.cohorts.vector`), with ``s`` their sums, ``es`` =
-    e^s (when ``uses_exp``), ``count`` how many relative measurements each made, and ``ok``/``esj``
-    (agents × neighbour slots) which neighbours' messages are usable and their e^{s_j}. It must give
-    exactly the numbers :meth:`input` gives (same operations in the same order).
-    """
-
-    name: ClassVar[str]
-    #: the ``[protocol]`` keys the law needs (all required)
-    parameters: ClassVar[tuple[str, ...]] = ()
-    order: ClassVar[int] = 1  # 1: single integrators (input), 2: double/unicycle (input2)
-    sends: ClassVar[bool] = False
-    uses_exp: ClassVar[bool] = False
-    prescribed_time: ClassVar[bool] = True  # u = 0 for t ≥ tf
-
-    def __init__(self, protocol: ProtocolSection, tf: float):
-        self.p = protocol
-        self.tf_ns = to_ns(tf)
-        cap = protocol.guard.gain_cap
-        c = self.gain_constant()
-        # (None: a law without a time gain, which never calls gain())
-        self._c = math.nan if c is None else c
-        self.cap = math.inf if cap is None else cap
-        # (tf − t) is replaced by max(tf − t, c / gain_cap), so that g = min(c / (tf − t), cap)
-        self._floor = (c / cap) if (cap is not None and c is not None) else 0.0
-
-    def gain_constant(self) -> float | None:
-        """The constant c of the time gain g = c / (tf − t): η, or κ for pt-linear."""
-        return self.p.eta
-
-    def horizon(self, t_ns: int) -> float:
-        """``tf − t`` in seconds, floored at c / gain_cap; only called for t < tf."""
-        return max((self.tf_ns - t_ns) / NS_PER_S, self._floor)
-
-    def gain(self, t_ns: int) -> float:
-        """g(t) = min(c / (tf − t), gain_cap); only called for t < tf."""
-        return min(self._c / ((self.tf_ns - t_ns) / NS_PER_S), self.cap)
-
-    def input(self, t_ns: int, s: float, rel: list[float], received: list[float]) -> float:
-        raise NotImplementedError
-
-    def input_many(self, t_ns: int, sums, rels, receiveds) -> list[float]:
-        """:meth:`input` for many agents at ``t_ns`` (the scalar engine's cohorts): the same
-        numbers, agent by agent; a law may do its per-instant part once."""
-        return [self.input(t_ns, s, r, rc) for s, r, rc in zip(sums, rels, receiveds, strict=True)]
-
-
-class VectorLaw(Protocol):
-    """What the vector engine needs of a law (:mod:`fwat_des.engine.cohorts.vector`): a :class:`Law`
-    that
-    also has ``inputs`` (:func:`fwat_des.model.engines.vector_runs`)."""
-
-    @property
-    def sends(self) -> bool: ...
-
-    @property
-    def uses_exp(self) -> bool: ...
-
-    def inputs(
-        self,
-        t_ns: int,
-        s: np.ndarray,
-        es: np.ndarray | None,
-        count: np.ndarray,
-        ok: np.ndarray,
-        esj: np.ndarray,
-    ) -> np.ndarray: ...
-
-
-class SecondOrderLaw(Protocol):
-    """What the agents engine needs of a law of ``order = 2`` (:class:`FwATDouble`):
-    ``input2``, per coordinate, giving the input and the tracking error."""
-
-    def input2(
-        self, t_ns: int, s: float, r: float, v: float, received: list[tuple[float, float]]
-    ) -> tuple[float, float]: ...
+class _K(LawParams):
+    k: PosFloat
 
 
 class FwAT(Law):
     """``u_i = g(t) Σ_{j∈N_i} (e^{s_i} − e^{s_j})`` — the paper's eq. (our_consensus_law)."""
 
     name = "fwat"
-    parameters = ("eta",)
+    Params = _Eta
     sends = True
     uses_exp = True
 
@@ -177,7 +92,7 @@ class Pal(Law):
     """``u_i = −g(t) (1 − e^{s_i})`` — Pal et al. 2020, eq. (Pal_consensus_law)."""
 
     name = "pal"
-    parameters = ("eta",)
+    Params = _Eta
     uses_exp = True
 
     def input(self, t_ns, s, rel, received):
@@ -195,10 +110,12 @@ class PrescribedTimeLinear(Law):
     """``u_i = κ/(tf − t) · s_i`` — prescribed-time linear baseline."""
 
     name = "pt-linear"
-    parameters = ("kappa",)
+
+    class Params(LawParams):
+        kappa: PosFloat
 
     def gain_constant(self):
-        return self.p.kappa
+        return self.params.kappa
 
     def input(self, t_ns, s, rel, received):
         if t_ns >= self.tf_ns:
@@ -215,17 +132,14 @@ class Linear(Law):
     """``u_i = k · s_i`` for all t — classic asymptotic consensus."""
 
     name = "linear"
-    parameters = ("k",)
+    Params = _K
     prescribed_time = False
 
-    def gain_constant(self):
-        return None
-
     def input(self, t_ns, s, rel, received):
-        return self.p.param("k") * s
+        return self.params.k * s
 
     def inputs(self, t_ns, s, es, count, ok, esj):
-        return self.p.param("k") * s
+        return self.params.k * s
 
 
 def _sig(y: float, a: float) -> float:
@@ -236,30 +150,32 @@ class FiniteTime(Law):
     """``u_i = k Σ_j sig(x_j − x_i)^α``, 0 < α < 1 — Wang & Xiao 2010."""
 
     name = "finite-time"
-    parameters = ("k", "alpha")
     prescribed_time = False
 
-    def gain_constant(self):
-        return None
+    class Params(LawParams):
+        k: PosFloat
+        alpha: Annotated[StrictFloat, Field(gt=0, lt=1)]
 
     def input(self, t_ns, s, rel, received):
-        alpha = self.p.param("alpha")
-        return self.p.param("k") * sum(_sig(r, alpha) for r in rel)
+        alpha = self.params.alpha
+        return self.params.k * sum(_sig(r, alpha) for r in rel)
 
 
 class FixedTime(Law):
     """``u_i = Σ_j [a·sig(x_j − x_i)^μ + b·sig(x_j − x_i)^ν]``, 0 < μ < 1 < ν."""
 
     name = "fixed-time"
-    parameters = ("a", "b", "mu", "nu")
     prescribed_time = False
 
-    def gain_constant(self):
-        return None
+    class Params(LawParams):
+        a: PosFloat
+        b: PosFloat
+        mu: Annotated[StrictFloat, Field(gt=0, lt=1)]
+        nu: Annotated[StrictFloat, Field(gt=1)]
 
     def input(self, t_ns, s, rel, received):
-        p = self.p
-        a, b, mu, nu = p.param("a"), p.param("b"), p.param("mu"), p.param("nu")
+        p = self.params
+        a, b, mu, nu = p.a, p.b, p.mu, p.nu
         return sum(a * _sig(r, mu) + b * _sig(r, nu) for r in rel)
 
 
@@ -279,14 +195,18 @@ class FwATDouble(Law):
     """
 
     name = "fwat-double"
-    parameters = ("eta", "eta2", "t1")
     order = 2
     sends = True
 
+    class Params(LawParams):
+        eta: PosFloat
+        eta2: PosFloat
+        t1: Instant
+
     def __init__(self, protocol: ProtocolSection, tf: float):
         super().__init__(protocol, tf)
-        self.eta2 = protocol.param("eta2")
-        self.t1_ns = to_ns(protocol.param("t1"))
+        self.eta2 = self.params.eta2
+        self.t1_ns = to_ns(self.params.t1)
         cap = protocol.guard.gain_cap
         self._floor1 = self.eta2 / cap if cap is not None else 0.0
 
@@ -306,7 +226,7 @@ class FwATDouble(Law):
             s1 += es - esj
             s2 += es * r - esj * rj
         H = self.horizon(t_ns)
-        g = self.p.param("eta") / H
+        g = self.params.eta / H
         e = v - g * s1
         u = g * s2 + (g / H) * s1
         if t_ns < self.t1_ns:
@@ -315,21 +235,76 @@ class FwATDouble(Law):
         return u, e
 
 
-#: law name → class; adding a law is one class plus one line here.
-LAWS: dict[str, type[Law]] = {
-    cls.name: cls
-    for cls in (FwAT, Pal, PrescribedTimeLinear, Linear, FiniteTime, FixedTime, FwATDouble)
-}
+# ------------------------------------------------------------------------------------------
+# the registry
 
 
-#: the laws with ``inputs``, which the vector engine runs
-VECTOR_LAWS: tuple[str, ...] = tuple(name for name, cls in LAWS.items() if hasattr(cls, "inputs"))
+def _check_law(name: str, cls: Any) -> None:
+    """A law class fit to register under ``name``; PluginError saying what is wrong."""
+    if not (isinstance(cls, type) and issubclass(cls, Law)):
+        raise PluginError(f"law {name!r}: expected a subclass of fwat_des.Law, got {cls!r}")
+    problems = []
+    if getattr(cls, "name", None) != name:
+        problems.append(f"its name attribute is {getattr(cls, 'name', None)!r}")
+    if not (isinstance(cls.Params, type) and issubclass(cls.Params, LawParams)):
+        problems.append("Params must be a subclass of fwat_des.LawParams")
+    else:
+        taken = [k for k in cls.Params.model_fields if k in ("law", "guard")]
+        if taken:
+            problems.append(f"parameter {taken[0]!r} is a key of [protocol] already")
+    if cls.order not in (1, 2):
+        problems.append(f"order must be 1 or 2, not {cls.order!r}")
+    primary = "input2" if cls.order == 2 else "input"
+    if _definer(cls, primary) is None or getattr(cls, primary) is getattr(Law, primary, None):
+        problems.append(f"it defines no {primary}()")
+    if problems:
+        raise PluginError(f"law {name!r} cannot be registered: {'; '.join(problems)}")
+
+
+#: law name → class: the one list of laws every part of fwat_des reads
+LAWS: Registry[type[Law]] = Registry("law", _check_law)
+
+L = TypeVar("L", bound=type[Law])
+
+
+def register_law(cls: L | None = None, *, replace: bool = False) -> Any:
+    """Register a law class under its ``name`` (also a decorator: ``@register_law``).
+
+    Then ``protocol.law = NAME`` runs it on every engine that can (the vector engine only
+    with its own ``inputs``), ``check`` and the sweep axes know it, and its ``Params`` are
+    its ``[protocol]`` keys. Registering the same class again is a no-op; another class under
+    a taken name needs ``replace=True``.
+    """
+
+    def add(law: L) -> L:
+        LAWS.register(getattr(law, "name", None), law, replace=replace)  # type: ignore[arg-type]
+        return law
+
+    return add if cls is None else add(cls)
+
+
+for _cls in (FwAT, Pal, PrescribedTimeLinear, Linear, FiniteTime, FixedTime, FwATDouble):
+    LAWS.ship(_cls.name, _cls)
+
+
+def vector_laws() -> tuple[str, ...]:
+    """The laws with their own ``inputs``, which the vector engine runs."""
+    return tuple(name for name, cls in LAWS.items() if cls.has_inputs)
 
 
 def vector_laws_text() -> str:
     """``"fwat, pal, pt-linear or linear"``, for messages."""
-    return f"{', '.join(VECTOR_LAWS[:-1])} or {VECTOR_LAWS[-1]}"
+    names = vector_laws()
+    return f"{', '.join(names[:-1])} or {names[-1]}"
+
+
+def law_class(name: str) -> type[Law]:
+    """The class registered as ``name``; ValueError naming the known laws otherwise."""
+    cls = LAWS.get(name)
+    if cls is None:
+        raise ValueError(f"unknown law {name!r}; known: {', '.join(LAWS.names())}")
+    return cls
 
 
 def make_law(protocol: ProtocolSection, tf: float) -> Law:
-    return LAWS[protocol.law](protocol, tf)
+    return law_class(protocol.law)(protocol, tf)

@@ -54,7 +54,7 @@ def new_figure(ax: Axes | None) -> tuple[Figure, Axes]:
 def t1_of(scenario: Scenario | None) -> float | None:
     if scenario is None or scenario.protocol.law != "fwat-double":
         return None
-    return scenario.protocol.t1
+    return scenario.protocol.get("t1")
 
 
 def time_axis(

@@ -17,9 +17,8 @@ def summary_lines(res: Result, out: Path, written: list[str]) -> list[str]:
     sc = res.scenario
     m = res.metrics
     pr = sc.protocol
-    from ..scenario.schema import LAW_PARAMETERS
 
-    params = ", ".join(f"{p} = {fmt(getattr(pr, p))}" for p in LAW_PARAMETERS[pr.law])
+    params = ", ".join(f"{p} = {fmt(v)}" for p, v in pr.law_params().items())
     guards = [f"{k} = {fmt(v)}" for k, v in pr.guard.model_dump(exclude_none=True).items()]
     rows: list[tuple[str, str]] = [
         ("scenario", f"{sc.name or '(unnamed)'}  (seed {sc.seed})"),
@@ -134,14 +133,14 @@ def check_report(sc: Scenario, diag: Mapping[str, Any]) -> list[str]:
                 else "BELOW the paper's bound"
             )
             lines.append(
-                f"η bound 1/λ̄2² = {fmt(bound)}; η = {fmt(pr.eta)}, margin η/bound = {fmt(margin)} "
-                f"({verdict})"
+                f"η bound 1/λ̄2² = {fmt(bound)}; η = {fmt(pr.get('eta'))}, "
+                f"margin η/bound = {fmt(margin)} ({verdict})"
             )
         if pr.law == "pal" and diag.get("eta_bound_pal") is not None:
             b = diag["eta_bound_pal"]
-            ok = pr.eta is not None and pr.eta > b
+            ok = pr.get("eta") is not None and pr.get("eta") > b
             lines.append(
-                f"Pal's bound 1/λ̄2 = {fmt(b)}; margin η/bound = {fmt((pr.eta or 0) / b)} "
+                f"Pal's bound 1/λ̄2 = {fmt(b)}; margin η/bound = {fmt((pr.get('eta') or 0) / b)} "
                 f"({'meets' if ok else 'BELOW'} Pal's bound)"
             )
 

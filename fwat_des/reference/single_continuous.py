@@ -270,7 +270,7 @@ def continuous(
     input_limit): the error is of the order of that threshold.
     """
     sc = scenario
-    law = matrix_law(sc)
+    law = matrix_law(sc, own_matrix=False)
     t = np.unique(np.asarray(times, dtype=float).ravel())
     t0, end = sc.time.t0, sc.time.end_time
     if t.size and (not np.all(np.isfinite(t)) or t[0] < t0 or t[-1] > end):

@@ -30,8 +30,9 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from ..model.laws import LAWS as LAW_CLASSES
-from ..scenario.schema import LAW_PARAMETERS, Scenario
-from .operators import Operators
+from ..model.laws import make_law
+from ..scenario.schema import Scenario
+from .operators import Matrix, Operators
 
 #: The single-integrator laws written here in matrix form (:meth:`MatrixLaw.drift`).
 SINGLE_LAWS = ("fwat", "pal", "pt-linear", "linear", "finite-time", "fixed-time")
@@ -56,6 +57,9 @@ class MatrixLaw:
     gain_cap: float | None
     freeze_before: float | None
     input_limit: float | None
+    #: a registered law's own ``matrix(t_ns, x, L) -> u`` (its gain included), for a law not
+    #: written here; None for the laws above
+    matrix: Callable[[int, NDArray[np.float64], Matrix], NDArray[np.float64]] | None = None
 
     def drift(self, x: NDArray[np.float64], ops: Operators) -> NDArray[np.float64]:
         """The law without its gain: shape of ``x``, (n,) or (n, m) for m states at once."""
@@ -91,15 +95,43 @@ class MatrixLaw:
         return np.clip(u, -self.input_limit, self.input_limit)
 
 
-def matrix_law(sc: Scenario) -> MatrixLaw:
-    """The scenario's law and guards; ValueError for a law this module does not solve."""
+def matrix_law(sc: Scenario, *, own_matrix: bool = True) -> MatrixLaw:
+    """The scenario's law and guards; ValueError for a law this module does not solve.
+
+    A registered law not written here runs by its own ``matrix`` method (``own_matrix``:
+    the sampled reference; the continuous one has no use for it) and is refused without one.
+    """
     pr = sc.protocol
+    cls = LAW_CLASSES[pr.law]
+    if sc.agents.dynamics == "single" and cls.order == 1 and pr.law not in SINGLE_LAWS:
+        if not own_matrix:
+            raise ValueError(
+                f"the continuous-time reference solves the laws {SINGLE_LAWS}; law "
+                f"'{pr.law}' is not one of them (reference.sampled runs its matrix form)"
+            )
+        if not cls.has_matrix:
+            raise ValueError(
+                f"law '{pr.law}' has no matrix form: the sampled reference runs a law written "
+                f"in it, or its own {cls.__name__}.matrix(t_ns, x, L) -> u"
+            )
+        gd = pr.guard
+        law = make_law(pr, sc.time.tf)
+        return MatrixLaw(
+            pr.law,
+            {},
+            1.0,
+            cls.prescribed_time,
+            None,
+            gd.freeze_before,
+            gd.input_limit,
+            matrix=law.matrix,  # type: ignore[attr-defined]
+        )
     if sc.agents.dynamics != "single" or pr.law not in SINGLE_LAWS:
         raise ValueError(
             f"reference solves single-integrator laws {SINGLE_LAWS}, got law '{pr.law}' with "
             f"dynamics '{sc.agents.dynamics}'"
         )
-    p = {name: pr.param(name) for name in LAW_PARAMETERS[pr.law]}
+    p = {name: pr.param(name) for name in cls.parameters}
     has_tf = pr.law in TF_LAWS
     c = p["kappa"] if pr.law == "pt-linear" else p.get("eta", 1.0)
     gd = pr.guard

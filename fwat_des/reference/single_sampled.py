@@ -86,6 +86,8 @@ def sampled(scenario: Scenario) -> pd.DataFrame:
     stops = [seg.stop_ns for seg in topo.segments]
     seg = topo.segment_index(t0_ns)
     drift, seg_stop = law.drift_of(ops_cache.of_segment(seg)), stops[seg]
+    # a registered law's own matrix form, with the current segment's Laplacian
+    own, L = law.matrix, ops_cache.of_segment(seg).L
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         for k in range(last_sample + 1):
             t_k = t0_ns + k * h_ns
@@ -101,12 +103,17 @@ def sampled(scenario: Scenario) -> pd.DataFrame:
                     seg = topo.segment_index(t_k)
                     seg_stop = stops[seg]
                     drift = law.drift_of(ops_cache.of_segment(seg))
-                u = drift(x)
-                if has_tf:
+                    L = ops_cache.of_segment(seg).L
+                if own is not None:
+                    u = np.asarray(own(t_k, x.copy(), L), dtype=float)
+                elif has_tf:
+                    u = drift(x)
                     g = c / ((tf_ns - t_k) / NS_PER_S)
                     if cap is not None:
                         g = min(g, cap)
                     u *= g
+                else:
+                    u = drift(x)
                 if clip:
                     u = law.clip(u)
                 # u·u is non-finite if an element is (and, rarely, if it overflows)

@@ -9,7 +9,7 @@ from typing import Any
 from ..model.clock import to_ns
 from ..model.errors import path_key
 from ..model.laws import LAWS
-from .schema import LAW_PARAMETERS, EdgesGraph, Scenario
+from .schema import EdgesGraph, Scenario
 
 #: Largest number of switches a periodic cycle may make over [t0, end] (each is a segment the
 #: topology keeps in memory).
@@ -80,10 +80,8 @@ def semantic_errors(sc: Scenario) -> list[tuple[str, str]]:
 
     # protocol
     pr = sc.protocol
-    for name in LAW_PARAMETERS[law]:
-        if getattr(pr, name) is None:
-            e.append((f"protocol.{name}", f"required by law '{law}'"))
-    if law == "fwat-double" and pr.t1 is not None and not t0 < pr.t1 < tf:
+    t1 = pr.get("t1")
+    if law == "fwat-double" and t1 is not None and not t0 < t1 < tf:
         e.append(("protocol.t1", f"must satisfy t0 < t1 < tf ({t0:g} < t1 < {tf:g})"))
 
     # topology

@@ -42,16 +42,15 @@ def semantic_warnings(sc: Scenario) -> list[str]:
             )
     lam2 = topo.lambda2_min()
     law = sc.protocol.law
-    if law in ("fwat", "fwat-double") and lam2 > 0 and sc.protocol.eta is not None:
+    eta, eta2 = sc.protocol.get("eta"), sc.protocol.get("eta2")
+    if law in ("fwat", "fwat-double") and lam2 > 0 and eta is not None:
         bound = 1.0 / lam2**2
-        if sc.protocol.eta <= bound:
-            out.append(
-                f"protocol.eta: {sc.protocol.eta:g} is below the paper's bound 1/λ̄2² = {bound:.4g}"
-            )
-    if law == "pal" and lam2 > 0 and sc.protocol.eta is not None and sc.protocol.eta <= 1 / lam2:
-        out.append(f"protocol.eta: {sc.protocol.eta:g} is below Pal's bound 1/λ̄2 = {1 / lam2:.4g}")
-    if law == "fwat-double" and sc.protocol.eta2 is not None and sc.protocol.eta2 <= 1:
-        out.append(f"protocol.eta2: {sc.protocol.eta2:g} ≤ 1; the paper needs η2 > 1")
+        if eta <= bound:
+            out.append(f"protocol.eta: {eta:g} is below the paper's bound 1/λ̄2² = {bound:.4g}")
+    if law == "pal" and lam2 > 0 and eta is not None and eta <= 1 / lam2:
+        out.append(f"protocol.eta: {eta:g} is below Pal's bound 1/λ̄2 = {1 / lam2:.4g}")
+    if law == "fwat-double" and eta2 is not None and eta2 <= 1:
+        out.append(f"protocol.eta2: {eta2:g} ≤ 1; the paper needs η2 > 1")
     return out
 
 
@@ -86,12 +85,12 @@ def diagnostics(sc: Scenario) -> dict[str, Any]:
     pr = sc.protocol
     h = sc.sampling.period
     out: dict[str, Any] = {"graphs": graphs, "lambda2_min": lam2, "lambda_max": lmax}
-    gain = pr.kappa if pr.law == "pt-linear" else pr.eta
+    gain = pr.get("kappa") if pr.law == "pt-linear" else pr.get("eta")
     out["eta_bound"] = (1 / lam2**2) if lam2 > 0 else None
     if pr.law == "pal":
         out["eta_bound_pal"] = (1 / lam2) if lam2 > 0 else None
-    if pr.eta is not None and out["eta_bound"] is not None:
-        out["eta_margin"] = pr.eta / out["eta_bound"]
+    if pr.get("eta") is not None and out["eta_bound"] is not None:
+        out["eta_margin"] = pr.get("eta") / out["eta_bound"]
     if LAWS[pr.law].prescribed_time and gain is not None:
         # linearised, one sample multiplies mode k by 1 − g·h·λ_k^p: p = 2 for the exponential
         # diffusive laws (fwat, fwat-double), p = 1 for pal and pt-linear

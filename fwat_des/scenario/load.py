@@ -31,6 +31,7 @@ from pydantic import (
 from pydantic.fields import FieldInfo
 
 from ..model.errors import ScenarioError, ScenarioWarning, path_key
+from .messages import message
 from .schema import Scenario
 
 __all__ = [
@@ -129,59 +130,6 @@ def apply_overrides(data: Mapping[str, Any], overrides: Mapping[str, Any]) -> di
 # --------------------------------------------------------------------------------------
 # error paths and messages
 
-_MESSAGES = {
-    "missing": "required",
-    "extra_forbidden": "unknown key",
-    "finite_number": "must be a finite number",
-    "float_type": "must be a number",
-    "float_parsing": "must be a number",
-    "int_type": "must be an integer",
-    "int_from_float": "must be an integer",
-    "int_parsing": "must be an integer",
-    "bool_type": "must be true or false",
-    "bool_parsing": "must be true or false",
-    "string_type": "must be a string",
-    "list_type": "must be a list",
-    "tuple_type": "must be a list",
-    "dict_type": "must be a table",
-    "model_type": "must be a table",
-    "model_attributes_type": "must be a table",
-    "invalid_key": "keys must be strings",
-}
-
-
-def _message(err: Mapping[str, Any]) -> str:
-    kind = err["type"]
-    ctx = err.get("ctx") or {}
-    if kind in _MESSAGES:
-        return _MESSAGES[kind]
-    if kind == "greater_than":
-        return f"must be > {ctx['gt']:g}"
-    if kind == "greater_than_equal":
-        return f"must be ≥ {ctx['ge']:g}"
-    if kind == "less_than":
-        return f"must be < {ctx['lt']:g}"
-    if kind == "less_than_equal":
-        return f"must be ≤ {ctx['le']:g}"
-    if kind == "literal_error":
-        return f"must be one of {ctx['expected']}"
-    if kind in ("too_short", "too_long"):
-        if kind == "too_short":
-            want = f"at least {ctx.get('min_length')}"
-        else:
-            want = f"at most {ctx.get('max_length')}"
-        got = ctx.get("actual_length")
-        return f"must have {want} item(s)" + (f", got {got}" if got is not None else "")
-    if kind == "union_tag_invalid":
-        key = str(ctx.get("discriminator", "")).strip("'")
-        tag = repr(ctx.get("tag"))
-        tag = tag if len(tag) <= 40 else tag[:36] + "...'"
-        return f"unknown {key} {tag}; must be one of {ctx.get('expected_tags')}"
-    if kind == "union_tag_not_found":
-        return "required"
-    msg = str(err.get("msg", kind))
-    return msg.removeprefix("Value error, ")
-
 
 def _unwrap(tp: Any) -> tuple[Any, bool]:
     """Strip ``Annotated`` and ``Optional``; return (type, whether it is a labelled union)."""
@@ -263,7 +211,7 @@ def _structural_errors(exc: ValidationError) -> list[tuple[str, str]]:
             key = str((err.get("ctx") or {}).get("discriminator", "")).strip("'")
             if key and key.isidentifier():
                 parts.append(key)
-        out.append((".".join(path_key(p) for p in parts), _message(err)))
+        out.append((".".join(path_key(p) for p in parts), message(err)))
     return list(dict.fromkeys(out))
 
 
@@ -341,12 +289,19 @@ def load_scenario(
     if overrides:
         raw = apply_overrides(raw, overrides)
         raw = _read(raw)  # override values may be numpy scalars, tuples, ...
+    from .plugin_params import load_scenario_plugins, resolve_protocol
+
+    base = Path(source).parent if isinstance(source, str | Path) else None
+    # (the schema cannot know a plug-in's keys: its own Params validate them, first)
+    law_errors = load_scenario_plugins(raw, base) + resolve_protocol(raw)
     try:
         scenario = Scenario.model_validate(raw)
     except ValidationError as exc:
-        raise ScenarioError(_structural_errors(exc)) from None
+        raise ScenarioError(law_errors + _structural_errors(exc)) from None
     except (TypeError, ValueError, RecursionError) as exc:  # pragma: no cover - last resort
         raise ScenarioError([("", f"invalid scenario: {exc}")]) from None
+    if law_errors:
+        raise ScenarioError(law_errors)
     from .checks import semantic_errors
     from .diagnostics import semantic_warnings
 
@@ -354,8 +309,8 @@ def load_scenario(
     if errors:
         raise ScenarioError(errors)
     if warn:
-        for message in semantic_warnings(scenario):
-            warnings.warn(message, ScenarioWarning, stacklevel=2)
+        for text in semantic_warnings(scenario):
+            warnings.warn(text, ScenarioWarning, stacklevel=2)
     _VALIDATED[id(scenario)] = scenario
     return scenario
 

@@ -18,6 +18,7 @@ from pydantic import (
     AfterValidator,
     BaseModel,
     BeforeValidator,
+    ConfigDict,
     Discriminator,
     Field,
     StrictBool,
@@ -79,37 +80,38 @@ class GuardSection(_Model):
 
 def _known_law(name: str) -> str:
     if name not in LAWS:
-        names = [repr(n) for n in LAWS]
+        names = [repr(n) for n in LAWS.names()]
         raise ValueError(f"must be one of {', '.join(names[:-1])} or {names[-1]}")
     return name
 
 
-#: a law's name: one of :data:`fwat_des.model.laws.LAWS`
+#: a law's name: one registered in :data:`fwat_des.model.laws.LAWS`
 LawName = Annotated[StrictStr, AfterValidator(_known_law)]
-
-#: Parameters each law needs (all required; other known parameters are ignored): the laws'
-#: own ``parameters``.
-LAW_PARAMETERS: dict[str, tuple[str, ...]] = {name: cls.parameters for name, cls in LAWS.items()}
 
 
 class ProtocolSection(_Model):
+    """``law``, ``guard``, and the law's own parameters: the keys its ``Params`` declares
+    (validated by :func:`fwat_des.scenario.plugin_params.resolve_protocol` when the scenario
+    loads, since the schema cannot know the keys of laws registered after it). They read as
+    attributes (``protocol.eta``) or with :meth:`get`."""
+
+    model_config = ConfigDict(extra="allow", frozen=True, allow_inf_nan=False)
+
     law: LawName
-    eta: PosFloat | None = None
-    eta2: PosFloat | None = None
-    t1: Instant | None = None
-    kappa: PosFloat | None = None
-    k: PosFloat | None = None
-    alpha: Annotated[StrictFloat, Field(gt=0, lt=1)] | None = None
-    a: PosFloat | None = None
-    b: PosFloat | None = None
-    mu: Annotated[StrictFloat, Field(gt=0, lt=1)] | None = None
-    nu: Annotated[StrictFloat, Field(gt=1)] | None = None
     guard: GuardSection = GuardSection()
 
+    def get(self, name: str, default: Any = None) -> Any:
+        """The parameter ``name``, or ``default`` if the scenario does not set it."""
+        return (self.__pydantic_extra__ or {}).get(name, default)
+
     def param(self, name: str) -> float:
-        value = getattr(self, name)
+        value = self.get(name)
         assert value is not None, name  # load_scenario checked the law's parameters
         return float(value)
+
+    def law_params(self) -> dict[str, Any]:
+        """The parameters of this scenario's law (its ``Params`` fields that are set)."""
+        return {k: v for k in LAWS[self.law].parameters if (v := self.get(k)) is not None}
 
 
 def _sampling_offsets_tag(v: Any) -> str | None:
@@ -329,6 +331,9 @@ class Scenario(_Model):
 
     name: StrictStr | None = None
     seed: Annotated[StrictInt, Field(ge=0)] = 0
+    #: modules or ``.py`` files imported before the rest is read (they register laws and
+    #: models); files relative to the scenario file, stored resolved
+    plugins: tuple[StrictStr, ...] | None = None
     time: TimeSection
     agents: AgentsSection
     protocol: ProtocolSection
@@ -349,13 +354,20 @@ class Scenario(_Model):
 
 
 def _plain_data(value: Any) -> Any:
-    """Models as dicts of their fields (in field order, those holding None left out),
-    mappings as dicts, sequences as lists."""
+    """Models as dicts of their fields (in field order, those holding None left out; a
+    plug-in's keys, a model's extras, right after its first field: ``law``), mappings as
+    dicts, sequences as lists."""
     if isinstance(value, BaseModel):
         fields = value.__dict__
-        return {
+        out = {
             k: _plain_data(fields[k]) for k in type(value).model_fields if fields.get(k) is not None
         }
+        extra = value.__pydantic_extra__
+        if extra:
+            items = list(out.items())
+            more = [(k, _plain_data(v)) for k, v in extra.items() if v is not None]
+            out = dict(items[:1] + more + items[1:])
+        return out
     if isinstance(value, Mapping):
         return {k: _plain_data(v) for k, v in value.items()}
     if isinstance(value, list | tuple):

@@ -18,24 +18,23 @@ from pydantic import (
     field_validator,
 )
 
-#: Every time (instant or duration) in seconds must lie within ±MAX_SECONDS, so that it fits
-#: the integer-nanosecond clock (int64 holds ±9.2e9 s) with room for sums like t + delay.
-MAX_SECONDS = 1e9
+from ..model.params import (  # noqa: F401  (the scenario's number types are the model's)
+    MAX_SECONDS,
+    Duration,
+    Float,
+    Instant,
+    NonNegFloat,
+    PosDuration,
+    PosFloat,
+    Probability,
+)
+
 #: Largest number of agents accepted (dense spectra and per-agent processes beyond that are
 #: not what this simulator is for; it also keeps absurd values from overflowing).
 MAX_AGENTS = 100_000
 
-Float = StrictFloat
-PosFloat = Annotated[StrictFloat, Field(gt=0)]
-NonNegFloat = Annotated[StrictFloat, Field(ge=0)]
 Pair = Annotated[tuple[StrictFloat, ...], Field(min_length=2, max_length=2)]
-#: An instant on the simulation clock, in seconds.
-Instant = Annotated[StrictFloat, Field(ge=-MAX_SECONDS, le=MAX_SECONDS)]
-#: A duration in seconds, ≥ 0 (or > 0 for PosDuration).
-Duration = Annotated[StrictFloat, Field(ge=0, le=MAX_SECONDS)]
-PosDuration = Annotated[StrictFloat, Field(gt=0, le=MAX_SECONDS)]
 InstantPair = Annotated[tuple[Instant, ...], Field(min_length=2, max_length=2)]
-Probability = Annotated[StrictFloat, Field(ge=0, le=1)]
 
 
 class _Model(BaseModel):

@@ -52,6 +52,7 @@ __all__ = [
 
 #: Study keys (``[sweep]``), for the unknown-key check.
 SWEEP_KEYS = (
+    "plugins",
     "name",
     "description",
     "base",
@@ -242,6 +243,22 @@ def names_list(value: Any, where: str, errors: list[tuple[str, str]]) -> list[st
     return out
 
 
+def _load_study_plugins(specs: Any, base: Path) -> list[tuple[str, str]]:
+    """Import a study's ``plugins`` (files relative to the study file); the errors. The
+    workers import the same (:func:`fwat_des.model.plugins.state`)."""
+    from ..model.plugins import PluginError, load_plugin
+
+    if not isinstance(specs, list) or not all(isinstance(s, str) for s in specs):
+        return [("sweep.plugins", "must be a list of module names or .py files")]
+    errors = []
+    for k, spec in enumerate(specs):
+        try:
+            load_plugin(spec, base)
+        except PluginError as exc:
+            errors.append((f"sweep.plugins.{k}", str(exc)))
+    return errors
+
+
 def load_study(path: str | Path, *, full: bool = False) -> Study:
     """Load, validate and plan a study file (TOML, a ``[sweep]`` table).
 
@@ -304,6 +321,7 @@ def load_study(path: str | Path, *, full: bool = False) -> Study:
     for key in ("name", "description"):
         if key in sweep and not isinstance(sweep[key], str):
             errors.append((f"sweep.{key}", "must be a string"))
+    errors += _load_study_plugins(sweep.get("plugins", []), path.parent)
     figures, tables = sweep.get("figures", []), sweep.get("tables", [])
     if not isinstance(figures, list) or not all(isinstance(v, dict) for v in figures):
         errors.append(("sweep.figures", "must be a list of tables ([[sweep.figures]])"))

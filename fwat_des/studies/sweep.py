@@ -118,12 +118,14 @@ def execute_run(task: Mapping[str, Any]) -> dict[str, Any]:
     Never raises for a problem of the run itself (it becomes ``failed`` or ``timeout``).
     """
     from ..engine.simulation import simulate
+    from ..model.plugins import restore
     from ..scenario.load import load_scenario
     from .measures import apply_measures
 
     limit = task.get("timeout")
     out: dict[str, Any] = {"status": "failed", "error": None}
     try:
+        restore(task.get("plugins"))  # this process's registrations, as the parent's
         with _deadline(limit) as progress:
             progress(0.0)  # stopped before it began
             sc = load_scenario(task["scenario"], warn=False)
@@ -297,6 +299,13 @@ def run_study(
 
     limit = timeout if timeout is not None else study.timeout
     faults = os.environ.get(FAULTS_ENV, "") not in ("", "0")
+    # what each task carries so that its worker holds this process's laws and models
+    from ..model.plugins import PluginError, pool_state, state
+
+    try:
+        registrations = state(main_by_value=True) if executor is not None else pool_state()
+    except PluginError as exc:
+        raise ScenarioError([("plugins", str(exc))]) from None
     scratch = None
     if out is None:
         scratch = tempfile.TemporaryDirectory(prefix="fwat-sweep-")
@@ -315,7 +324,8 @@ def run_study(
     bar = Progress(len(study.plan), len(study.plan) - len(todo), progress)
 
     def submit(pool: Pool, run: Run, attempt: int) -> Future:
-        return pool.submit(execute_run, {**_task(study, run, limit, faults), "attempt": attempt})
+        task = _task(study, run, limit, faults)
+        return pool.submit(execute_run, {**task, "attempt": attempt, "plugins": registrations})
 
     def record(run: Run, result: Mapping[str, Any], attempts: int) -> None:
         row = _row(run, result, attempts, limit)

@@ -2,9 +2,10 @@
 
 Each helper takes a :class:`fwat_des.Result` (what :func:`fwat_des.simulate` returns) and
 raises :class:`AssertionError` with a message naming what failed, where and by how much
-(``asserts``). The pytest plugin (``pytest_plugin``, registered through the ``pytest11``
-entry point when the package is installed) adds the fixtures ``fwat_scenario``,
-``fwat_graphs`` and ``fwat_rng``.
+(``asserts``); :func:`check_law` checks a user's law against the contract every shipped
+law meets (``conformance``). The pytest plugin (``pytest_plugin``, registered through the
+``pytest11`` entry point when the package is installed) adds the fixtures
+``fwat_scenario``, ``fwat_graphs`` and ``fwat_rng``.
 
 >>> import fwat_des as fd
 >>> from fwat_des.testing import assert_consensus_by
@@ -20,10 +21,12 @@ from .asserts import (
     assert_matches_reference,
     assert_messages_conserved,
 )
+from .conformance import check_law
 
 __all__ = [
     "assert_average_preserved",
     "assert_consensus_by",
     "assert_matches_reference",
     "assert_messages_conserved",
+    "check_law",
 ]

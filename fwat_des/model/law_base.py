@@ -1,0 +1,184 @@
+"""The contract of a control law, per agent: the base class :class:`Law` and what each
+engine needs of it.
+
+A law is one small class with one method: given what agent i sensed and received at a sample
+instant, return u_i. The engine calls it from :mod:`fwat_des.engine.agent`; the matrix forms that
+the engine is checked against live, separately, in :mod:`fwat_des.reference`.
+
+Contract (checked by ``tests/test_laws.py`` for every law of
+:data:`fwat_des.model.laws.LAWS`):
+
+``u = law.input(t_ns, s, rel, received)`` where
+
+* ``t_ns`` — the sample instant on the integer clock;
+* ``s`` — the relative-state sum ``s_i = Σ_{j∈N_i} (x_j − x_i)`` agent i sensed;
+* ``rel`` — the individual relative measurements ``x_j − x_i`` (same order as ``N_i``);
+* ``received`` — the ``s_j`` carried by the freshest usable message of each neighbour that has
+  one (neighbours never heard from contribute no term).
+
+``law.sends`` says whether the law needs messages (only ``fwat`` here). A law with a prescribed
+time returns 0 for ``t ≥ tf`` (decided on the integer clock). Exponentials overflow to ``inf`` (like
+numpy); the agent reports a non-finite input as divergence, unless ``input_limit`` saturates it.
+
+A law's parameters are a pydantic model, its ``Params`` (:class:`~fwat_des.model.params.LawParams`):
+its fields are the law's keys in ``[protocol]``, validated when the scenario loads; the law reads
+them as ``self.params``. :data:`fwat_des.model.laws.LAWS` is the registry every part reads (the
+schema, ``check``, the engines, the references, the sweep axes, the messages); the shipped laws
+are registered in it exactly as a user's law is.
+
+Imports: model.clock, model.params.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol
+
+import numpy as np
+
+from .clock import NS_PER_S, to_ns
+from .params import LawParams, NoParams
+
+if TYPE_CHECKING:
+    from ..scenario.schema import ProtocolSection
+
+
+#: above this e^y is taken as inf (math.exp raises from ≈ 709.7827)
+EXP_MAX = 709.78
+
+
+def exp(y: float) -> float:
+    """``math.exp`` that overflows to ``inf`` (as numpy does) instead of raising."""
+    return math.exp(y) if y < EXP_MAX else math.inf
+
+
+def exps(values: np.ndarray) -> np.ndarray:
+    """:func:`exp` of each value: the same numbers as the scalar law computes (``np.exp`` may
+    differ from ``math.exp`` in the last bit)."""
+    big = ~(values < EXP_MAX)  # as exp(): NaN too (the scalar law never sees one)
+    out = np.fromiter(map(math.exp, np.where(big, 0.0, values).tolist()), float, len(values))
+    out[big] = math.inf
+    return out
+
+
+class Law:
+    """Base class of a law: its parameters, and the time gain g = c/(tf − t) capped by
+    ``gain_cap``.
+
+    A subclass sets ``name`` (its ``protocol.law``), ``Params`` (its keys in ``[protocol]``), and
+    defines ``input`` (``order = 1``: single integrators) or ``input2`` (``order = 2``: double
+    integrators and unicycle hands). Optional faster forms of the same numbers: ``input_many``
+    (many agents at one instant, the scalar engine), ``inputs(t_ns, s, es, count, ok, esj)`` (the
+    vector engine: ``s`` the agents' sums, ``es`` = e^s when ``uses_exp``, ``count`` how many
+    relative measurements each made, ``ok``/``esj`` (agents × neighbour slots) which neighbours'
+    messages are usable and their e^{s_j}) and ``matrix(t_ns, x, L) -> u`` (the law for all agents
+    in matrix form, what :func:`fwat_des.reference.sampled` runs for a law it does not know). A
+    form inherited from a class older than the one that defines ``input`` does not count: a
+    subclass that changes ``input`` and not ``inputs`` has no vectorised form.
+    """
+
+    name: ClassVar[str]
+    Params: ClassVar[type[LawParams]] = NoParams
+    #: the ``[protocol]`` keys the law declares (its ``Params`` fields)
+    parameters: ClassVar[tuple[str, ...]] = ()
+    order: ClassVar[int] = 1  # 1: single integrators (input), 2: double/unicycle (input2)
+    sends: ClassVar[bool] = False
+    uses_exp: ClassVar[bool] = False
+    prescribed_time: ClassVar[bool] = True  # u = 0 for t ≥ tf
+    #: whether ``inputs`` / ``matrix`` are the law's own (set for each subclass)
+    has_inputs: ClassVar[bool] = False
+    has_matrix: ClassVar[bool] = False
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        cls.parameters = tuple(cls.Params.model_fields)
+        primary = "input2" if cls.order == 2 else "input"
+        cls.has_inputs = _own_form(cls, "inputs", primary)
+        cls.has_matrix = _own_form(cls, "matrix", primary)
+        if not _own_form(cls, "input_many", primary):
+            cls.input_many = Law.input_many  # type: ignore[method-assign]
+
+    def __init__(self, protocol: ProtocolSection, tf: float):
+        self.p = protocol
+        #: the law's parameters, an instance of its ``Params``
+        self.params: Any = self.Params.model_validate(
+            {k: v for k in self.parameters if (v := protocol.get(k)) is not None}
+        )
+        self.tf_ns = to_ns(tf)
+        cap = protocol.guard.gain_cap
+        c = self.gain_constant()
+        # (None: a law without a time gain, which never calls gain())
+        self._c = math.nan if c is None else c
+        self.cap = math.inf if cap is None else cap
+        # (tf − t) is replaced by max(tf − t, c / gain_cap), so that g = min(c / (tf − t), cap)
+        self._floor = (c / cap) if (cap is not None and c is not None) else 0.0
+
+    def gain_constant(self) -> float | None:
+        """The constant c of the time gain g = c / (tf − t): the parameter ``eta`` if the law
+        has one (κ for pt-linear); None for a law without a time gain."""
+        eta = getattr(self.params, "eta", None)
+        return None if eta is None else float(eta)
+
+    def horizon(self, t_ns: int) -> float:
+        """``tf − t`` in seconds, floored at c / gain_cap; only called for t < tf."""
+        return max((self.tf_ns - t_ns) / NS_PER_S, self._floor)
+
+    def gain(self, t_ns: int) -> float:
+        """g(t) = min(c / (tf − t), gain_cap); only called for t < tf."""
+        return min(self._c / ((self.tf_ns - t_ns) / NS_PER_S), self.cap)
+
+    def input(self, t_ns: int, s: float, rel: list[float], received: list[float]) -> float:
+        raise NotImplementedError
+
+    def input_many(self, t_ns: int, sums, rels, receiveds) -> list[float]:
+        """:meth:`input` for many agents at ``t_ns`` (the scalar engine's cohorts): the same
+        numbers, agent by agent; a law may do its per-instant part once."""
+        return [self.input(t_ns, s, r, rc) for s, r, rc in zip(sums, rels, receiveds, strict=True)]
+
+
+def _definer(cls: type, attr: str) -> int | None:
+    """The position in ``cls``'s MRO of the class that defines ``attr`` (None: none does)."""
+    for k, base in enumerate(cls.__mro__):
+        if attr in vars(base):
+            return k
+    return None
+
+
+def _own_form(cls: type, form: str, primary: str) -> bool:
+    """Whether ``cls``'s ``form`` (``inputs``, ``matrix``, ``input_many``) was written with its
+    ``primary`` (``input``): defined by the same class or a newer one, and not the base's."""
+    where, base = _definer(cls, form), _definer(cls, primary)
+    if where is None or base is None or cls.__mro__[where] is Law:
+        return False
+    return where <= base
+
+
+class VectorLaw(Protocol):
+    """What the vector engine needs of a law (:mod:`fwat_des.engine.cohorts.vector`): a :class:`Law`
+    that
+    also has ``inputs`` (:func:`fwat_des.model.engines.vector_runs`)."""
+
+    @property
+    def sends(self) -> bool: ...
+
+    @property
+    def uses_exp(self) -> bool: ...
+
+    def inputs(
+        self,
+        t_ns: int,
+        s: np.ndarray,
+        es: np.ndarray | None,
+        count: np.ndarray,
+        ok: np.ndarray,
+        esj: np.ndarray,
+    ) -> np.ndarray: ...
+
+
+class SecondOrderLaw(Protocol):
+    """What the agents engine needs of a law of ``order = 2`` (:class:`FwATDouble`):
+    ``input2``, per coordinate, giving the input and the tracking error."""
+
+    def input2(
+        self, t_ns: int, s: float, r: float, v: float, received: list[tuple[float, float]]
+    ) -> tuple[float, float]: ...

@@ -1,0 +1,122 @@
+"""A plug-in's parameters in the scenario file, validated by its own ``Params`` model.
+
+The schema cannot list the keys of laws (and models) registered after it was written, so a
+section whose keys belong to a plug-in (``[protocol]``) accepts them structurally, and
+:func:`resolve_protocol` validates them before the schema does, with the same messages
+(``protocol.limit: must be > 0``, ``protocol.eta: required by law 'fwat'``) and puts the
+validated values (defaults filled in) back into the raw data.
+
+Imports: model (the registries), scenario.messages.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from pydantic import TypeAdapter, ValidationError
+
+from ..model.errors import path_key
+from .messages import message
+
+#: the keys of ``[protocol]`` that are not a law's parameters
+PROTOCOL_KEYS = ("law", "guard")
+
+
+def validate_params(
+    params: type, data: Mapping[str, Any], where: str, missing: str = "required"
+) -> tuple[dict[str, Any] | None, list[tuple[str, str]]]:
+    """``params.model_validate(data)`` as plain data (defaults filled in), or the errors as
+    ``(path, message)`` under ``where`` (``missing`` is the message for a required key)."""
+    try:
+        value = params.model_validate(dict(data))  # type: ignore[attr-defined]
+    except ValidationError as exc:
+        out = []
+        for err in exc.errors():
+            path = ".".join([where, *(path_key(p) for p in err["loc"])])
+            out.append((path, missing if err["type"] == "missing" else message(err)))
+        return None, list(dict.fromkeys(out))
+    return value.model_dump(), []
+
+
+_ADAPTERS: dict[tuple[type, str], TypeAdapter[Any]] = {}
+
+
+def _field_adapter(params: type, key: str) -> TypeAdapter[Any]:
+    """A validator of one field of ``params`` (its type and constraints)."""
+    adapter = _ADAPTERS.get((params, key))
+    if adapter is None:
+        from typing import Annotated
+
+        field = params.model_fields[key]  # type: ignore[attr-defined]
+        config = getattr(params, "model_config", None)
+        adapter = TypeAdapter(Annotated[field.annotation, field], config=config)  # type: ignore[arg-type]
+        _ADAPTERS[(params, key)] = adapter
+    return adapter
+
+
+def load_scenario_plugins(raw: dict[str, Any], base: Path | None) -> list[tuple[str, str]]:
+    """Import the scenario's ``plugins`` (before its laws are looked up) and store each file
+    as an absolute path, so that the resolved scenario runs again from anywhere; the errors.
+    """
+    from ..model.plugins import PluginError, load_plugin, resolve_spec
+
+    specs = raw.get("plugins")
+    if specs is None or not isinstance(specs, list):
+        return []  # (the schema says what a bad value is)
+    errors: list[tuple[str, str]] = []
+    for k, spec in enumerate(specs):
+        if not isinstance(spec, str):
+            continue
+        try:
+            load_plugin(spec, base)
+        except PluginError as exc:
+            errors.append((f"plugins.{k}", str(exc)))
+        else:
+            specs[k] = resolve_spec(spec, base)
+    return errors
+
+
+def resolve_protocol(raw: dict[str, Any]) -> list[tuple[str, str]]:
+    """Validate the law parameters in ``raw["protocol"]`` (in place) and return the errors.
+
+    The chosen law's ``Params`` validates its keys together (a required one missing is
+    ``required by law 'NAME'``); a key of another registered law (a study that sweeps
+    ``protocol.law`` keeps every law's parameters in one table) is validated by the first
+    law that declares it; a key no law declares is an unknown key. An unknown law is left
+    to the schema's message.
+    """
+    from ..model.laws import LAWS
+
+    protocol = raw.get("protocol")
+    if not isinstance(protocol, dict):
+        return []
+    name = protocol.get("law")
+    cls = LAWS.get(name) if isinstance(name, str) else None
+    errors: list[tuple[str, str]] = []
+    for key in [k for k, v in protocol.items() if v is None and k not in PROTOCOL_KEYS]:
+        del protocol[key]  # None: not set (as for every optional key of the schema)
+    rest = {k: v for k, v in protocol.items() if k not in PROTOCOL_KEYS}
+    if cls is not None:
+        fields = cls.Params.model_fields
+        own = {k: v for k, v in rest.items() if k in fields}
+        values, errs = validate_params(
+            cls.Params, own, "protocol", missing=f"required by law '{name}'"
+        )
+        errors += errs
+        if values is not None:
+            protocol.update(values)
+        rest = {k: v for k, v in rest.items() if k not in fields}
+    for key, value in rest.items():
+        owner = next((c for _, c in LAWS.items() if key in c.Params.model_fields), None)
+        if owner is None:
+            errors.append((f"protocol.{path_key(key)}", "unknown key"))
+            continue
+        try:
+            protocol[key] = _field_adapter(owner.Params, key).validate_python(value)
+        except ValidationError as exc:
+            for err in exc.errors():
+                path = ".".join(["protocol", path_key(key), *(path_key(p) for p in err["loc"])])
+                errors.append((path, message(err)))
+    return list(dict.fromkeys(errors))
