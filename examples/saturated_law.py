@@ -55,13 +55,13 @@ def lock_step(sc: fd.Scenario) -> np.ndarray:
     return x
 
 
-def scenario(n: int) -> fd.Scenario:
+def scenario(n: int, spread: float = 10.0) -> fd.Scenario:
     return fd.load_scenario(
         "scenarios/paper_example1.toml",
         {
             "agents.n": n,
-            "agents.x0": {"uniform": [0.0, 10.0]},
-            "protocol": {"law": "saturated", "k": 2.0, "limit": 0.5},
+            "agents.x0": {"uniform": [0.0, spread]},
+            "protocol": {"law": "saturated", "k": 2.0, "limit": 0.5, "eta": 3.0},
             "topology": {"graphs": {"ring": {"generator": "cycle"}}, "schedule": [[0.0, "ring"]]},
             "time": {"t0": 0.0, "tf": 1.0, "end": 1.0},
             "log": {"every": 1000},
@@ -85,9 +85,10 @@ def main() -> None:
         fd.simulate(scenario(64), engine="vector")
     except ValueError as exc:
         print(f"engine='vector' refused: {exc}")
+    # against the paper's law (which needs its own eta; the saturated law ignores it)
     runs = fd.sweep(
-        scenario(16),
-        {"protocol.law": ["saturated", "linear"]},
+        scenario(16, spread=1.0),
+        {"protocol.law": ["saturated", "fwat"]},
         repeats=1,
         workers=2,
         progress=False,

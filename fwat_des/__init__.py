@@ -26,6 +26,7 @@ __all__ = [
     "load_plugin",
     "reference",
     "register_law",
+    "register_measure",
     "simulate",
     "sweep",
     "__version__",
@@ -40,6 +41,7 @@ if _TYPE_CHECKING:
     from .model.plugins import load_plugin
     from .output.results import Result
     from .scenario import Scenario, ScenarioError, ScenarioWarning, load_scenario
+    from .studies.measures import register_measure
     from .studies.sweep import sweep
 
 #: every name is loaded on first use (pydantic, numpy, simpy, scipy, pandas), so that
@@ -54,6 +56,7 @@ _LAZY = {
     "LawParams": ("fwat_des.model.params", "LawParams"),
     "register_law": ("fwat_des.model.laws", "register_law"),
     "load_plugin": ("fwat_des.model.plugins", "load_plugin"),
+    "register_measure": ("fwat_des.studies.measures", "register_measure"),
     "simulate": ("fwat_des.engine.simulation", "simulate"),
     "Result": ("fwat_des.output.results", "Result"),
     "reference": ("fwat_des.reference", None),

@@ -60,6 +60,7 @@ class Registry(Generic[T]):
         self._shipped: set[str] = set()
         self._user: dict[str, T] = {}  # registered by a user's code (what state() sends)
         self._entry_points_loaded = False
+        self._broken: dict[str, str] = {}  # entry points that failed to load: why
         REGISTRIES[kind] = self
 
     # -- registering ------------------------------------------------------------------------
@@ -107,6 +108,8 @@ class Registry(Generic[T]):
         """The item registered as ``name`` (entry points loaded if needed), or None."""
         if name not in self._items and not self._entry_points_loaded:
             self.load_entry_points()
+        if name in self._broken:
+            raise PluginError(self._broken[name])
         return self._items.get(name)
 
     def __getitem__(self, name: str) -> T:
@@ -116,7 +119,13 @@ class Registry(Generic[T]):
         return item
 
     def __contains__(self, name: object) -> bool:
-        return isinstance(name, str) and self.get(name) is not None
+        """Whether ``name`` is registered (an entry point that fails to load is not)."""
+        if not isinstance(name, str):
+            return False
+        try:
+            return self.get(name) is not None
+        except PluginError:
+            return False
 
     def names(self) -> tuple[str, ...]:
         """Every registered name, shipped first, in registration order."""
@@ -150,15 +159,13 @@ class Registry(Generic[T]):
                 continue
             try:
                 obj = ep.load()
-            except Exception as exc:
-                raise PluginError(
+                if not isinstance(obj, type(sys)):  # (a module: its import registered)
+                    self.register(ep.name, obj)
+            except Exception as exc:  # one broken package must not hide the others
+                self._broken[ep.name] = (
                     f"entry point {ep.name!r} = {ep.value!r} of group {self.group}: "
                     f"{type(exc).__name__}: {exc}"
-                ) from None
-            if isinstance(obj, type(sys)):
-                continue  # a module: importing it registered what it holds
-            if self._items.get(ep.name) is not obj:
-                self.register(ep.name, obj)
+                )
 
 
 #: kind → its registry (filled as the registries are made: laws, links, measures)
@@ -294,7 +301,7 @@ def state(*, main_by_value: bool = False) -> dict[str, Any]:
     main_path = None
     for kind, registry in REGISTRIES.items():
         for name, item in registry.user_items().items():
-            module = getattr(item, "__module__", None)
+            module = getattr(item, "plugin_module", None) or getattr(item, "__module__", None)
             if module in loaded:
                 continue
             if module in ("__main__", "__mp_main__") and not main_by_value:
@@ -356,5 +363,5 @@ def interactive_items() -> list[str]:
         f"{kind} {name!r}"
         for kind, registry in REGISTRIES.items()
         for name, item in registry.user_items().items()
-        if getattr(item, "__module__", None) == "__main__"
+        if (getattr(item, "plugin_module", None) or getattr(item, "__module__", None)) == "__main__"
     ]

@@ -67,8 +67,10 @@ def semantic_errors(sc: Scenario) -> list[tuple[str, str]]:
                 e.append((f"agents.offsets.{k}", f"must be {kind} for dynamics = '{ag.dynamics}'"))
     if ag.dynamics == "single" and LAWS[law].order != 1:
         e.append(("protocol.law", f"'{law}' needs dynamics = 'double' or 'unicycle'"))
-    if ag.dynamics != "single" and law != "fwat-double":
-        e.append(("protocol.law", f"dynamics = '{ag.dynamics}' needs law = 'fwat-double'"))
+    if ag.dynamics != "single" and LAWS[law].order != 2:
+        e.append(
+            ("protocol.law", f"dynamics = '{ag.dynamics}' needs a second-order law ('fwat-double')")
+        )
     if ag.dynamics == "single":
         for key in ("v0", "position0", "heading0", "omega0"):
             if getattr(ag, key) is not None:

@@ -91,7 +91,8 @@ def diagnostics(sc: Scenario) -> dict[str, Any]:
         out["eta_bound_pal"] = (1 / lam2) if lam2 > 0 else None
     if pr.get("eta") is not None and out["eta_bound"] is not None:
         out["eta_margin"] = pr.get("eta") / out["eta_bound"]
-    if LAWS[pr.law].prescribed_time and gain is not None:
+    # (the linearisation below is the shipped laws'; a registered law's is not known)
+    if LAWS.shipped(pr.law) and LAWS[pr.law].prescribed_time and gain is not None:
         # linearised, one sample multiplies mode k by 1 − g·h·λ_k^p: p = 2 for the exponential
         # diffusive laws (fwat, fwat-double), p = 1 for pal and pt-linear
         lam = lmax**2 if pr.law in ("fwat", "fwat-double") else lmax

@@ -88,13 +88,18 @@ def resolve_protocol(raw: dict[str, Any]) -> list[tuple[str, str]]:
     to the schema's message.
     """
     from ..model.laws import LAWS
+    from ..model.plugins import PluginError
 
     protocol = raw.get("protocol")
     if not isinstance(protocol, dict):
         return []
     name = protocol.get("law")
-    cls = LAWS.get(name) if isinstance(name, str) else None
     errors: list[tuple[str, str]] = []
+    try:
+        cls = LAWS.get(name) if isinstance(name, str) else None
+    except PluginError as exc:  # an installed package's law that does not load
+        cls = None
+        errors.append(("protocol.law", str(exc)))
     for key in [k for k, v in protocol.items() if v is None and k not in PROTOCOL_KEYS]:
         del protocol[key]  # None: not set (as for every optional key of the schema)
     rest = {k: v for k, v in protocol.items() if k not in PROTOCOL_KEYS}

@@ -2,8 +2,9 @@
 worker from the run's :class:`~fwat_des.output.results.Result`.
 
 A measure is a name, the columns it fills (the same for every run, so that failed runs have
-them too, as nulls) and a function ``fn(result) -> {column: value}``. Add one by adding an
-entry to :data:`MEASURES`.
+them too, as nulls) and a function ``fn(result) -> {column: value}`` (numbers, or None; a
+column named in ``booleans`` holds True/False). Add one with :func:`register_measure`
+(``fwat_des.register_measure``), as the shipped ones are; the sweep's workers see it.
 
 * ``check`` — what ``fwat-des check`` predicts for the run's scenario: ``c`` = η·λmax² (η·λmax
   for ``pal``/``pt-linear``), the unstable window before tf, the round-off amplification over
@@ -17,8 +18,11 @@ entry to :data:`MEASURES`.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
+
+from ..model.plugins import PluginError, Registry
 
 if TYPE_CHECKING:
     from ..output.results import Result
@@ -94,9 +98,73 @@ def _first_sample(res: Result) -> dict[str, Any]:
     return out
 
 
-#: name → (columns, function)
-MEASURES: dict[str, tuple[tuple[str, ...], Callable[[Result], dict[str, Any]]]] = {
-    "check": (
+@dataclass(frozen=True)
+class Measure:
+    """A sweep measure: ``fn(result) -> {column: value}`` filling ``columns``."""
+
+    name: str
+    columns: tuple[str, ...]
+    fn: Callable[[Result], Mapping[str, Any]]
+    booleans: tuple[str, ...] = ()
+
+    @property
+    def plugin_module(self) -> str | None:
+        """The module that defines the function (where a worker finds it)."""
+        return getattr(self.fn, "__module__", None)
+
+
+def _check_measure(name: str, m: Any) -> None:
+    from ..output.metrics import METRICS
+    from .plan import RUN_COLUMNS
+
+    if not isinstance(m, Measure) or not callable(m.fn):
+        raise PluginError(f"measure {name!r}: expected a function of the run's Result")
+    taken = set(METRICS) | set(RUN_COLUMNS) | {"repeat", "seed", "status"}
+    bad = [c for c in m.columns if not isinstance(c, str) or not c or c in taken]
+    if not m.columns or bad or len(set(m.columns)) != len(m.columns):
+        raise PluginError(
+            f"measure {name!r}: columns must be distinct new names (not a metric or a run "
+            f"column), got {list(m.columns)}"
+        )
+    if not set(m.booleans) <= set(m.columns):
+        raise PluginError(f"measure {name!r}: booleans must be among its columns")
+
+
+#: name → :class:`Measure`
+MEASURES: Registry[Measure] = Registry("measure", _check_measure)
+
+
+def register_measure(
+    name: str,
+    fn: Callable[[Result], Mapping[str, Any]] | None = None,
+    *,
+    columns: Sequence[str],
+    booleans: Sequence[str] = (),
+    replace: bool = False,
+) -> Any:
+    """Register a sweep measure (also a decorator: ``@register_measure("name", columns=...)``).
+
+    Parameters
+    ----------
+    name : str
+        What ``sweep.measures = [...]`` (or ``fd.sweep(measures=[...])``) names.
+    fn : callable
+        ``fn(result) -> {column: value}``, run in the worker on each finished run's
+        :class:`~fwat_des.output.results.Result`; a missing column is null.
+    columns : sequence of str
+        The columns it fills in the runs table (float64; those in ``booleans``: bool).
+    """
+
+    def add(f: Callable[[Result], Mapping[str, Any]]) -> Callable[[Result], Mapping[str, Any]]:
+        MEASURES.register(name, Measure(name, tuple(columns), f, tuple(booleans)), replace=replace)
+        return f
+
+    return add if fn is None else add(fn)
+
+
+for _measure in (
+    Measure(
+        "check",
         (
             "lambda_max",
             "pred_c",
@@ -106,20 +174,28 @@ MEASURES: dict[str, tuple[tuple[str, ...], Callable[[Result], dict[str, Any]]]] 
             "pred_overshoots",
         ),
         _check,
+        ("pred_overshoots",),
     ),
-    "end_window": (("disagreement_window_start", "end_growth", "roundoff_growth"), _end_window),
-    "first_sample": (("first_sample_growth",), _first_sample),
-}
+    Measure(
+        "end_window", ("disagreement_window_start", "end_growth", "roundoff_growth"), _end_window
+    ),
+    Measure("first_sample", ("first_sample_growth",), _first_sample),
+):
+    MEASURES.ship(_measure.name, _measure)
 
 
 def measure_columns(names: tuple[str, ...] | list[str]) -> list[str]:
-    return [c for name in names for c in MEASURES[name][0]]
+    return [c for name in names for c in MEASURES[name].columns]
+
+
+def boolean_columns(names: tuple[str, ...] | list[str]) -> set[str]:
+    return {c for name in names for c in MEASURES[name].booleans}
 
 
 def apply_measures(res: Result, names: tuple[str, ...] | list[str]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for name in names:
-        columns, fn = MEASURES[name]
-        values = fn(res)
-        out.update({c: values.get(c) for c in columns})
+        m = MEASURES[name]
+        values = m.fn(res)
+        out.update({c: values.get(c) for c in m.columns})
     return out

@@ -19,6 +19,9 @@ from typing import Any
 from ..scenario.load import ScenarioError, load_scenario, path_key
 from .axes import DERIVED_AXES, Axis, canonical, inline, point_overrides
 
+#: The columns after the metrics and measures: what the sweep itself records of each run.
+RUN_COLUMNS = ("error", "attempts", "time_limit_s", "run_id")
+
 #: First element of every sweep seed's spawn key (the engine's stream kinds are 1..9).
 SWEEP_STREAM = 0x5EE9
 

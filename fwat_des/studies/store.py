@@ -36,6 +36,7 @@ from ..output.interrupts import deferred_signals
 from ..output.manifest import atomic_write_bytes
 from ..output.metrics import METRICS
 from ..scenario.load import ScenarioError
+from .plan import RUN_COLUMNS
 
 if TYPE_CHECKING:
     import pyarrow as pa
@@ -53,8 +54,6 @@ METRIC_COLUMNS = METRICS[1:]
 COUNT_COLUMNS = tuple(c for c in METRIC_COLUMNS if c.startswith("messages_"))
 #: Every status of a sweep's run.
 STATUSES = ("ok", "diverged", "failed", "crashed", "timeout")
-#: The columns after the metrics and measures: what the sweep itself records of each run.
-RUN_COLUMNS = ("error", "attempts", "time_limit_s", "run_id")
 
 
 class SweepWarning(UserWarning):
@@ -129,7 +128,7 @@ def table_schema(study: Study) -> pa.Schema:
     """The columns of the runs table and their Arrow types, the same whatever the rows."""
     import pyarrow as pa
 
-    from .measures import measure_columns
+    from .measures import boolean_columns, measure_columns
 
     fields = [pa.field(a.name, _labels_type(a.labels), metadata={"axis": "1"}) for a in study.axes]
     fields += [pa.field("repeat", pa.int64()), pa.field("seed", pa.int64())]
@@ -137,8 +136,9 @@ def table_schema(study: Study) -> pa.Schema:
     fields += [
         pa.field(c, pa.int64() if c in COUNT_COLUMNS else pa.float64()) for c in METRIC_COLUMNS
     ]
+    booleans = boolean_columns(list(study.measures))
     fields += [
-        pa.field(c, pa.bool_() if c == "pred_overshoots" else pa.float64())
+        pa.field(c, pa.bool_() if c in booleans else pa.float64())
         for c in measure_columns(list(study.measures))
     ]
     kinds = {"error": pa.string(), "attempts": pa.int64(), "time_limit_s": pa.float64()}

@@ -162,7 +162,7 @@ def make_study(
     for k, m in enumerate(meas):
         if m not in MEASURES:
             errors.append(
-                (f"sweep.measures.{k}", f"unknown measure {m!r}; known: {sorted(MEASURES)}")
+                (f"sweep.measures.{k}", f"unknown measure {m!r}; known: {sorted(MEASURES.names())}")
             )
     if timeout is not None and (
         isinstance(timeout, bool)
