@@ -22,11 +22,12 @@ diverged (:meth:`fwat_des.engine.simulation.Simulation.diverge`).
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Generator, Iterator
 from typing import TYPE_CHECKING, Any, cast
 
-from ..model.clock import to_ns
+from ..model.clock import NS_PER_S, to_ns
 from ..model.dynamics import DoubleIntegrator, SingleIntegrator
 from ..model.streams import BufferedDraws, stream
 from .network import Network
@@ -128,6 +129,11 @@ class Agent(SampledAgent):
         # what phase 1 measured, used in phase 2 of the same instant
         self._s = 0.0
         self._rel: list[float] = []
+        # sensing.self = "as_sent": i's own past (anchor time, state, held input), to read
+        # its state at a message's send time by the closed form between samples
+        self.as_sent = sim.scenario.sensing.self == "as_sent"
+        if self.as_sent:
+            self._past = OwnPast(sim.t0_ns, dynamics.value(i, sim.t0_ns), sim.scenario)
 
     # phase 1 ---------------------------------------------------------------------------
     def sense_and_send(self, t: int) -> None:
@@ -135,7 +141,10 @@ class Agent(SampledAgent):
         nbrs = sim.topology.neighbours(t)[i]
         value = self.dynamics.value
         xi = value(i, t)
-        if self.sense_by_messages:
+        if self.as_sent:  # x_j(t_sent) − x_i(t_sent): both as the message was sent
+            held = self.network.held_all(i, nbrs, t, inclusive=False)
+            rel = [msg[1] - self._past.state_at(msg[2]) for msg in held]
+        elif self.sense_by_messages:
             held = self.network.held_all(i, nbrs, t, inclusive=False)
             rel = [msg[1] - xi for msg in held]
         else:
@@ -147,7 +156,8 @@ class Agent(SampledAgent):
             s += r
         self._s, self._rel = s, rel
         if self.sends and nbrs:
-            self.network.broadcast(i, nbrs, self.seq, t, (s, xi))
+            payload = (s, xi, t) if self.as_sent else (s, xi)
+            self.network.broadcast(i, nbrs, self.seq, t, payload)
         self.seq += 1
 
     # phase 2 ---------------------------------------------------------------------------
@@ -171,6 +181,37 @@ class Agent(SampledAgent):
         if abs(u) > self.max_abs_input:
             self.max_abs_input = abs(u)
         self.dynamics.commit(i, t, u)
+        if self.as_sent:
+            self._past.hold(t, x, u)
+
+
+class OwnPast:
+    """An agent's own trajectory so far, as the anchors of its closed form: at ``t_k`` the
+    state ``x_k`` and the input held from then, so ``x(t) = x_k + u_k (t − t_k)`` for any
+    past t (the same expression as :class:`~fwat_des.model.dynamics.SingleIntegrator`).
+    Anchors older than ``network.max_age`` (no message that old is read) are dropped."""
+
+    def __init__(self, t0_ns: int, x0: float, sc: Any):
+        self.t = [t0_ns]
+        self.x = [x0]
+        self.u = [0.0]
+        age = sc.network.max_age
+        self.keep_ns = None if math.isinf(age) else to_ns(age)
+
+    def hold(self, t_ns: int, x: float, u: float) -> None:
+        self.t.append(t_ns)
+        self.x.append(x)
+        self.u.append(u)
+        if self.keep_ns is not None and len(self.t) > 64:
+            k = bisect.bisect_right(self.t, t_ns - self.keep_ns) - 1
+            if k > 32:
+                del self.t[:k], self.x[:k], self.u[:k]
+
+    def state_at(self, t_ns: int) -> float:
+        k = bisect.bisect_right(self.t, t_ns) - 1
+        if k < 0:  # (before the oldest anchor kept: not a message max_age lets through)
+            k = 0
+        return self.x[k] + self.u[k] * ((t_ns - self.t[k]) / NS_PER_S)
 
 
 class SecondOrderAgent(SampledAgent):

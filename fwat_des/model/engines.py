@@ -29,12 +29,17 @@ def synchronous(sc: Any) -> bool:
 def vector_runs(law: Any, sc: Any) -> bool:
     """Whether the vector engine runs this scenario: single integrators, a law with its own
     ``inputs`` (not one inherited from a class whose ``input`` it changed)."""
-    return sc.agents.dynamics == "single" and law.order == 1 and bool(law.has_inputs)
+    return scalar_runs(law, sc) and bool(law.has_inputs)
 
 
 def scalar_runs(law: Any, sc: Any) -> bool:
-    """Whether the scalar engine runs this scenario: single integrators, a first-order law."""
-    return sc.agents.dynamics == "single" and law.order == 1
+    """Whether the scalar engine runs this scenario: single integrators, a first-order law,
+    an agent's own current state in what it senses (``sensing.self``)."""
+    return sc.agents.dynamics == "single" and law.order == 1 and _own_current(sc)
+
+
+def _own_current(sc: Any) -> bool:
+    return getattr(sc.sensing, "self", None) != "as_sent"
 
 
 def choose_engine(sc: Any, law: Any, engine: str) -> str:
@@ -46,11 +51,12 @@ def choose_engine(sc: Any, law: Any, engine: str) -> str:
     if engine == "vector" and not fits:
         from .laws import vector_laws_text
 
-        lacks = (
-            f"law '{sc.protocol.law}' has no vectorised form (its own inputs())"
-            if sc.agents.dynamics == "single" and law.order == 1
-            else f"this scenario has {sc.agents.dynamics} agents and law {sc.protocol.law}"
-        )
+        if not _own_current(sc):
+            lacks = "sensing.self = 'as_sent' runs on the agents engine"
+        elif sc.agents.dynamics == "single" and law.order == 1:
+            lacks = f"law '{sc.protocol.law}' has no vectorised form (its own inputs())"
+        else:
+            lacks = f"this scenario has {sc.agents.dynamics} agents and law {sc.protocol.law}"
         raise ValueError(
             f"the vector engine runs single integrators with a law that has a vectorised form "
             f"({vector_laws_text()}); {lacks}"
@@ -58,7 +64,11 @@ def choose_engine(sc: Any, law: Any, engine: str) -> str:
     if engine == "scalar" and not scalar_runs(law, sc):
         raise ValueError(
             "the scalar engine runs single integrators with a first-order law; "
-            f"this scenario has {sc.agents.dynamics} agents and law {sc.protocol.law}"
+            + (
+                "sensing.self = 'as_sent' runs on the agents engine"
+                if not _own_current(sc)
+                else f"this scenario has {sc.agents.dynamics} agents and law {sc.protocol.law}"
+            )
         )
     if engine == "auto":
         sync = synchronous(sc)
@@ -83,6 +93,8 @@ def why_engine(sc: Any, law: Any) -> str:
             f"the vector engine runs {vector_laws_text()}"
         )
         return f"engine: scalar (each instant's samples in one Python pass; {why})"
+    if not _own_current(sc):
+        return "engine: agents (sensing.self = 'as_sent': each agent keeps its own past states)"
     if sc.agents.dynamics == "single":
         return "engine: agents (unsynchronised clocks: each agent samples on its own)"
     return "engine: agents (the scalar and vector engines run single integrators)"

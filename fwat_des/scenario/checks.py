@@ -65,6 +65,11 @@ def semantic_errors(sc: Scenario) -> list[tuple[str, str]]:
             if isinstance(item, tuple) != want_pairs:
                 kind = "an [x, y] pair" if want_pairs else "a number"
                 e.append((f"agents.offsets.{k}", f"must be {kind} for dynamics = '{ag.dynamics}'"))
+    if sc.sensing.self == "as_sent":
+        if sc.sensing.mode != "messages":
+            e.append(("sensing.self", "'as_sent' needs sensing.mode = 'messages'"))
+        if ag.dynamics != "single":
+            e.append(("sensing.self", "'as_sent' is for single integrators"))
     if ag.dynamics == "single" and LAWS[law].order != 1:
         e.append(("protocol.law", f"'{law}' needs dynamics = 'double' or 'unicycle'"))
     if ag.dynamics != "single" and LAWS[law].order != 2:

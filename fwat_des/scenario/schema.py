@@ -139,6 +139,11 @@ class SamplingSection(_Model):
 class SensingSection(_Model):
     mode: Literal["local", "messages"] = "local"
     noise: NonNegFloat = 0.0
+    #: with mode = "messages": the own state a neighbour's delayed state is compared with —
+    #: "current" (x_j(t − τ) − x_i(t); also when not set) or "as_sent", at the message's send
+    #: time (x_j(t − τ) − x_i(t − τ): the classical ẋ = −kL x(t − τ)). (None, not "current",
+    #: by default: a scenario that does not set it is written, and fingerprinted, as before.)
+    self: Literal["current", "as_sent"] | None = None
 
 
 Edge = Annotated[tuple[StrictInt, ...], Field(min_length=2, max_length=2)]
