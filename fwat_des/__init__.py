@@ -24,6 +24,7 @@ __all__ = [
     "ScenarioWarning",
     "load_scenario",
     "load_plugin",
+    "load_run",
     "reference",
     "register_law",
     "register_measure",
@@ -39,7 +40,7 @@ if _TYPE_CHECKING:
     from .model.laws import register_law
     from .model.params import LawParams
     from .model.plugins import load_plugin
-    from .output.results import Result
+    from .output.results import Result, load_run
     from .scenario import Scenario, ScenarioError, ScenarioWarning, load_scenario
     from .studies.measures import register_measure
     from .studies.sweep import sweep
@@ -57,6 +58,7 @@ _LAZY = {
     "register_law": ("fwat_des.model.laws", "register_law"),
     "load_plugin": ("fwat_des.model.plugins", "load_plugin"),
     "register_measure": ("fwat_des.studies.measures", "register_measure"),
+    "load_run": ("fwat_des.output.results", "load_run"),
     "simulate": ("fwat_des.engine.simulation", "simulate"),
     "Result": ("fwat_des.output.results", "Result"),
     "reference": ("fwat_des.reference", None),

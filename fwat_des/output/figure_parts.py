@@ -35,6 +35,17 @@ def reference_line(ax: Axes, x: Any, y: Any, *, labelled: bool = True, lw: float
     )
 
 
+#: the gid of the lines of one run drawn by ``label=``/``color=``: ``RUN_GID + k``
+RUN_GID = "fwat-run-"
+
+
+def run_style(ax: Axes, color: Any) -> tuple[Any, str]:
+    """The colour and line gid of the next run overlaid on ``ax``: ``color`` if given, else
+    the next colour of the default cycle after the runs already drawn there."""
+    runs = {line.get_gid() for line in ax.lines if str(line.get_gid()).startswith(RUN_GID)}
+    return (color if color is not None else f"C{len(runs) % 10}"), f"{RUN_GID}{len(runs)}"
+
+
 def root_figure(ax: Axes) -> Figure:
     """The figure ``ax`` is drawn in (for an axes of a subfigure, the figure that holds it)."""
     return ax.figure.figure
@@ -174,13 +185,16 @@ def finish(ax: Axes, title: str | None, *, legend: bool, note: str | None = None
         ax.set_title(title, fontsize=10, loc="left", pad=16)
     if legend:
         handles, labels = ax.get_legend_handles_labels()
-        if handles:
+        unique = dict(zip(labels, handles, strict=True))  # one entry per label (overlaid runs)
+        if unique:
+            # beside a figure's only axes; inside one of several (it would cover the next)
+            alone = len(root_figure(ax).axes) == 1
             ax.legend(
-                handles,
-                labels,
-                loc="upper left",
-                bbox_to_anchor=(1.01, 1.0),
-                frameon=False,
+                list(unique.values()),
+                list(unique),
+                loc="upper left" if alone else "best",
+                bbox_to_anchor=(1.01, 1.0) if alone else None,
+                frameon=not alone,
                 fontsize=8.5,
                 handlelength=1.8,
             )

@@ -93,6 +93,42 @@ def write_run(out: Path, res: Result, provenance: dict[str, str], no_figures: bo
     return names
 
 
+def save_result(res: Result, directory: Path, *, figures: bool, overwrite: bool) -> list[str]:
+    """:meth:`~fwat_des.output.results.Result.save`: :func:`write_run`, where ``directory``
+    may be replaced (as ``fwat-des run --overwrite`` decides: only an earlier run's output,
+    never files of one's own or the current directory)."""
+    from .manifest import read_manifest, run_output_names
+
+    if os.path.lexists(directory):
+        if not directory.is_dir():
+            raise NotADirectoryError(f"{directory} exists and is not a directory")
+        entries = list(os.scandir(directory))
+        if entries:
+            if not overwrite:
+                raise FileExistsError(
+                    f"{directory} exists and is not empty (overwrite=True replaces an earlier "
+                    "run's output)"
+                )
+            manifest = read_manifest(directory)
+            known = set(run_output_names())
+            if manifest is not None and manifest["verb"] == "run":
+                known |= set(manifest["files"])
+            foreign = sorted(
+                e.name
+                for e in entries
+                if not (e.is_file(follow_symlinks=False) and e.name in known)
+            )
+            cwd = Path.cwd().resolve()
+            if foreign or cwd == directory.resolve() or directory.resolve() in cwd.parents:
+                why = (
+                    f"it holds {', '.join(foreign[:5])}, not written by fwat-des run"
+                    if foreign
+                    else "it contains the current directory"
+                )
+                raise FileExistsError(f"refusing to replace {directory}: {why}")
+    return write_run(directory, res, provenance("fwat_des.Result.save", []), not figures)
+
+
 def write_run_files(
     directory: Path, res: Result, provenance: Mapping[str, str], *, figures: bool = True
 ) -> list[str]:

@@ -19,6 +19,7 @@ from .figure_parts import (
     markers,
     new_figure,
     reference_line,
+    run_style,
     t1_of,
     time_axis,
 )
@@ -35,13 +36,17 @@ def plot_states(
     title: str | None = None,
     reference: pd.DataFrame | None = None,
     scenario: Scenario | None = None,
+    label: str | None = None,
+    color: Any = None,
 ) -> Figure:
     """Each agent's ``column`` (default the state x) against t, as the paper's Fig. 3b.
 
     Graph switches are thin grey vertical lines, empty-graph intervals are shaded, tf is a
     dashed line labelled t_f, and a divergence is marked in red. ``reference`` (a table like
     ``states``, e.g. :func:`fwat_des.reference.continuous`) is drawn over it in thin black
-    dashes, labelled "continuous time".
+    dashes, labelled "continuous time". With ``label`` or ``color`` (runs overlaid on one
+    ``ax``) every agent of this run is drawn in one colour — ``color``, or the next of the
+    cycle after the runs already on ``ax`` — with one legend entry, ``label``.
     """
     import numpy as np
 
@@ -53,7 +58,13 @@ def plot_states(
     )
     t = wide.index.to_numpy(dtype=float)
     n = wide.shape[1]
-    if n > MAX_LEGEND_AGENTS:
+    if label is not None or color is not None:
+        run_color, gid = run_style(ax, color)
+        lines = ax.plot(t, wide.to_numpy(dtype=float), lw=1.2, color=run_color, **markers(t))
+        for k, line in enumerate(lines):
+            line.set_gid(gid)
+            line.set_label(label if k == 0 and label is not None else "_nolegend_")
+    elif n > MAX_LEGEND_AGENTS:
         from matplotlib import colormaps
 
         colors = colormaps["viridis"](np.linspace(0.0, 0.95, n))
@@ -84,12 +95,16 @@ def plot_disagreement(
     title: str | None = None,
     reference: pd.DataFrame | None = None,
     scenario: Scenario | None = None,
+    label: str | None = None,
+    color: Any = None,
 ) -> Figure:
     """The disagreement max_i x_i − min_i x_i against t, on a log axis, with the same markings.
 
     A log axis cannot show zero: values below 1e-16 of the largest (round-off level) are drawn
     at that floor, which is then marked; a disagreement that is zero throughout is said so.
     ``reference`` (a continuous-time table) adds its disagreement in thin black dashes.
+    ``label`` and ``color`` name and colour this run's line (runs overlaid on one ``ax`` take
+    the next colours of the cycle).
     """
     import numpy as np
 
@@ -106,7 +121,16 @@ def plot_disagreement(
     if top > 0:
         floor = max(top * 1e-16, float(np.finfo(float).tiny))
         clipped = d < floor
-        ax.plot(t, np.maximum(d, floor), color="C0", lw=1.6, label="simulated", **markers(t))
+        run_color, gid = run_style(ax, color)
+        ax.plot(
+            t,
+            np.maximum(d, floor),
+            color=run_color,
+            lw=1.6,
+            label=label if label is not None else "simulated",
+            gid=gid,
+            **markers(t),
+        )
         if reference is not None and len(reference):
             ref = disagreement(reference, scenario)
             reference_line(

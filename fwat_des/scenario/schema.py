@@ -357,6 +357,17 @@ class Scenario(_Model):
         """
         return _plain_data(self)
 
+    def __repr__(self) -> str:
+        """The essentials, a line per section (the whole: :meth:`to_dict`)."""
+        from .summary import text
+
+        return text(self)
+
+    def _repr_html_(self) -> str:
+        from .summary import html
+
+        return html(self)
+
 
 def _plain_data(value: Any) -> Any:
     """Models as dicts of their fields (in field order, those holding None left out; a
