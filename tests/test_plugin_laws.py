@@ -212,7 +212,7 @@ def test_the_law_s_params_are_its_protocol_keys(saturated):
     assert errors_of({**law, "protocol.limit": -1.0}) == [("protocol.limit", "must be > 0")]
     assert errors_of(law) == [("protocol.limit", "required by law 'test-saturated'")]
     assert errors_of({**law, "protocol.limit": 1.0, "protocol.limt": 2.0}) == [
-        ("protocol.limt", "unknown key")
+        ("protocol.limt", "unknown key; did you mean 'limit'?")
     ]
     sc = fd.load_scenario(EXAMPLE1, {**law, "protocol.limit": 1.0}, warn=False)
     assert sc.to_dict()["protocol"] == {

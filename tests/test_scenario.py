@@ -720,7 +720,7 @@ def test_a_law_s_parameters_are_its_protocol_keys():
     assert load_scenario(mutate(BASE, [("protocol", every)]), warn=False).protocol.eta == 3.0
     with pytest.raises(ScenarioError) as info:
         load_scenario(mutate(BASE, [("protocol.etta", 3.0)]), warn=False)
-    assert info.value.errors == [("protocol.etta", "unknown key")]
+    assert info.value.errors == [("protocol.etta", "unknown key; did you mean 'eta'?")]
 
 
 # --------------------------------------------------------------------------------------
@@ -1157,3 +1157,29 @@ def test_keys_with_dots_are_quoted_in_paths():
         "edges",
         "0",
     ]
+
+
+@pytest.mark.parametrize(
+    ("changes", "path", "message"),
+    [
+        ([("sampling.perod", 1e-3)], "sampling.perod", "unknown key; did you mean 'period'?"),
+        ([("agents.dynamic", "single")], "agents.dynamic", "unknown key; did you mean 'dynamics'?"),
+        (
+            [("network.delay", {"model": "uniform", "low": 0.0, "high": 1.0, "hihg": 2.0})],
+            "network.delay.hihg",
+            "unknown key; did you mean 'high'?",
+        ),
+        (
+            [("protocol.guard.gain_capp", 1.0)],
+            "protocol.guard.gain_capp",
+            "did you mean 'gain_cap'",
+        ),
+        ([("zzz", 1)], "zzz", "unknown key"),
+    ],
+)
+def test_an_unknown_key_names_the_closest_known_one(changes, path, message):
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(mutate(BASE, changes), warn=False)
+    assert any(p == path and message in m for p, m in info.value.errors), info.value.errors
+    if message == "unknown key":
+        assert (path, "unknown key") in info.value.errors  # nothing close: no suggestion

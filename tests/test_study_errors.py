@@ -86,7 +86,7 @@ CASES: list[tuple[str, str | bytes, list[tuple[str, str]], bool]] = [
     (
         "unknown-key-in-sweep",
         HEAD + "repeat = 3\n" + GRID,
-        [("sweep.repeat", "unknown key")],
+        [("sweep.repeat", "unknown key; did you mean 'repeats'?")],
         False,
     ),
     (

@@ -39,7 +39,10 @@ def errors_of(tmp_path: Path, sweep: dict) -> list[tuple[str, str]]:
 
 def test_unknown_axis_path_is_named(tmp_path):
     errors = errors_of(tmp_path, {"grid": {"network.delay.vale": [0.0, 0.1]}})
-    assert ('sweep.grid."network.delay.vale"[0] = 0.0', "network.delay.vale: unknown key") in errors
+    assert (
+        'sweep.grid."network.delay.vale"[0] = 0.0',
+        "network.delay.vale: unknown key; did you mean 'value'?",
+    ) in errors
 
 
 def test_empty_axis_is_named(tmp_path):
@@ -112,7 +115,10 @@ def test_cli_bad_study_exits_2_and_writes_nothing(tmp_path, capsys):
     assert main(["sweep", str(study), "--out", str(out)]) == 2
     err = capsys.readouterr().err.splitlines()
     assert 'sweep.grid."network.loss.p"[1] = 1.5: network.loss.p: must be ≤ 1' in err
-    assert 'sweep.grid."network.delay.vale"[0] = 1.0: network.delay.vale: unknown key' in err
+    assert (
+        'sweep.grid."network.delay.vale"[0] = 1.0: network.delay.vale: unknown key; '
+        "did you mean 'value'?"
+    ) in err
     assert not out.exists()
 
 

@@ -31,7 +31,7 @@ from pydantic import (
 from pydantic.fields import FieldInfo
 
 from ..model.errors import ScenarioError, ScenarioWarning, path_key
-from .messages import message
+from .messages import message, unknown_key
 from .schema import Scenario
 
 __all__ = [
@@ -168,16 +168,19 @@ def _branch(union: Any, tag: Any) -> Any:
     return None
 
 
-def _error_path(loc: tuple[Any, ...]) -> list[str | int]:
-    """The user's path in pydantic's ``loc``: walk the schema and drop union-branch labels.
+def _error_path(loc: tuple[Any, ...]) -> tuple[list[str | int], Any]:
+    """The user's path in pydantic's ``loc`` (walking the schema, union-branch labels
+    dropped) and the model that holds its last key (None if not a model).
 
     (Keys are strings here: :func:`_read` reports any other key before validation.)
     """
     parts: list[str | int] = []
     tp: Any = Scenario
+    holder: Any = None
     for part in loc:
         if tp is None:
             parts.append(part)
+            holder = None
             continue
         tp, labelled = _unwrap(tp)
         if labelled:
@@ -185,6 +188,7 @@ def _error_path(loc: tuple[Any, ...]) -> list[str | int]:
             continue
         parts.append(part)
         origin = get_origin(tp)
+        holder = tp if isinstance(tp, type) and issubclass(tp, BaseModel) else None
         if isinstance(tp, type) and issubclass(tp, BaseModel):
             field = tp.model_fields.get(part) if isinstance(part, str) else None
             tp = field.annotation if field is not None else None
@@ -200,13 +204,17 @@ def _error_path(loc: tuple[Any, ...]) -> list[str | int]:
             tp = get_args(tp)[1]
         else:
             tp = None
-    return parts
+    return parts, holder
 
 
 def _structural_errors(exc: ValidationError) -> list[tuple[str, str]]:
     out = []
     for err in exc.errors():
-        parts = _error_path(tuple(err["loc"]))
+        parts, holder = _error_path(tuple(err["loc"]))
+        if err["type"] == "extra_forbidden" and holder is not None and parts:
+            known = [k for k in holder.model_fields if k != "model"]
+            out.append((".".join(path_key(p) for p in parts), unknown_key(parts[-1], known)))
+            continue
         if err["type"] in ("union_tag_invalid", "union_tag_not_found"):
             key = str((err.get("ctx") or {}).get("discriminator", "")).strip("'")
             if key and key.isidentifier():
@@ -309,7 +317,9 @@ def load_scenario(
     if errors:
         raise ScenarioError(errors)
     if warn:
-        for text in semantic_warnings(scenario):
+        from .suspicious import suspicious_inputs
+
+        for text in suspicious_inputs(scenario) + semantic_warnings(scenario):
             warnings.warn(text, ScenarioWarning, stacklevel=2)
     _VALIDATED[id(scenario)] = scenario
     return scenario

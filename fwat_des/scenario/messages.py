@@ -28,6 +28,14 @@ _MESSAGES = {
 }
 
 
+def unknown_key(key: Any, known: Any) -> str:
+    """``unknown key``, with the closest of the ``known`` keys if one is close (difflib)."""
+    import difflib
+
+    close = difflib.get_close_matches(str(key), [str(k) for k in known], n=1, cutoff=0.6)
+    return f"unknown key; did you mean {close[0]!r}?" if close else "unknown key"
+
+
 def message(err: Mapping[str, Any]) -> str:
     kind = err["type"]
     ctx = err.get("ctx") or {}

@@ -18,7 +18,7 @@ from typing import Any
 from pydantic import TypeAdapter, ValidationError
 
 from ..model.errors import path_key
-from .messages import message
+from .messages import message, unknown_key
 
 #: the keys of ``[protocol]`` that are not a law's parameters
 PROTOCOL_KEYS = ("law", "guard")
@@ -35,7 +35,13 @@ def validate_params(
         out = []
         for err in exc.errors():
             path = ".".join([where, *(path_key(p) for p in err["loc"])])
-            out.append((path, missing if err["type"] == "missing" else message(err)))
+            if err["type"] == "missing":
+                text = missing
+            elif err["type"] == "extra_forbidden" and len(err["loc"]) == 1:
+                text = unknown_key(err["loc"][0], params.model_fields)  # type: ignore[attr-defined]
+            else:
+                text = message(err)
+            out.append((path, text))
         return None, list(dict.fromkeys(out))
     return value.model_dump(), []
 
@@ -116,7 +122,9 @@ def resolve_protocol(raw: dict[str, Any]) -> list[tuple[str, str]]:
     for key, value in rest.items():
         owner = next((c for _, c in LAWS.items() if key in c.Params.model_fields), None)
         if owner is None:
-            errors.append((f"protocol.{path_key(key)}", "unknown key"))
+            known = [*PROTOCOL_KEYS, *(cls.Params.model_fields if cls is not None else ())]
+            known += [k for _, c in LAWS.items() for k in c.Params.model_fields]
+            errors.append((f"protocol.{path_key(key)}", unknown_key(key, dict.fromkeys(known))))
             continue
         try:
             protocol[key] = _field_adapter(owner.Params, key).validate_python(value)

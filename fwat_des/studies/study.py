@@ -35,6 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from ..scenario.load import Scenario, ScenarioError, apply_overrides, load_scenario, path_key
+from ..scenario.messages import unknown_key
 from ..scenario.tomlfile import read_toml
 from .axes import DERIVED_AXES, Axis, parse_axes
 from .plan import SWEEP_STREAM, Run, digest, plan_runs, run_seed
@@ -278,7 +279,7 @@ def load_study(path: str | Path, *, full: bool = False) -> Study:
         raise ScenarioError(errors)
     for key in sweep:
         if key not in SWEEP_KEYS:
-            errors.append((f"sweep.{path_key(key)}", "unknown key"))
+            errors.append((f"sweep.{path_key(key)}", unknown_key(key, SWEEP_KEYS)))
     sweep = dict(sweep)
     grid = (
         dict(sweep.get("grid", {}))
