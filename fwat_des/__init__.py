@@ -25,6 +25,7 @@ __all__ = [
     "load_scenario",
     "load_plugin",
     "load_run",
+    "load_study",
     "reference",
     "register_law",
     "register_measure",
@@ -42,6 +43,7 @@ if _TYPE_CHECKING:
     from .model.plugins import load_plugin
     from .output.results import Result, load_run
     from .scenario import Scenario, ScenarioError, ScenarioWarning, load_scenario
+    from .studies.kept import load_study
     from .studies.measures import register_measure
     from .studies.sweep import sweep
 
@@ -59,6 +61,7 @@ _LAZY = {
     "load_plugin": ("fwat_des.model.plugins", "load_plugin"),
     "register_measure": ("fwat_des.studies.measures", "register_measure"),
     "load_run": ("fwat_des.output.results", "load_run"),
+    "load_study": ("fwat_des.studies.kept", "load_study"),
     "simulate": ("fwat_des.engine.simulation", "simulate"),
     "Result": ("fwat_des.output.results", "Result"),
     "reference": ("fwat_des.reference", None),

@@ -82,8 +82,18 @@ def _is_output(entry: os.DirEntry, verb: str, known: set[str]) -> bool:
     if regular:  # an atomic write of a known file, interrupted
         match = ATOMIC_TMP.match(entry.name)
         return match is not None and match["name"] in known
+    from ..studies.kept import KEPT, kept_names
     from ..studies.store import PARTS
 
+    if entry.name == KEPT and entry.is_dir(follow_symlinks=False):
+        names = kept_names()
+        return all(
+            run.is_dir(follow_symlinks=False)
+            and all(
+                f.is_file(follow_symlinks=False) and f.name in names for f in os.scandir(run.path)
+            )
+            for run in os.scandir(entry.path)
+        )
     if entry.name == PARTS and entry.is_dir(follow_symlinks=False):
         return all(
             part.is_file(follow_symlinks=False)

@@ -74,6 +74,14 @@ def add_sweep_parser(verbs: Any) -> None:
         "--full", action="store_true", help="the study's full size ([sweep.full]), not the default"
     )
     sweep.add_argument(
+        "--keep",
+        action="append",
+        default=[],
+        choices=("states", "messages", "events"),
+        help="keep this table of every finished run in DIR/kept/RUN_ID/ (besides the study's "
+        "keep = [...]); repeatable; fwat_des.load_study(DIR) reads them back",
+    )
+    sweep.add_argument(
         "--overwrite",
         action="store_true",
         help="replace DIR if it exists and is not empty; a sweep there is replaced only once "
@@ -134,6 +142,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     study = None
     try:
         study = load_study(args.study, full=args.full)
+        if args.keep:
+            import dataclasses
+
+            study = dataclasses.replace(study, keep=tuple(dict.fromkeys([*study.keep, *args.keep])))
     except ScenarioError as exc:
         errors.extend(exc.errors)
     if errors:

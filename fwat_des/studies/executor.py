@@ -147,7 +147,7 @@ def _pool_context() -> Any:
     if "forkserver" in mp.get_all_start_methods():
         ctx = mp.get_context("forkserver")
         ctx.set_forkserver_preload(
-            ["fwat_des.engine.simulation", "fwat_des.studies.sweep", "fwat_des.studies.measures"]
+            ["fwat_des.engine.simulation", "fwat_des.studies.worker", "fwat_des.studies.measures"]
         )
         return ctx
     return mp.get_context("spawn")

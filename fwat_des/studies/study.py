@@ -54,6 +54,7 @@ __all__ = [
 #: Study keys (``[sweep]``), for the unknown-key check.
 SWEEP_KEYS = (
     "plugins",
+    "keep",
     "name",
     "description",
     "base",
@@ -81,6 +82,8 @@ class Study:
     common_seed: tuple[str, ...] = ()
     measures: tuple[str, ...] = ()
     timeout: float | None = None
+    #: the tables of each finished run kept beside its row (``states``, ``messages``, ...)
+    keep: tuple[str, ...] = ()
     figures: tuple[dict[str, Any], ...] = ()
     tables: tuple[dict[str, Any], ...] = ()
     name: str | None = None
@@ -113,6 +116,7 @@ class Study:
             "common_seed": list(self.common_seed),
             "measures": list(self.measures),
             "timeout": self.timeout,
+            "keep": list(self.keep),
             "figures": list(self.figures),
             "tables": list(self.tables),
             "runs": len(self.plan),
@@ -128,6 +132,7 @@ def make_study(
     common_seed: Sequence[str] = (),
     measures: Sequence[str] = (),
     timeout: float | None = None,
+    keep: Sequence[str] = (),
     figures: Sequence[Mapping[str, Any]] = (),
     tables: Sequence[Mapping[str, Any]] = (),
     name: str | None = None,
@@ -172,6 +177,12 @@ def make_study(
         or timeout <= 0
     ):
         errors.append(("sweep.timeout", "must be a number of seconds > 0"))
+    from .kept import KEEP_TABLES
+
+    kept = names_list(keep, "sweep.keep", errors)
+    for k, table in enumerate(kept):
+        if table not in KEEP_TABLES:
+            errors.append((f"sweep.keep.{k}", f"must be one of {', '.join(KEEP_TABLES)}"))
     from .summary import figure_errors
 
     columns = set(names) | {"repeat", "seed", "status"}
@@ -192,6 +203,7 @@ def make_study(
         common_seed=tuple(common),
         measures=tuple(meas),
         timeout=None if timeout is None else float(timeout),
+        keep=tuple(dict.fromkeys(kept)),
         figures=tuple(dict(f) for f in figures),
         tables=tuple(dict(t) for t in tables),
         name=name,
@@ -339,6 +351,7 @@ def load_study(path: str | Path, *, full: bool = False) -> Study:
             common_seed=sweep.get("common_seed", []),
             measures=sweep.get("measures", []),
             timeout=sweep.get("timeout"),
+            keep=sweep.get("keep", []),
             figures=figures,
             tables=tables,
             name=sweep.get("name") if isinstance(sweep.get("name"), str) else None,

@@ -32,21 +32,15 @@ limit is now longer than the one they ran out of (or there is none); and, with
 ``retry_crashed=True``, the ``crashed`` runs. ``ok``, ``diverged`` and ``failed`` (raised by
 the run itself) are results and are kept.
 
-Test hook (not part of the scenario schema): with the environment variable
-``FWAT_DES_SWEEP_FAULTS=1`` in the process that starts the sweep, a run whose scenario
-``name`` is ``fault:exit`` kills its worker with ``os._exit``, ``fault:raise`` raises,
-``fault:hang`` sleeps until its time limit (or the sweep stops it), ``fault:stuck`` sleeps
-without calling the progress callback (as a run stuck in one long call would), and
-``fault:slow`` sleeps :data:`SLOW_FAULT_S` seconds before it runs.
+The worker side (one run, its time limit, the test hook of injected faults):
+:mod:`fwat_des.studies.worker`.
 """
 
 from __future__ import annotations
 
-import math
 import os
-import time
 import warnings
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from concurrent.futures import Executor, Future
 from contextlib import suppress
 from pathlib import Path
@@ -55,14 +49,13 @@ from typing import Any
 from ..output.interrupts import Interrupted
 from ..scenario.load import ScenarioError
 from .executor import (
-    CANCELLED,
     Pool,
     SweepError,
     default_workers,
     drive,
     saved_text,
-    stop_requested,
 )
+from .kept import write_kept
 from .progress import Progress
 from .store import (
     META,
@@ -74,6 +67,7 @@ from .store import (
     write_meta,
 )
 from .study import Run, Study, make_study, run_scenario_dict
+from .worker import FAULTS_ENV, KEPT_KEY, execute_run
 
 __all__ = [
     "SweepError",
@@ -86,10 +80,6 @@ __all__ = [
     "table_schema",
 ]
 
-FAULTS_ENV = "FWAT_DES_SWEEP_FAULTS"
-#: how long a ``fault:slow`` run sleeps before it runs
-SLOW_FAULT_S = 1.0
-
 
 class SweepInterrupted(Interrupted):
     """A sweep stopped by Ctrl-C or SIGTERM: ``saved`` of ``total`` runs are recorded in
@@ -98,111 +88,6 @@ class SweepInterrupted(Interrupted):
     def __init__(self, signum: int, saved: int, total: int, directory: Path | None):
         self.saved, self.total, self.directory = saved, total, directory
         super().__init__(signum, f"interrupted: {saved_text(saved, total, directory)}")
-
-
-class RunTimeout(Exception):
-    """Raised inside a run that is over its time limit."""
-
-
-class RunStopped(Exception):
-    """Raised inside a run that the sweep asked to stop."""
-
-
-# --------------------------------------------------------------------------------------
-# the worker side
-
-
-def execute_run(task: Mapping[str, Any]) -> dict[str, Any]:
-    """Run one sweep task in a worker: ``status``, the metrics, the measures and ``error``.
-
-    Never raises for a problem of the run itself (it becomes ``failed`` or ``timeout``).
-    """
-    from ..engine.simulation import simulate
-    from ..model.plugins import restore
-    from ..scenario.load import load_scenario
-    from .measures import apply_measures
-
-    limit = task.get("timeout")
-    out: dict[str, Any] = {"status": "failed", "error": None}
-    try:
-        restore(task.get("plugins"))  # this process's registrations, as the parent's
-        with _deadline(limit) as progress:
-            progress(0.0)  # stopped before it began
-            sc = load_scenario(task["scenario"], warn=False)
-            if task.get("faults"):
-                _inject_fault(sc.name, progress)
-            res = simulate(sc, progress=progress)
-            out.update({k: v for k, v in res.metrics.items() if k != "status"})
-            out.update(apply_measures(res, task.get("measures", ())))
-        out["status"] = res.metrics["status"]
-    except RunStopped:
-        out = {"status": CANCELLED, "error": None}
-    except RunTimeout:
-        out = {"status": "timeout", "error": f"exceeded the time limit of {limit:g} s"}
-    except Exception as exc:
-        text = " ".join(str(exc).split())
-        out = {
-            "status": "failed",
-            "error": f"{type(exc).__name__}: {text}" if text else type(exc).__name__,
-        }
-    return out
-
-
-class _deadline:
-    """The run's progress callback: raises :class:`RunStopped` once the sweep asks its runs
-    to stop, and :class:`RunTimeout` after ``limit`` seconds (checked at every log row,
-    backed by SIGALRM where the run is on a process's main thread)."""
-
-    def __init__(self, limit: float | None):
-        self.limit = limit
-        self.alarm = False
-
-    def __enter__(self) -> Callable[[float], None]:
-        end = math.inf if self.limit is None else time.monotonic() + self.limit
-
-        def progress(_t: float) -> None:
-            if stop_requested():
-                raise RunStopped
-            if time.monotonic() > end:
-                raise RunTimeout
-
-        if self.limit is None:
-            return progress
-
-        import signal
-        import threading
-
-        if hasattr(signal, "setitimer") and threading.current_thread() is threading.main_thread():
-
-            def on_alarm(_sig, _frame):
-                raise RunTimeout
-
-            self.previous = signal.signal(signal.SIGALRM, on_alarm)
-            signal.setitimer(signal.ITIMER_REAL, self.limit)
-            self.alarm = True
-        return progress
-
-    def __exit__(self, *exc: Any) -> None:
-        if self.alarm:
-            import signal
-
-            signal.setitimer(signal.ITIMER_REAL, 0)
-            signal.signal(signal.SIGALRM, self.previous)
-
-
-def _inject_fault(name: str | None, progress: Callable[[float], None]) -> None:
-    if name == "fault:exit":
-        os._exit(70)
-    if name == "fault:raise":
-        raise RuntimeError("injected fault")
-    if name == "fault:stuck":
-        while True:
-            time.sleep(0.01)
-    if name in ("fault:hang", "fault:slow"):
-        end = time.monotonic() + (math.inf if name == "fault:hang" else SLOW_FAULT_S)
-        while time.monotonic() < end:
-            time.sleep(0.01)
-            progress(0.0)
 
 
 # --------------------------------------------------------------------------------------
@@ -226,6 +111,7 @@ def _task(study: Study, run: Run, timeout: float | None, faults: bool) -> dict[s
     return {
         "scenario": run_scenario_dict(study, run),
         "measures": list(study.measures),
+        "keep": list(study.keep),
         "timeout": timeout,
         "faults": faults,
     }
@@ -307,6 +193,8 @@ def run_study(
     except PluginError as exc:
         raise ScenarioError([("plugins", str(exc))]) from None
     scratch = None
+    if out is None and study.keep:
+        raise ScenarioError([("keep", "keeping tables needs a sweep directory (out=...)")])
     if out is None:
         scratch = tempfile.TemporaryDirectory(prefix="fwat-sweep-")
         out = scratch.name
@@ -328,6 +216,10 @@ def run_study(
         return pool.submit(execute_run, {**task, "attempt": attempt, "plugins": registrations})
 
     def record(run: Run, result: Mapping[str, Any], attempts: int) -> None:
+        result = dict(result)
+        tables = result.pop(KEPT_KEY, None)
+        if tables:  # complete on disk before its row is recorded
+            write_kept(directory, run.run_id, tables, run_scenario_dict(study, run))
         row = _row(run, result, attempts, limit)
         store.record(row)
         bar.update(row["status"])
@@ -390,6 +282,7 @@ def sweep(
     cases: Mapping[str, Sequence[Mapping[str, Any]]] | None = None,
     common_seed: Sequence[str] = (),
     measures: Sequence[str] = (),
+    keep: Sequence[str] = (),
     workers: int | None = None,
     out: str | Path | None = None,
     resume: bool = False,
@@ -410,9 +303,11 @@ def sweep(
         Runs per grid point, each with its own seed.
     executor : concurrent.futures.Executor, optional
         Default: a process pool of ``workers`` processes.
-    cases, common_seed, measures
+    cases, common_seed, measures, keep
         As in a study file: compound axes (``{name: [{"label": ..., "set": {...}}, ...]}``),
-        axes left out of the seed (paired runs), extra columns (``"check"``, ...).
+        axes left out of the seed (paired runs), extra columns (``"check"``, ...), the
+        tables of each finished run to keep in ``out`` (``["states"]``; read them back with
+        :func:`fwat_des.load_study`).
     out, resume, retry_crashed, timeout, progress, workers
         See :func:`run_study`.
 
@@ -436,6 +331,7 @@ def sweep(
         common_seed=common_seed,
         measures=measures,
         timeout=timeout,
+        keep=keep,
     )
     return run_study(
         study,
