@@ -59,16 +59,37 @@ def levels(runs: pd.DataFrame, axis: str | None) -> list[Any]:
     return list(dict.fromkeys(runs[axis].tolist()))  # grid order (the table is in grid order)
 
 
+#: the keys whose values are times in seconds (their axes are labelled "(s)")
+SECONDS_KEYS = frozenset(
+    {"value", "low", "high", "mean", "offset", "median", "period", "jitter"}
+    | {"t0", "tf", "end", "t1", "max_age", "freeze_before"}
+)
+
+
 def axis_label(axis: str) -> str:
-    return {
+    """A readable label of an axis: its own for the common ones, else its dotted path
+    without the section (``network.delay.high`` → ``delay high (s)``)."""
+    known = {
         "network.delay.value": "delay (s)",
         "loss_rate": "mean loss rate",
+        "loss_burst": "mean loss burst (messages)",
         "empty_start": "empty interval start (s)",
         "empty_length": "empty interval length (s)",
         "sampling.period": "sampling period h (s)",
         "protocol.eta": "η",
+        "protocol.kappa": "κ",
+        "protocol.law": "law",
+        "agents.n": "agents n",
         "agents.x0.uniform.1": "initial spread s (x0 ~ U[0, s])",
-    }.get(axis, axis)
+    }
+    if axis in known:
+        return known[axis]
+    parts = axis.split(".")
+    if len(parts) < 2 or not all(p.replace("_", "").isalnum() for p in parts):
+        return axis
+    words = parts[1:] if parts[0] in ("network", "protocol", "agents") else parts
+    text = " ".join(w.replace("_", " ") for w in words)
+    return text + (" (s)" if parts[-1] in SECONDS_KEYS else "")
 
 
 def fmt_value(v: Any) -> str:

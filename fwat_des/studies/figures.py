@@ -37,13 +37,15 @@ DPI = 120
 _LOST_COLOR = "0.25"
 
 
-def _figure(ncols: int, nrows: int, extra_w: float = 0.0) -> tuple[Figure, Any]:
+def _figure(
+    ncols: int, nrows: int, extra_w: float = 0.0, sharey: bool = False
+) -> tuple[Figure, Any]:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(PANEL[0] * ncols + extra_w, PANEL[1] * nrows + 0.5), layout="constrained")
     FigureCanvasAgg(fig)
-    axs = fig.subplots(nrows, ncols, squeeze=False)
+    axs = fig.subplots(nrows, ncols, squeeze=False, sharey=sharey)
     return fig, axs
 
 
@@ -193,8 +195,8 @@ def plot_lines(
     xs, fs, hs = levels(runs, x), levels(runs, facet), levels(runs, hue)
     numeric = all(isinstance(v, int | float) and not isinstance(v, bool) for v in xs)
     pos = {v: (float(v) if numeric else k) for k, v in enumerate(xs)}
-    fig, axs = _figure(len(fs), 1, extra_w=1.4)
-    any_positive, all_positive = False, True
+    fig, axs = _figure(len(fs), 1, extra_w=1.4, sharey=True)  # panels compared by eye
+    medians: list[Any] = []
     lost = False
     styles = ["-", "--", ":", "-."]
     for b, f in enumerate(fs):
@@ -223,9 +225,7 @@ def plot_lines(
                     q3,
                     np.nanmax(np.r_[med[ok], q1[np.isfinite(q1)], 1.0]) if ok.any() else np.nan,
                 )
-                finite = med[ok]
-                any_positive = any_positive or bool((finite > 0).any())
-                all_positive = all_positive and bool((finite > 0).all())
+                medians.append(med[ok])
                 color = f"C{hi}" if hue is not None else f"C{mi}"
                 parts = [str(fmt_value(h))] if hue is not None else []
                 if len(metrics) > 1:
@@ -243,12 +243,6 @@ def plot_lines(
                 )
                 if m not in RATES:
                     ax.fill_between(px, q1, q3, color=color, alpha=0.18, lw=0)
-        if log is None:
-            use_log = any_positive and all_positive and not any(m in RATES for m in metrics)
-        else:
-            use_log = log
-        if use_log:
-            ax.set_yscale("log")
         if xlog:
             ax.set_xscale("symlog", linthresh=min((abs(v) for v in pos.values() if v), default=1.0))
         if not numeric:
@@ -259,6 +253,16 @@ def plot_lines(
         ax.tick_params(labelsize=7)
         if facet is not None:
             ax.set_title(_facet_title(facet, f), fontsize=9, loc="left")
+    # a log axis where the medians are positive and span more than a decade (a linear one
+    # showed 2.60–2.72 s as "2.72×10⁰"), the same on every panel (they share y)
+    values = np.concatenate(medians) if medians else np.array([])
+    if log is None:
+        positive = len(values) > 0 and bool((values > 0).all())
+        log = positive and not any(m in RATES for m in metrics)
+        log = log and float(values.max()) > 10 * float(values.min())
+    if log:
+        for ax in axs[0]:
+            ax.set_yscale("log")
     handles, labels = axs[0][0].get_legend_handles_labels()
     if handles:
         fig.legend(

@@ -145,7 +145,8 @@ def summary_markdown(runs: pd.DataFrame, meta: Mapping[str, Any]) -> str:
     lines += [f"{len(runs)} runs: {status}.", ""]
     tables = list(meta.get("tables") or [])
     if not tables:
-        axes = [a["name"] for a in meta.get("axes", []) if len(a["values"]) > 1][:2]
+        # grouped by every varying axis: by two only, the medians mixed the third's values
+        axes = [a["name"] for a in meta.get("axes", []) if len(a["values"]) > 1]
         tables = [
             {
                 "by": axes,
