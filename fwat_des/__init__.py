@@ -16,8 +16,10 @@ from .output.manifest import package_version as _package_version
 __version__ = _package_version()
 
 __all__ = [
+    "DelayModel",
     "Law",
     "LawParams",
+    "LossModel",
     "Result",
     "Scenario",
     "ScenarioError",
@@ -25,7 +27,9 @@ __all__ = [
     "load_scenario",
     "load_plugin",
     "reference",
+    "register_delay_model",
     "register_law",
+    "register_loss_model",
     "simulate",
     "sweep",
     "__version__",
@@ -36,6 +40,8 @@ if _TYPE_CHECKING:
     from .engine.simulation import simulate
     from .model.law_base import Law
     from .model.laws import register_law
+    from .model.link_base import DelayModel, LossModel
+    from .model.links import register_delay_model, register_loss_model
     from .model.params import LawParams
     from .model.plugins import load_plugin
     from .output.results import Result
@@ -54,6 +60,10 @@ _LAZY = {
     "LawParams": ("fwat_des.model.params", "LawParams"),
     "register_law": ("fwat_des.model.laws", "register_law"),
     "load_plugin": ("fwat_des.model.plugins", "load_plugin"),
+    "DelayModel": ("fwat_des.model.link_base", "DelayModel"),
+    "LossModel": ("fwat_des.model.link_base", "LossModel"),
+    "register_delay_model": ("fwat_des.model.links", "register_delay_model"),
+    "register_loss_model": ("fwat_des.model.links", "register_loss_model"),
     "simulate": ("fwat_des.engine.simulation", "simulate"),
     "Result": ("fwat_des.output.results", "Result"),
     "reference": ("fwat_des.reference", None),

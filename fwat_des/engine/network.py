@@ -39,8 +39,7 @@ import numpy as np
 import pandas as pd
 
 from ..model.clock import NS_PER_S, to_ns
-from ..model.links import DELAYS, LOSSES
-from ..model.streams import stream
+from ..model.links import make_link_model
 from ..scenario.schema import Scenario
 
 STATUSES = ("delivered", "lost", "stale", "link_down", "in_flight")
@@ -229,9 +228,8 @@ class Network:
         link = self.links.get((src, dst))
         if link is None:
             dspec, lspec = link_specs(self.net, self.overrides.get((src, dst)))
-            dcls, lcls = DELAYS[dspec.model], LOSSES[lspec.model]
-            delay = dcls(dspec, stream(self.seed, "delay", src, dst) if dcls.uses_rng else None)
-            loss = lcls(lspec, stream(self.seed, "loss", src, dst) if lcls.uses_rng else None)
+            delay = make_link_model("delay", dspec, self.seed, src, dst)
+            loss = make_link_model("loss", lspec, self.seed, src, dst)
             jams = self.outages.get(None, []) + self.outages.get((src, dst), [])
             link = Link(src, dst, delay, loss, jams)
             self.links[(src, dst)] = link

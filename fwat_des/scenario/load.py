@@ -289,11 +289,12 @@ def load_scenario(
     if overrides:
         raw = apply_overrides(raw, overrides)
         raw = _read(raw)  # override values may be numpy scalars, tuples, ...
-    from .plugin_params import load_scenario_plugins, resolve_protocol
+    from .plugin_params import load_scenario_plugins, resolve_network, resolve_protocol
 
     base = Path(source).parent if isinstance(source, str | Path) else None
     # (the schema cannot know a plug-in's keys: its own Params validate them, first)
     law_errors = load_scenario_plugins(raw, base) + resolve_protocol(raw)
+    law_errors += resolve_network(raw, base)
     try:
         scenario = Scenario.model_validate(raw)
     except ValidationError as exc:

@@ -120,3 +120,55 @@ def resolve_protocol(raw: dict[str, Any]) -> list[tuple[str, str]]:
                 path = ".".join(["protocol", path_key(key), *(path_key(p) for p in err["loc"])])
                 errors.append((path, message(err)))
     return list(dict.fromkeys(errors))
+
+
+def resolve_network(raw: dict[str, Any], base: Path | None) -> list[tuple[str, str]]:
+    """Validate the model parameters of ``network.delay``, ``network.loss`` and each
+    ``network.links.N.delay``/``loss`` (in place) and return the errors.
+
+    A table ``{model = "NAME", ...}`` of a registered model: its ``Params`` validates the
+    other keys (``network.delay.mean: must be > 0``, ``required``, ``unknown key``), then the
+    model's ``prepare`` (a file relative to ``base``, the scenario's folder); the validated
+    values (defaults filled in) replace the table's. Anything else (no table, no or an unknown
+    model) is left to the schema's message.
+    """
+    network = raw.get("network")
+    if not isinstance(network, dict):
+        return []
+    tables: list[tuple[str, str, dict[str, Any]]] = []
+    for kind in ("delay", "loss"):
+        tables.append((kind, f"network.{kind}", network))
+    links = network.get("links")
+    if isinstance(links, list):
+        for k, link in enumerate(links):
+            if isinstance(link, dict):
+                tables += [(kind, f"network.links.{k}.{kind}", link) for kind in ("delay", "loss")]
+    errors: list[tuple[str, str]] = []
+    for kind, where, holder in tables:
+        spec = holder.get(kind)
+        if isinstance(spec, dict):
+            errors += _resolve_model(kind, spec, where, base)
+    return list(dict.fromkeys(errors))
+
+
+def _resolve_model(
+    kind: str, spec: dict[str, Any], where: str, base: Path | None
+) -> list[tuple[str, str]]:
+    from ..model.link_base import ParamsError
+    from ..model.links import DELAYS, LOSSES
+
+    name = spec.get("model")
+    cls = (DELAYS if kind == "delay" else LOSSES).get(name) if isinstance(name, str) else None
+    if cls is None:
+        return []
+    rest = {k: v for k, v in spec.items() if k != "model"}
+    values, errors = validate_params(cls.Params, rest, where, missing=f"required by model '{name}'")
+    if values is None:
+        return errors
+    try:
+        params = cls.prepare(cls.Params.model_validate(values), base)
+    except ParamsError as exc:
+        return [(f"{where}.{path_key(k)}" if k else where, m) for k, m in exc.errors]
+    spec.clear()
+    spec.update({"model": name, **params.model_dump()})
+    return []

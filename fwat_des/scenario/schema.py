@@ -11,8 +11,9 @@ validated scenario stays what was validated. Loading, overrides and error report
 from __future__ import annotations
 
 import math
+import weakref
 from collections.abc import Mapping
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
 from pydantic import (
     AfterValidator,
@@ -29,6 +30,7 @@ from pydantic import (
 )
 
 from ..model.laws import LAWS
+from ..model.links import DELAYS, LOSSES
 from .frozen import ReadOnlyDict
 from .schema_types import (
     MAX_AGENTS,
@@ -238,54 +240,55 @@ class TopologySection(_Model):
     empty_intervals: tuple[InstantPair, ...] = ()
 
 
-class ConstantDelay(_Model):
-    model: Literal["constant"]
-    value: Duration = 0.0
+def _known_model(registry: Any) -> Any:
+    def check(name: str) -> str:
+        if name not in registry:
+            names = ", ".join(repr(n) for n in registry.names())
+            raise ValueError(f"unknown model {name!r}; must be one of {names}")
+        return name
+
+    return check
 
 
-class UniformDelay(_Model):
-    model: Literal["uniform"]
-    low: Duration
-    high: Duration
+class _LinkModelSpec(_Model):
+    """``{model = "NAME", ...}``: a registered model and its own parameters, the keys its
+    ``Params`` declares (validated by
+    :func:`fwat_des.scenario.plugin_params.resolve_network` when the scenario loads, since the
+    schema cannot know the keys of models registered after it). They read as attributes
+    (``delay.mean``); :meth:`params` is them as the model's ``Params``."""
+
+    model_config = ConfigDict(extra="allow", frozen=True, allow_inf_nan=False)
+    _registry: ClassVar[Any]
+
+    model: StrictStr
+
+    def params(self) -> Any:
+        """The parameters as an instance of the model's ``Params`` (made once per spec)."""
+        try:
+            return _PARAMS[self]
+        except KeyError:
+            pass
+        except TypeError:  # (unhashable values: made each time)
+            return self._make_params()
+        value = _PARAMS[self] = self._make_params()
+        return value
+
+    def _make_params(self) -> Any:
+        return self._registry[self.model].Params.model_validate(self.__pydantic_extra__ or {})
 
 
-class ExponentialDelay(_Model):
-    model: Literal["exponential"]
-    mean: PosDuration
-    offset: Duration = 0.0
+#: spec → its Params (equal specs have equal parameters; a spec's entry goes with it)
+_PARAMS: weakref.WeakKeyDictionary[Any, Any] = weakref.WeakKeyDictionary()
 
 
-class LognormalDelay(_Model):
-    model: Literal["lognormal"]
-    median: PosDuration
-    sigma: NonNegFloat
-    offset: Duration = 0.0
+class DelaySpec(_LinkModelSpec):
+    _registry = DELAYS
+    model: Annotated[StrictStr, AfterValidator(_known_model(DELAYS))]
 
 
-DelaySpec = Annotated[
-    ConstantDelay | UniformDelay | ExponentialDelay | LognormalDelay,
-    Field(discriminator="model"),
-]
-
-
-class NoLoss(_Model):
-    model: Literal["none"]
-
-
-class BernoulliLoss(_Model):
-    model: Literal["bernoulli"]
-    p: Probability
-
-
-class GilbertElliottLoss(_Model):
-    model: Literal["gilbert_elliott"]
-    p_gb: Probability
-    p_bg: Probability
-    loss_good: Probability = 0.0
-    loss_bad: Probability = 1.0
-
-
-LossSpec = Annotated[NoLoss | BernoulliLoss | GilbertElliottLoss, Field(discriminator="model")]
+class LossSpec(_LinkModelSpec):
+    _registry = LOSSES
+    model: Annotated[StrictStr, AfterValidator(_known_model(LOSSES))]
 
 
 class LinkOverride(_Model):
@@ -307,8 +310,8 @@ def _check_max_age(v: float) -> float:
 
 
 class NetworkSection(_Model):
-    delay: DelaySpec = ConstantDelay(model="constant", value=0.0)
-    loss: LossSpec = NoLoss(model="none")
+    delay: DelaySpec = DelaySpec.model_validate({"model": "constant", "value": 0.0})
+    loss: LossSpec = LossSpec(model="none")
     on_link_removed: Literal["drop", "deliver"] = "drop"
     max_age: Annotated[StrictFloat, Field(allow_inf_nan=True), AfterValidator(_check_max_age)] = (
         math.inf

@@ -3,8 +3,9 @@
 Each helper takes a :class:`fwat_des.Result` (what :func:`fwat_des.simulate` returns) and
 raises :class:`AssertionError` with a message naming what failed, where and by how much
 (``asserts``); :func:`check_law` checks a user's law against the contract every shipped
-law meets (``conformance``). The pytest plugin (``pytest_plugin``, registered through the
-``pytest11`` entry point when the package is installed) adds the fixtures
+law meets (``conformance``), :func:`check_delay_model` and :func:`check_loss_model` a delay
+or loss model (``network_conformance``). The pytest plugin (``pytest_plugin``, registered
+through the ``pytest11`` entry point when the package is installed) adds the fixtures
 ``fwat_scenario``, ``fwat_graphs`` and ``fwat_rng``.
 
 >>> import fwat_des as fd
@@ -22,11 +23,14 @@ from .asserts import (
     assert_messages_conserved,
 )
 from .conformance import check_law
+from .network_conformance import check_delay_model, check_loss_model
 
 __all__ = [
     "assert_average_preserved",
     "assert_consensus_by",
     "assert_matches_reference",
     "assert_messages_conserved",
+    "check_delay_model",
     "check_law",
+    "check_loss_model",
 ]

@@ -12,13 +12,68 @@ from typing import Any
 import numpy as np
 
 from ...model.clock import NS_PER_S
-from ...model.links import DELAYS, ConstantDelay
-from ...model.streams import StreamBank
+from ...model.links import (
+    DELAYS,
+    LOSSES,
+    BernoulliLoss,
+    ConstantDelay,
+    ExponentialDelay,
+    GilbertElliottLoss,
+    LognormalDelay,
+    NoLoss,
+    UniformDelay,
+)
+from ...model.streams import StreamBank, streams
 from ...scenario.schema import Scenario
 from ..network import (
+    FATE_BLOCK,
     link_specs,
     outages_ns,
 )
+
+#: the models whose raw draws a bank scales for many links at once (their exact classes: a
+#: subclass may draw otherwise); every other model draws link by link (:class:`ModelDraws`)
+BANKED_DELAYS = (UniformDelay, ExponentialDelay, LognormalDelay)
+
+
+class ModelDraws:
+    """The draws of one model on many links, each link its own instance on its own stream,
+    drawing :data:`~fwat_des.engine.network.FATE_BLOCK` values at a time as
+    :class:`fwat_des.engine.network.Link` does: the same numbers, for any model."""
+
+    def __init__(self, models: list[Any], method: str, dtype: Any):
+        self.models = models
+        self._method = method  # "block_ns" or "block"
+        self._bufs = [np.empty(0, dtype=dtype) for _ in models]
+        self._pos = [0] * len(models)
+        self.dtype = dtype
+
+    def take_block(self, rows: np.ndarray, k: int) -> np.ndarray:
+        """The next ``k`` draws of each of ``rows``, shape (k, len(rows))."""
+        out = np.empty((k, len(rows)), dtype=self.dtype)
+        for j, r in enumerate(rows.tolist()):
+            got = 0
+            while got < k:
+                buf, p = self._bufs[r], self._pos[r]
+                if p == len(buf):
+                    buf = self._bufs[r] = getattr(self.models[r], self._method)(FATE_BLOCK)
+                    p = 0
+                n = min(k - got, len(buf) - p)
+                out[got : got + n, j] = buf[p : p + n]
+                self._pos[r] = p + n
+                got += n
+        return out
+
+
+def _link_models(kind: str, cls: Any, spec: Any, seed: int, pairs: np.ndarray) -> list[Any]:
+    """One instance of ``cls`` per link of ``pairs``, on the link's own stream."""
+    params = spec.params()
+    rngs = streams(seed, kind, pairs) if cls.uses_rng else [None] * len(pairs)
+    return [
+        cls(params, rng, link=(int(a), int(b)))
+        for rng, (a, b) in zip(rngs, pairs.tolist(), strict=True)
+    ]
+
 
 #: values buffered in one bank, over all its rows (≈ 64 MB of doubles)
 BANK_VALUES = 2**23
@@ -62,8 +117,14 @@ class LinkBanks:
     def _setup_delays(self, seed, pairs, specs, samples):
         self.delay_const = np.zeros(self.n_links, dtype=np.int64)
         self.delay_groups = []  # (links, bank)
+        self.delay_models = []  # (links, ModelDraws): models drawn link by link
         for spec, links in self._groups(specs):
-            model = DELAYS[spec.model](spec, None)
+            cls = DELAYS[spec.model]
+            if cls not in (ConstantDelay, *BANKED_DELAYS):
+                models = _link_models("delay", cls, spec, seed, pairs[links])
+                self.delay_models.append((links, ModelDraws(models, "block_ns", np.int64)))
+                continue
+            model = cls(spec.params(), None)
             if isinstance(model, ConstantDelay):  # (uses_rng False: no stream)
                 self.delay_const[links] = model.value_ns
                 continue
@@ -73,22 +134,29 @@ class LinkBanks:
                 (links, StreamBank(seed, "delay", pairs[links], model.raw, block, model.scale))
             )
         self._delay_rows = self._row_maps(self.delay_groups)
+        self._delay_model_rows = self._row_maps(self.delay_models)
 
     def _setup_losses(self, seed, pairs, specs, samples):
         L = self.n_links
         self.bern_groups = []  # (links, bank, p)
         self.ge_groups = []  # (links, bank, loss_good, loss_bad, p_gb, p_bg, bad)
+        self.loss_models = []  # (links, ModelDraws): models drawn link by link
 
         def uniforms(rng, out):
             rng.random(out=out)
 
         for spec, links in self._groups(specs):
-            if spec.model == "none":
+            cls = LOSSES[spec.model]
+            if cls is NoLoss:
                 continue
-            if spec.model == "bernoulli":
+            if cls is BernoulliLoss:
                 bank = StreamBank(seed, "loss", pairs[links], uniforms, bank_block(L, samples))
-                self.bern_groups.append((links, bank, spec.p))
+                self.bern_groups.append((links, bank, spec.params().p))
+            elif cls is not GilbertElliottLoss:
+                models = _link_models("loss", cls, spec, seed, pairs[links])
+                self.loss_models.append((links, ModelDraws(models, "block", np.bool_)))
             else:  # gilbert_elliott: one draw for the first state, two per message
+                spec = spec.params()
                 bank = StreamBank(
                     seed, "loss", pairs[links], uniforms, bank_block(L, 2 * samples + 1)
                 )
@@ -100,6 +168,7 @@ class LinkBanks:
                 )
         self._bern_rows = self._row_maps(self.bern_groups)
         self._ge_rows = self._row_maps(self.ge_groups)
+        self._loss_model_rows = self._row_maps(self.loss_models)
 
     def _row_maps(self, groups) -> tuple[np.ndarray, np.ndarray] | None:
         """For each link: its group (−1 if none) and its row in the group's bank."""
@@ -156,6 +225,12 @@ class LinkBanks:
                     d[c0 : c0 + c] += draw
                 else:
                     d[c0 : c0 + c, sel] += draw
+            for g, (group_links, draws) in enumerate(self.delay_models):
+                sel, rows = self._select(links, self._delay_model_rows, g, group_links)
+                if sel is None:
+                    d[c0 : c0 + c] += draws.take_block(rows, c)
+                elif len(sel):
+                    d[c0 : c0 + c, sel] += draws.take_block(rows, c)
             for g, (group_links, bank, p) in enumerate(self.bern_groups):
                 sel, rows = self._select(links, self._bern_rows, g, group_links)
                 out = bank.take_block(rows, c) < p
@@ -163,6 +238,12 @@ class LinkBanks:
                     lost[c0 : c0 + c] = out
                 else:
                     lost[c0 : c0 + c, sel] = out
+            for g, (group_links, draws) in enumerate(self.loss_models):
+                sel, rows = self._select(links, self._loss_model_rows, g, group_links)
+                if sel is None:
+                    lost[c0 : c0 + c] = draws.take_block(rows, c)
+                elif len(sel):
+                    lost[c0 : c0 + c, sel] = draws.take_block(rows, c)
         if self.ge_groups:  # a Markov chain: message by message
             for c in range(count):
                 lost[c] |= self._lost_ge(links)
