@@ -20,6 +20,7 @@ __all__ = [
     "Law",
     "LawParams",
     "LossModel",
+    "ModelParams",
     "Result",
     "Scenario",
     "ScenarioError",
@@ -40,7 +41,7 @@ if _TYPE_CHECKING:
     from .engine.simulation import simulate
     from .model.law_base import Law
     from .model.laws import register_law
-    from .model.link_base import DelayModel, LossModel
+    from .model.link_base import DelayModel, LossModel, ModelParams
     from .model.links import register_delay_model, register_loss_model
     from .model.params import LawParams
     from .model.plugins import load_plugin
@@ -62,6 +63,7 @@ _LAZY = {
     "load_plugin": ("fwat_des.model.plugins", "load_plugin"),
     "DelayModel": ("fwat_des.model.link_base", "DelayModel"),
     "LossModel": ("fwat_des.model.link_base", "LossModel"),
+    "ModelParams": ("fwat_des.model.link_base", "ModelParams"),
     "register_delay_model": ("fwat_des.model.links", "register_delay_model"),
     "register_loss_model": ("fwat_des.model.links", "register_loss_model"),
     "simulate": ("fwat_des.engine.simulation", "simulate"),

@@ -14,7 +14,6 @@ from pydantic import Field
 
 import fwat_des as fd
 from fwat_des.model.links import DELAYS, LOSSES
-from fwat_des.model.params import Params
 from fwat_des.model.plugins import PluginError
 from fwat_des.testing import check_delay_model, check_loss_model
 
@@ -34,7 +33,7 @@ class ShiftedExponential(fd.DelayModel):
 
     name = "test-shifted-exp"
 
-    class Params(Params):
+    class Params(fd.ModelParams):
         shift: float = Field(ge=0)
         mean: float = Field(gt=0)
 
@@ -47,7 +46,7 @@ class EveryKth(fd.LossModel):
 
     name = "test-every-kth"
 
-    class Params(Params):
+    class Params(fd.ModelParams):
         p: float = Field(ge=0, le=1)
 
     def draw(self, rng, size):
@@ -127,7 +126,7 @@ class Misnamed(fd.DelayModel):
 class ModelKey(fd.LossModel):
     name = "test-model-key"
 
-    class Params(Params):
+    class Params(fd.ModelParams):
         model: str = "x"
 
     def draw(self, rng, size):

@@ -4,7 +4,7 @@
 A model is one small class: given the link's own random stream, draw its next messages'
 delays (seconds) or losses, a block at a time. ``network.delay = {model = "NAME", ...}`` (and
 ``network.loss``, ``network.links.N.delay``/``loss``) names it; the other keys of the table are
-its parameters, the fields of its ``Params`` (a :class:`~fwat_des.model.params.Params`),
+its parameters, the fields of its ``Params`` (a :class:`ModelParams`),
 validated when the scenario loads (``network.delay.mean: must be > 0``). The model reads them
 as ``self.params``.
 
@@ -32,7 +32,12 @@ from .clock import NS_PER_S
 from .params import MAX_SECONDS, Params
 
 
-class NoModelParams(Params):
+class ModelParams(Params):
+    """The parameters of a delay or loss model (``fwat_des.ModelParams``): its keys in its
+    ``network.delay`` / ``network.loss`` table (``model`` is taken)."""
+
+
+class NoModelParams(ModelParams):
     """A model without parameters."""
 
 
