@@ -186,17 +186,44 @@ def test_a_per_link_trace_gives_each_link_its_rows_and_parquet_reads_the_same(tm
     table = pd.DataFrame(rows, columns=["src", "dst", "delay"])
     table.to_parquet(tmp_path / "t.parquet")
     table.to_csv(tmp_path / "t.csv", index=False)
+    trace = DELAYS["trace"]
     for name in ("t.parquet", "t.csv"):
-        sc = scenario(delay={"model": "trace", "path": str(tmp_path / name)})
-        params = sc.network.delay.params()
-        assert DELAYS["trace"](params, None, link=(0, 1)).block_ns(3).tolist() == [
+        params = trace.prepare(trace.Params(path=str(tmp_path / name)), None)
+        assert trace(params, None, link=(0, 1)).block_ns(3).tolist() == [
             1_000_000,
             2_000_000,
             1_000_000,
         ]
-        assert DELAYS["trace"](params, None, link=(1, 0)).block_ns(1).tolist() == [4_000_000]
-    with pytest.raises(ValueError, match=r"has no rows for link 0 → 15 \(a trace with src and dst"):
-        fd.simulate(sc)
+        assert trace(params, None, link=(1, 0)).block_ns(1).tolist() == [4_000_000]
+        with pytest.raises(ValueError, match=r"has no rows for link 2 → 3 \(a trace with src"):
+            trace(params, None, link=(2, 3))
+
+
+def test_a_per_link_trace_must_cover_every_link_it_serves_when_the_scenario_loads(tmp_path):
+    file = tmp_path / "t.csv"
+    file.write_text("src,dst,delay\n0,1,0.001\n1,0,0.002\n")
+    spec = {"model": "trace", "path": str(file)}
+    data = copy.deepcopy(BASE)
+    data["network"]["delay"] = spec
+    assert errors_of(data) == [
+        (
+            "network.delay.path",
+            f"{file} has no rows for link 0 → 15 (nor for 29 other link(s)), which may send",
+        )
+    ]
+    # as the override of its own links it serves only those, and loads
+    data["network"]["delay"] = {"model": "constant", "value": 1e-3}
+    data["network"]["links"] = [
+        {"src": 0, "dst": 1, "delay": spec},
+        {"src": 1, "dst": 0, "delay": spec},
+    ]
+    sc = fd.load_scenario(data, warn=False)
+    msgs = fd.simulate(sc).messages
+    first = msgs[(msgs.src == 0) & (msgs.dst == 1) & (msgs.status != "lost")].iloc[0]
+    assert first.arrives_at - first.sent_at == pytest.approx(1e-3, abs=1e-12)
+    # an override on a link of no graph: nothing to check
+    data["network"]["links"] = [{"src": 0, "dst": 8, "delay": spec}]
+    fd.load_scenario(data, warn=False)
 
 
 def test_a_trace_path_is_relative_to_the_scenario_file(tmp_path):

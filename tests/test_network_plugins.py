@@ -260,3 +260,55 @@ def test_the_conformance_check_names_the_property_that_fails(check, cls, fragmen
         check(cls)
     assert fragment in str(info.value), str(info.value)
     assert cls.name not in DELAYS and cls.name not in LOSSES
+
+
+# ------------------------------------------------------------------------------------------
+# an installed package's model, through its entry point, in `fwat-des run`
+
+PLUGIN = """
+import numpy as np
+import fwat_des as fd
+
+
+class Fixed(fd.DelayModel):
+    name = "test-ep-fixed"
+
+    class Params(fd.ModelParams):
+        ms: float
+
+    def draw(self, rng, size):
+        return np.full(size, self.params.ms * 1e-3)
+"""
+
+
+def test_an_entry_point_model_runs_in_the_cli_with_no_code_of_the_users(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    import tomli_w
+
+    (tmp_path / "epdelays.py").write_text(PLUGIN)
+    info = tmp_path / "epdelays-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: epdelays\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text("[fwat_des.delays]\ntest-ep-fixed = epdelays:Fixed\n")
+    data = copy.deepcopy(BASE)
+    data["agents"]["n"] = 4
+    data["network"] = {"delay": {"model": "test-ep-fixed", "ms": 2.0}}
+    (tmp_path / "s.toml").write_bytes(tomli_w.dumps(data).encode())
+    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
+    cmd = [sys.executable, "-m", "fwat_des", "run", "s.toml", "--out", "o", "--no-figures"]
+    done = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    msgs = pd.read_parquet(tmp_path / "o" / "messages.parquet")
+    arrived = msgs[msgs.status != "in_flight"]
+    assert np.allclose(arrived.arrives_at - arrived.sent_at, 2e-3, atol=1e-12)
+    # and a bad parameter is the usual path: message, exit 2
+    data["network"]["delay"]["ms"] = "x"
+    (tmp_path / "s.toml").write_bytes(tomli_w.dumps(data).encode())
+    done = subprocess.run(
+        cmd + ["--overwrite"], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 2
+    assert "network.delay.ms: must be a number" in done.stderr + done.stdout

@@ -72,6 +72,13 @@ class _LinkModel:
         file's folder, or None), or raise :class:`ParamsError` naming the keys at fault."""
         return params
 
+    @classmethod
+    def check_links(cls, params: Any, links: list[tuple[int, int]]) -> list[tuple[str, str]]:
+        """The problems, as ``(key, message)``, of running on the directed ``links`` (every
+        link of the scenario's graphs the model serves), checked when the scenario loads;
+        a model that can run on any link keeps this default (not called)."""
+        return []
+
     def _refuse(self, what: str) -> ValueError:
         where = "" if self.link is None else f" on link {self.link[0]} → {self.link[1]}"
         return ValueError(f"{self.kind} model {self.name!r}{where}: {what}")
@@ -129,6 +136,11 @@ class LossModel(_LinkModel):
                 raise self._refuse("draw() must return booleans (or 0/1)")
             out = out.astype(bool)
         return out
+
+
+def checks_links(cls: type[_LinkModel]) -> bool:
+    """Whether ``cls`` has its own :meth:`_LinkModel.check_links`."""
+    return cls.check_links.__func__ is not _LinkModel.check_links.__func__  # type: ignore[attr-defined]
 
 
 def _defines(cls: type, attr: str, base: type) -> bool:

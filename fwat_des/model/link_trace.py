@@ -151,6 +151,18 @@ def _prepare(params: Any, base: Path | None, kind: str) -> Any:
     return type(params).model_validate(params.model_dump() | {"path": str(file)})
 
 
+def _missing_links(params: Any, kind: str, links: list[tuple[int, int]]) -> list[tuple[str, str]]:
+    traces = load_trace(params.path, params.column, kind)
+    if None in traces:
+        return []
+    missing = [link for link in links if link not in traces]
+    if not missing:
+        return []
+    more = f" (nor for {len(missing) - 1} other link(s))" if len(missing) > 1 else ""
+    a, b = missing[0]
+    return [("path", f"{params.path} has no rows for link {a} → {b}{more}, which may send")]
+
+
 class _Replay:
     """A link's trace, replayed from its first row, then looped or held at its end."""
 
@@ -190,6 +202,10 @@ class TraceDelay(_Replay, DelayModel):
     def prepare(cls, params: Any, base: Path | None) -> Any:
         return _prepare(params, base, "delay")
 
+    @classmethod
+    def check_links(cls, params: Any, links: list[tuple[int, int]]) -> list[tuple[str, str]]:
+        return _missing_links(params, "delay", links)
+
     def __init__(self, params: Any, rng: Any, link: Any = None):
         super().__init__(params, rng, link)
         self._setup(params, link, "delay")
@@ -208,6 +224,10 @@ class TraceLoss(_Replay, LossModel):
     @classmethod
     def prepare(cls, params: Any, base: Path | None) -> Any:
         return _prepare(params, base, "loss")
+
+    @classmethod
+    def check_links(cls, params: Any, links: list[tuple[int, int]]) -> list[tuple[str, str]]:
+        return _missing_links(params, "loss", links)
 
     def __init__(self, params: Any, rng: Any, link: Any = None):
         super().__init__(params, rng, link)

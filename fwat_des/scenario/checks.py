@@ -151,10 +151,58 @@ def semantic_errors(sc: Scenario) -> list[tuple[str, str]]:
         if model.model == "uniform" and model.low > model.high:
             e.append((f"{path}.low", f"must be ≤ high = {model.high:g}"))
     if not e:
+        e.extend(_link_model_errors(sc))
+    if not e:
         from .sizes import memory_errors
 
         e.extend(memory_errors(sc))
     return e
+
+
+def _link_model_errors(sc: Scenario) -> list[tuple[str, str]]:
+    """What a delay or loss model that cannot run on every link (a per-link trace) says of
+    the links it would serve: the links of the schedule's graphs (an override: its own)."""
+    from ..model.errors import ScenarioError
+    from ..model.link_base import checks_links
+    from ..model.links import DELAYS, LOSSES
+
+    net = sc.network
+    todo = []  # (path, model class, spec, the override's link or None, links served elsewhere)
+    for kind, registry in (("delay", DELAYS), ("loss", LOSSES)):
+        links = [(k, lk, getattr(lk, kind)) for k, lk in enumerate(net.links)]
+        overridden = {(lk.src, lk.dst) for _, lk, spec in links if spec is not None}
+        entries: list[tuple[str, Any, tuple[int, int] | None, set[tuple[int, int]]]] = [
+            (f"network.{kind}", getattr(net, kind), None, overridden)
+        ]
+        entries += [
+            (f"network.links.{k}.{kind}", spec, (lk.src, lk.dst), set())
+            for k, lk, spec in links
+            if spec is not None
+        ]
+        for where, spec, only, skip in entries:
+            cls = registry[spec.model]
+            if checks_links(cls):
+                todo.append((where, cls, spec, only, skip))
+    if not todo:
+        return []
+    from ..model.graphs import Topology
+
+    try:
+        topology = Topology(sc)
+    except ScenarioError:
+        return []  # (simulate reports it)
+    pairs = sorted(
+        {p for g in topology.used_graphs for i, j in topology.graphs[g] for p in ((i, j), (j, i))}
+    )
+    errors = []
+    for where, cls, spec, only, skip in todo:
+        if only is not None:
+            targets = [only] if only in set(pairs) else []
+        else:
+            targets = [p for p in pairs if p not in skip]
+        for key, message in cls.check_links(spec.params(), targets):
+            errors.append((f"{where}.{path_key(key)}" if key else where, message))
+    return errors
 
 
 def _delay_models(sc: Scenario):
