@@ -108,6 +108,28 @@ def test_an_unknown_model_names_the_users_models_too(registered):
     assert "'test-shifted-exp'" in message
 
 
+def test_a_subclass_of_a_shipped_model_draws_with_its_own_draw():
+    """A draw() written below a shipped model's block_ns() is the one that runs, on every
+    engine (the banks' batched draws are for the shipped classes only)."""
+    from fwat_des.model.links import UniformDelay
+
+    class Fixed(UniformDelay):
+        name = "test-fixed-uniform"
+
+        def draw(self, rng, size):
+            return np.full(size, 3e-3)
+
+    fd.register_delay_model(Fixed)
+    try:
+        sc = run_scenario({"model": "test-fixed-uniform", "low": 0.0, "high": 1e-3})
+        first = fd.simulate(sc, engine="agents").messages
+        arrived = first[first.status != "in_flight"]
+        assert np.allclose(arrived.arrives_at - arrived.sent_at, 3e-3, atol=1e-12)
+        pd.testing.assert_frame_equal(fd.simulate(sc, engine="vector").messages, first)
+    finally:
+        DELAYS.unregister("test-fixed-uniform")
+
+
 # ------------------------------------------------------------------------------------------
 # refusals
 

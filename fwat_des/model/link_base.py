@@ -57,6 +57,20 @@ class _LinkModel:
     uses_rng: ClassVar[bool] = True
     kind: ClassVar[str]  # "delay" or "loss"
 
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        # a draw() newer than the block_ns()/block() it would inherit (a subclass of a shipped
+        # model) is the model's: the inherited block would silently ignore it
+        base = next((k for k in cls.__mro__[1:] if "kind" in vars(k)), None)
+        if base is None or "kind" in vars(cls):
+            return
+        direct = "block_ns" if cls.kind == "delay" else "block"
+        mro = cls.__mro__
+        draw = next(k for k, c in enumerate(mro) if "draw" in vars(c))
+        block = next(k for k, c in enumerate(mro) if direct in vars(c))
+        if mro[draw] is not base and draw < block:
+            setattr(cls, direct, vars(base)[direct])
+
     def __init__(self, params: Any, rng: np.random.Generator | None, link: Any = None):
         #: the model's parameters, an instance of its ``Params``
         self.params = params
