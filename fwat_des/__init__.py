@@ -16,8 +16,11 @@ from .output.manifest import package_version as _package_version
 __version__ = _package_version()
 
 __all__ = [
+    "DelayModel",
     "Law",
     "LawParams",
+    "LossModel",
+    "ModelParams",
     "Result",
     "Scenario",
     "ScenarioError",
@@ -27,8 +30,10 @@ __all__ = [
     "load_run",
     "load_study",
     "reference",
+    "register_delay_model",
     "register_law",
     "register_measure",
+    "register_loss_model",
     "simulate",
     "sweep",
     "__version__",
@@ -39,6 +44,8 @@ if _TYPE_CHECKING:
     from .engine.simulation import simulate
     from .model.law_base import Law
     from .model.laws import register_law
+    from .model.link_base import DelayModel, LossModel, ModelParams
+    from .model.links import register_delay_model, register_loss_model
     from .model.params import LawParams
     from .model.plugins import load_plugin
     from .output.results import Result, load_run
@@ -62,6 +69,11 @@ _LAZY = {
     "register_measure": ("fwat_des.studies.measures", "register_measure"),
     "load_run": ("fwat_des.output.results", "load_run"),
     "load_study": ("fwat_des.studies.kept", "load_study"),
+    "DelayModel": ("fwat_des.model.link_base", "DelayModel"),
+    "LossModel": ("fwat_des.model.link_base", "LossModel"),
+    "ModelParams": ("fwat_des.model.link_base", "ModelParams"),
+    "register_delay_model": ("fwat_des.model.links", "register_delay_model"),
+    "register_loss_model": ("fwat_des.model.links", "register_loss_model"),
     "simulate": ("fwat_des.engine.simulation", "simulate"),
     "Result": ("fwat_des.output.results", "Result"),
     "reference": ("fwat_des.reference", None),
