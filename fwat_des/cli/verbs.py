@@ -111,9 +111,24 @@ def build_parser() -> argparse.ArgumentParser:
         help="validate a scenario and predict its numerical problems",
         description="Validate a scenario and print its diagnostics: the spectra of its graphs, "
         "the η bound and margin, the unstable window before tf, the round-off amplification "
-        "there, and whether the first sample overshoots.",
+        "there, whether the first sample overshoots, the disagreement predicted at tf, the "
+        "nominal run (the sampled reference on the ideal network; for scenarios it takes "
+        "under a second, or with --nominal) and, for the linear law with both states delayed, "
+        "its delay margin.",
     )
     scenario_args(check)
+    check.add_argument(
+        "--residual-tol",
+        default=None,
+        metavar="TOL",
+        help="warn when the predicted d(tf)/d(t0) exceeds TOL (a number > 0; default 1e-6)",
+    )
+    check.add_argument(
+        "--nominal",
+        action="store_true",
+        help="always preview the nominal run, however long it takes (plain check previews it "
+        "when it is estimated to take under 0.5 s)",
+    )
     check.set_defaults(func=cmd_check)
 
     from .sweep import add_sweep_parser
@@ -286,19 +301,38 @@ def _progress_bar(sc: Scenario) -> Iterator[Callable[[float], None] | None]:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
+    from ..scenario.predictions import RESIDUAL_TOL
+
     overrides, errors = _parse_overrides(args.overrides)
+    tol: float | None = RESIDUAL_TOL
+    if args.residual_tol is not None:
+        tol = _positive_number(args.residual_tol)
+        if tol is None:
+            errors.append(("--residual-tol", f"must be a number > 0, got {args.residual_tol!r}"))
     sc = _load_collecting(args.scenario, overrides, errors)
     if errors:
         raise BadInput(errors)
-    assert sc is not None
+    assert sc is not None and tol is not None
 
+    from ..output.preview import check_diagnostics
     from ..output.report import check_report
-    from ..scenario.diagnostics import diagnostics
 
-    for line in check_report(sc, diagnostics(sc)):
+    diag = check_diagnostics(sc, residual_tol=tol, nominal=True if args.nominal else None)
+    for line in check_report(sc, diag):
         _out(line)
     _out(engine_line(sc))
     return EXIT_OK
+
+
+def _positive_number(text: str) -> float | None:
+    """``text`` as a finite float > 0, or None."""
+    import math
+
+    try:
+        value = float(text)
+    except ValueError:
+        return None
+    return value if math.isfinite(value) and value > 0 else None
 
 
 def engine_line(sc) -> str:

@@ -203,6 +203,98 @@ def check_report(sc: Scenario, diag: Mapping[str, Any]) -> list[str]:
             f"first sample: {head} (disagreement {fmt(d0)} → {fmt(d1)}; "
             f"max |s_i| = {fmt(first['max_abs_s'])}, max |u_i| = {fmt(first['max_abs_u'])})"
         )
+    lines += residual_lines(sc, diag.get("residual"))
+    if "nominal" in diag:
+        lines.append(nominal_line(diag["nominal"]))
+    if diag.get("delay_margin") is not None:
+        lines += delay_margin_lines(diag["delay_margin"])
+    return lines
+
+
+#: segments of the schedule listed one by one in the residual prediction, at most
+SHOWN_SEGMENTS = 6
+
+
+def residual_lines(sc: Scenario, res: Mapping[str, Any] | None) -> list[str]:
+    """The predicted d(tf)/d(t0), segment by segment, and the warning over the tolerance."""
+    if res is None:
+        return []
+    if not res.get("predicted"):
+        return [f"residual at tf: not predicted ({res.get('reason')})"]
+    how = "exact: the law is linear" if res["exact"] else "linearised sampled law"
+    lines = [
+        f"residual at tf: predicted d(tf)/d(t0) = {fmt(res['ratio'])} ({how}, {res['method']}); "
+        f"round-off floor ≈ {res['roundoff_floor']:.1g}"
+    ]
+    if not res["linear_regime"]:
+        lines.append(
+            f"  (max |s_i| at t0 = {fmt(res['max_abs_s0'])}: outside the linear regime "
+            "|s_i| ≪ 1, the prediction holds only once the states are close)"
+        )
+    segs = res["segments"]
+    parts = [
+        f"{'empty' if s['graph'] is None else s['graph']} from {fmt(s['start'])} s, "
+        f"{s['samples']} samples: × {fmt(s['slow_factor'])}"
+        for s in segs[:SHOWN_SEGMENTS]
+    ]
+    if len(segs) > SHOWN_SEGMENTS:
+        parts.append(f"… {len(segs) - SHOWN_SEGMENTS} more")
+    if parts:
+        lines.append("  slowest mode (λ2 of each segment's graph): " + "; ".join(parts))
+    tol = res["tolerance"]
+    if res["ratio"] > tol:
+        sug = res.get("suggest") or {}
+        symbol = "κ" if sug.get("gain_name") == "kappa" else "η"
+        ways = []
+        if sug.get("gain") is not None:
+            ways.append(f"{symbol} ≥ {fmt(sug['gain'])}")
+        if sug.get("h") is not None:
+            ways.append(f"h ≤ {fmt(sug['h'])} s")
+        fix = (
+            f": {' or '.join(ways)} would meet it (the slowest mode's, to leading order)"
+            if ways
+            else ": no gain or period meets it (the schedule never connects)"
+        )
+        lines.append(f"  warning: above the residual tolerance {fmt(tol)}{fix}")
+    if res["roundoff_floor"] > tol:
+        lines.append(
+            f"  warning: the round-off floor is above the residual tolerance {fmt(tol)} (the "
+            "end window amplifies rounding): consider protocol.guard.gain_cap"
+        )
+    return lines
+
+
+def nominal_line(nom: Mapping[str, Any]) -> str:
+    """The nominal preview: diverges and when, or d(tf), drift and largest |u|."""
+    if not nom.get("ran"):
+        return f"nominal run: not previewed ({nom.get('reason')})"
+    head = f"nominal run (sampled reference, ideal network, {fmt(nom['wall_s'], ' s', digits=2)})"
+    over = "" if nom["every"] == 1 else f" over the logged samples (1 in {nom['every']})"
+    big_u = f"max |u| = {fmt(nom['max_abs_input'])}{over}"
+    if nom["status"] == "diverged":
+        return f"{head}: DIVERGES at t = {fmt(nom['diverged_at'])} s ({big_u} before)"
+    return (
+        f"{head}: {nom['status']}, d(tf) = {fmt(nom['disagreement_at_tf'])} "
+        f"(d(tf)/d(t0) = {fmt(nom['ratio'])}), average drift = {fmt(nom['average_drift'])}, "
+        f"{big_u}"
+    )
+
+
+def delay_margin_lines(dm: Mapping[str, Any]) -> list[str]:
+    """τ against π/(2kλmax) and against the sampled system's limit."""
+    inside = {True: "inside", False: "OUTSIDE"}
+    sampled_margin = dm["sampled_margin_s"]
+    lines = [
+        f"delay margin (linear, both states delayed, τ = {fmt(dm['tau'])} s): continuous "
+        f"τ < π/(2kλmax) = {fmt(dm['continuous_margin_s'])} s "
+        f"({inside[dm['inside_continuous']]})",
+        f"  sampled, d = ⌊τ/h⌋ + 1 = {dm['samples_delay']} samples: h·k·λmax = "
+        f"{fmt(dm['hk_lambda_max'])} vs 2·sin(π/(2(2d + 1))) = {fmt(dm['sampled_limit'])} "
+        f"({inside[dm['inside_sampled']]}; stable for "
+        + (f"τ < {fmt(sampled_margin)} s)" if sampled_margin is not None else "no delay)"),
+    ]
+    if dm.get("unequal_links"):
+        lines.append("  (network.links override some delays: the margin is the default link's)")
     return lines
 
 

@@ -16,7 +16,16 @@ import numpy as np
 from ..model.clock import to_ns
 from ..model.errors import path_key
 from ..model.laws import LAWS
+from .predictions import (
+    RESIDUAL_TOL,
+    delay_margin,
+    nominal_cost_s,
+    residual_prediction,
+    roundoff_amplification,
+)
 from .schema import Scenario
+
+__all__ = ["diagnostics", "roundoff_amplification", "semantic_warnings"]
 
 
 def semantic_warnings(sc: Scenario) -> list[str]:
@@ -54,26 +63,14 @@ def semantic_warnings(sc: Scenario) -> list[str]:
     return out
 
 
-def roundoff_amplification(c: float) -> float:
-    """∏_{1 ≤ m ≤ c/2} |1 − c/m|: the growth of round-off over the last samples before tf.
-
-    Linearised near tf with m samples left, one sample multiplies a mode by 1 − c/m; capped
-    at 1e304 to stay finite.
-    """
-    if not math.isfinite(c):
-        return math.exp(700.0)
-    # every factor is ≥ 1 (m ≤ c/2): the partial sums only grow, so stop at the cap
-    log_sum = 0.0
-    for m in range(1, int(c / 2) + 1):
-        log_sum += math.log(abs(1.0 - c / m))
-        if log_sum >= 700.0:
-            return math.exp(700.0)
-    return math.exp(log_sum)
-
-
-def diagnostics(sc: Scenario) -> dict[str, Any]:
+def diagnostics(sc: Scenario, *, residual_tol: float = RESIDUAL_TOL) -> dict[str, Any]:
     """What ``fwat-des check`` reports: spectra, η bound and margin, end-window instability,
-    round-off amplification and first-sample overshoot."""
+    round-off amplification, first-sample overshoot, the predicted residual at tf
+    (``residual``: :func:`~fwat_des.scenario.predictions.residual_prediction` with
+    ``residual_tol``), the delay margin of the both-delayed linear law (``delay_margin``,
+    None where it does not apply) and the estimated cost of the nominal preview
+    (``nominal_cost_s``). The nominal preview itself runs the sampled reference, a part above
+    this one: :func:`fwat_des.output.preview.check_diagnostics` adds it (``nominal``)."""
     from ..model.graphs import Topology
     from .initial import initial_states
 
@@ -109,6 +106,9 @@ def diagnostics(sc: Scenario) -> dict[str, Any]:
         x0 = initial_states(sc)["x"]
         edges = topo.edges_at(to_ns(sc.time.t0))
         out["first_sample"] = _first_sample(x0, edges, n, pr.law, pr.param("eta"), sc)
+    out["residual"] = residual_prediction(sc, residual_tol, topo)
+    out["delay_margin"] = delay_margin(sc, topo)
+    out["nominal_cost_s"] = nominal_cost_s(sc, topo)
     return out
 
 
