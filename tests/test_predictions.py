@@ -166,7 +166,8 @@ def test_roundoff_floor_predicts_what_rounding_leaves(make, eta, n, topology, tf
     assert pred["ratio"] < ratio / 1000
     assert ratio / 10 <= pred["roundoff_floor"] <= 10 * ratio
     assert not pred["meets"]
-    assert any("round-off floor is above" in line for line in check_report(sc, diagnostics(sc)))
+    lines = check_report(sc, diagnostics(sc))
+    assert any("round-off alone may leave more than the residual" in line for line in lines)
 
 
 def test_suggested_eta_and_h_meet_the_tolerance(make):
@@ -299,7 +300,7 @@ def test_a_law_the_reference_cannot_run_is_said_not_previewed(make, capsys):
 def test_plain_check_skips_a_costly_preview_and_nominal_forces_it(make):
     """The cost estimate is samples·(6e-5 + 1.5e-7·(n + edges)) s + 1e-6 s per logged value
     (``fwat_des.scenario.predictions``); 200 agents for 4 s at h = 1 ms: ~0.5 s of loop and
-    ~1 s of log rows, so plain check leaves it out."""
+    ~1 s of log rows, so plain check leaves it out (and the preview costs about that)."""
     sc = make({"agents.n": 200, "protocol.eta": 30.0}, topology=RING)
     d = check_diagnostics(sc)
     assert d["nominal_cost_s"] > NOMINAL_AUTO_S
@@ -335,6 +336,8 @@ def test_check_residual_tol_and_nominal_options(make, tmp_path, capsys):
         '[topology]\ngraphs = { r = { generator = "cycle" } }\nschedule = [[0.0, "r"]]\n',
         encoding="utf-8",
     )
+    assert main(["check", str(path)]) == 0  # plain check: cheap enough to preview
+    assert "DIVERGES at t = 0.004 s" in capsys.readouterr().out
     assert main(["check", str(path), "--residual-tol", "1e-8", "--nominal"]) == 0
     out = capsys.readouterr().out
     assert "residual at tf: predicted d(tf)/d(t0) = " in out

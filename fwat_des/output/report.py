@@ -258,8 +258,9 @@ def residual_lines(sc: Scenario, res: Mapping[str, Any] | None) -> list[str]:
         lines.append(f"  warning: above the residual tolerance {fmt(tol)}{fix}")
     if res["roundoff_floor"] > tol:
         lines.append(
-            f"  warning: the round-off floor is above the residual tolerance {fmt(tol)} (the "
-            "end window amplifies rounding): consider protocol.guard.gain_cap"
+            f"  warning: round-off alone may leave more than the residual tolerance {fmt(tol)} "
+            f"(~{res['roundoff_floor']:.0e}, within ~10×: the end window amplifies rounding); "
+            "consider protocol.guard.gain_cap"
         )
     return lines
 

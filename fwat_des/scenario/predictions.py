@@ -45,7 +45,7 @@ if TYPE_CHECKING:
 RESIDUAL_TOL = 1e-6
 #: the modal prediction eigen-decomposes every graph: up to this many agents ...
 MODAL_MAX_AGENTS = 400
-#: ... and up to this many (mode × sample) factors in all (~0.2 s of numpy)
+#: ... and up to this much work: (mode × sample) factors and basis changes (~0.2 s of numpy)
 MODAL_MAX_WORK = 20_000_000
 #: the laws predicted: gain parameter and the power p of λ in the linearised factor
 PREDICTED_LAWS = {"fwat": ("eta", 2), "pal": ("eta", 1), "pt-linear": ("kappa", 1)}
@@ -136,12 +136,15 @@ def _modal_ratio(topo: Topology, samples: _Sampling, p: int, x0: np.ndarray) -> 
 
     x = np.array(x0, dtype=float)
     x = x - x.mean()  # the mean is invariant (1ᵀL = 0): leave it out of the round-off
+    bases: dict[frozenset, tuple[np.ndarray, np.ndarray]] = {}  # one eigh per distinct graph
     for seg, a, b in _runs(samples.segment):
         edges = topo.edges_of_segment(seg)
         if not edges:
             continue
-        lam, V = np.linalg.eigh(laplacian(edges, topo.n))
-        mu = np.maximum(lam, 0.0) ** p
+        if edges not in bases:
+            lam, V = np.linalg.eigh(laplacian(edges, topo.n))
+            bases[edges] = (np.maximum(lam, 0.0) ** p, V)
+        mu, V = bases[edges]
         x = V @ (_product(samples.step[a:b], mu) * (V.T @ x))
     return float(np.ptp(x) / np.ptp(x0))
 
@@ -205,12 +208,14 @@ def residual_prediction(
     name, p = PREDICTED_LAWS[pr.law]
     gain = pr.param(name)
     topo = Topology(sc) if topo is None else topo
-    modal = sc.agents.n <= MODAL_MAX_AGENTS
+    n = sc.agents.n
     # a huge gain overflows the factors: the ratio is then inf (said so), never a warning
     with np.errstate(all="ignore"):
         samples = _coupled_samples(sc, topo, gain)
         slow, rows = _slow_ratio(topo, samples, p)
-        modal = modal and sc.agents.n * len(samples.step) <= MODAL_MAX_WORK
+        # the work: n factors a sample, two n × n products a run of samples on one segment
+        work = n * len(samples.step) + 2 * n * n * len(rows)
+        modal = n <= MODAL_MAX_AGENTS and work <= MODAL_MAX_WORK
         ratio = _modal_ratio(topo, samples, p, x0) if modal else slow
         floor = roundoff_floor(topo, samples, p, x0, fwat=pr.law == "fwat")
     ratio = ratio if math.isfinite(ratio) else math.inf
@@ -400,9 +405,11 @@ def delay_margin(sc: Scenario, topo: Topology | None = None) -> dict[str, Any] |
 # ------------------------------------------------------------------------------------------
 # the cost of the nominal preview
 
-#: seconds per sample of ``reference.sampled`` (its Python loop; measured ~3e-5 s on a
-#: loaded 2-core machine, taken ×2) ...
+#: seconds per sample of ``reference.sampled`` (its Python loop): single integrators
+#: (measured 3–4e-5 s on a 2-core machine at load 4, taken ×1.5–2) ...
 NOMINAL_S_PER_SAMPLE = 6e-5
+#: ... double integrators and unicycle hands (the zero-order hold: measured 1.7e-4 s, ×2) ...
+NOMINAL_S_PER_SAMPLE_SECOND = 3.5e-4
 #: ... plus per agent and per edge and sample (its numpy products: ~7e-8 measured, ×2) ...
 NOMINAL_S_PER_ELEMENT = 1.5e-7
 #: ... plus per logged value (the log rows and the frame)
@@ -413,7 +420,8 @@ NOMINAL_AUTO_S = 0.5
 
 def nominal_cost_s(sc: Scenario, topo: Topology | None = None) -> float:
     """The estimated wall time of ``reference.sampled`` on ``sc``: ``samples·(a + b·(n +
-    edges)) + c·n·log rows`` with the constants above (edges: the largest graph's)."""
+    edges)) + c·n·log rows`` with the constants above (a by the dynamics; edges: the
+    largest graph's)."""
     if topo is None:
         from ..model.graphs import Topology
 
@@ -423,7 +431,9 @@ def nominal_cost_s(sc: Scenario, topo: Topology | None = None) -> float:
     edges = max((len(topo.graphs[g]) for g in topo.used_graphs), default=0)
     rows = samples // sc.log.every + 2
     n = sc.agents.n
+    single = sc.agents.dynamics == "single"
+    per_sample = NOMINAL_S_PER_SAMPLE if single else NOMINAL_S_PER_SAMPLE_SECOND
     return float(
-        samples * (NOMINAL_S_PER_SAMPLE + NOMINAL_S_PER_ELEMENT * (n + edges))
+        samples * (per_sample + NOMINAL_S_PER_ELEMENT * (n + edges))
         + NOMINAL_S_PER_LOGGED * n * rows
     )
