@@ -2,7 +2,8 @@
 in messages mode a phase-1 read sees only the messages that arrived strictly before now, so a
 delay τ is ⌊τ/h⌋ + 1 samples (a zero delay is one sample); ``fwat``'s s_j, read in phase 2,
 sees the messages that arrived up to now; under local sensing ``linear``, ``pal`` and
-``pt-linear`` send nothing, so the network does not enter their runs."""
+``pt-linear`` (and ``finite-time``, ``fixed-time``) send nothing, so the network does not
+enter their runs."""
 
 from __future__ import annotations
 
@@ -88,11 +89,17 @@ def test_fwat_reads_s_j_in_phase_2_up_to_now(make, engine, tau, lag):
 
 @pytest.mark.parametrize(
     "protocol",
-    [{"law": "linear", "k": 1.0}, {"law": "pal", "eta": 1.0}, {"law": "pt-linear", "kappa": 1.0}],
+    [
+        {"law": "linear", "k": 1.0},
+        {"law": "pal", "eta": 1.0},
+        {"law": "pt-linear", "kappa": 1.0},
+        {"law": "finite-time", "k": 1.0, "alpha": 0.5},
+        {"law": "fixed-time", "a": 1.0, "b": 1.0, "mu": 0.5, "nu": 1.5},
+    ],
 )
 def test_local_sensing_laws_do_not_use_the_network(make, protocol):
-    """Under local sensing linear, pal and pt-linear send no message: a slow, lossy network
-    leaves their states bit for bit as the ideal one does."""
+    """Under local sensing linear, pal and pt-linear (and finite-time, fixed-time) send no
+    message: a slow, lossy network leaves their states bit for bit as the ideal one does."""
     ideal = fd.simulate(two_agents(make, protocol=protocol))
     bad_network = {
         "network.delay": {"model": "constant", "value": 0.35},
