@@ -87,6 +87,11 @@ def test_linear_with_a_constant_delay_is_stable_just_below_the_margin_only(graph
     assert tau_stable < math.pi / (2 * lmax) < tau_unstable + 2 * H
     below = fd.simulate(scenario(graph, 5, tau_stable))
     above = fd.simulate(scenario(graph, 5, tau_unstable))
+    # what `fwat-des check` says of each: the same sampled margin, derived on its own
+    from fwat_des.scenario.predictions import delay_margin
+
+    assert delay_margin(below.scenario)["inside_sampled"] is True
+    assert delay_margin(above.scenario)["inside_sampled"] is False
     assert below.metrics["status"] == "ok" and growth(below) < 1
     assert growth(above) > 1
     # the existing mode, own current state against the neighbour's delayed one: converges

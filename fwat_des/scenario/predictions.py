@@ -371,7 +371,7 @@ def delay_margin(sc: Scenario, topo: Topology | None = None) -> dict[str, Any] |
 
         topo = Topology(sc)
     k, lmax, h = pr.param("k"), topo.lambda_max(), sc.sampling.period
-    tau = float(delay.value)
+    tau = float(delay.params().value)
     d = to_ns(tau) // to_ns(h) + 1
     a = h * k * lmax
     limit = sampled_delay_limit(d)
