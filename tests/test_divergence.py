@@ -86,7 +86,8 @@ def test_formation_from_the_papers_start_overflows_as_check_predicts():
 
     root = Path(__file__).resolve().parents[1] / "scenarios"
     paper_start = {"seed": 0, "agents.position0": {"uniform": [0.0, 3.0]}, "time.end": 0.05}
-    sc = fd.load_scenario(root / "paper_formation.toml", paper_start)
+    # (a horizon that stops before tf on purpose: the warning that says so is not the point)
+    sc = fd.load_scenario(root / "paper_formation.toml", paper_start, warn=False)
     first = diagnostics(sc)["first_sample"]
     assert first["overshoots"] and first["min_e0"] < -15
     res = fd.simulate(sc)
@@ -96,7 +97,9 @@ def test_formation_from_the_papers_start_overflows_as_check_predicts():
         assert np.all(np.isfinite(res.states[col].to_numpy()))
     faithful = fd.load_scenario(root / "paper_formation.toml")
     assert not diagnostics(faithful)["first_sample"]["overshoots"]
-    limited = fd.load_scenario(root / "paper_formation_realistic.toml", {"time.end": 0.05})
+    limited = fd.load_scenario(
+        root / "paper_formation_realistic.toml", {"time.end": 0.05}, warn=False
+    )
     assert fd.simulate(limited).metrics["status"] == "ok"
 
 
