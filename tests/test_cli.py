@@ -537,3 +537,16 @@ def test_check_says_which_engine_runs(capsys):
     assert capsys.readouterr().out.splitlines()[-1] == (
         "engine: agents (unsynchronised clocks: each agent samples on its own)"
     )
+
+
+def test_check_names_the_gain_cap_it_compares_against(capsys):
+    """Example 1's graphs have λmax² = 11.66 (λmax = 2 + √2 for G1–G3, paths of 4): a cap
+    stabilises the end window if gain_cap·h·λmax² ≤ 2, i.e. gain_cap ≤ 2/(1e-3·11.66) = 171.6."""
+    from fwat_des.cli import main
+
+    assert (
+        main(["check", "scenarios/paper_example1.toml", "--set", "protocol.guard.gain_cap=300"])
+        == 0
+    )
+    out = capsys.readouterr().out
+    assert "gain_cap = 300 is too large" in out and "gain_cap ≤ 171.6)" in out

@@ -177,7 +177,12 @@ def check_report(sc: Scenario, diag: Mapping[str, Any]) -> list[str]:
                 f"  protocol.guard.gain_cap = {fmt(pr.guard.gain_cap)} is too large to "
                 "stabilise the end window (needs gain_cap·h·"
                 + ("λmax" if pr.law in ("pal", "pt-linear") else "λmax²")
-                + " ≤ 2)"
+                + " ≤ 2"
+                + (
+                    f": gain_cap ≤ {fmt(diag['gain_cap_limit'])})"
+                    if diag.get("gain_cap_limit") is not None
+                    else ")"
+                )
             )
     else:
         lines.append(f"end window: law {pr.law} has no prescribed time, no end-window instability")

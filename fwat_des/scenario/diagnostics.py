@@ -100,6 +100,8 @@ def diagnostics(sc: Scenario, *, residual_tol: float = RESIDUAL_TOL) -> dict[str
         out["roundoff_amplification"] = roundoff_amplification(c)
         if pr.guard.gain_cap is not None:
             out["gain_cap_stable"] = pr.guard.gain_cap * h * lam <= 2
+        # the largest cap that stabilises the end window: g·h·λ ≤ 2
+        out["gain_cap_limit"] = 2 / (h * lam) if lam > 0 else None
     if pr.law == "fwat-double":
         out["first_sample"] = _first_sample_tracking(sc, topo)
     if sc.agents.dynamics == "single" and pr.law in ("fwat", "pal"):
