@@ -160,10 +160,7 @@ CASES: list[tuple[str, str | bytes, list[tuple[str, str]], bool]] = [
     (
         "unknown-axis-path",
         HEAD + '[sweep.grid]\n"protocol.gain" = [1.0, 2.0]\n',
-        [
-            ('sweep.grid."protocol.gain"[0] = 1.0', "protocol.gain: unknown key"),
-            ('sweep.grid."protocol.gain"[1] = 2.0', "protocol.gain: unknown key"),
-        ],
+        [('sweep.grid."protocol.gain"[0, 1]', "protocol.gain: unknown key")],  # said once
         False,
     ),
     (
@@ -446,10 +443,7 @@ CASES: list[tuple[str, str | bytes, list[tuple[str, str]], bool]] = [
     (
         "derived-axis-without-its-partner",
         HEAD + "[sweep.grid]\nempty_length = [0.0, 0.1]\n",
-        [
-            ("sweep.grid.empty_length[0] = 0.0", "needs the axis 'empty_start' too"),
-            ("sweep.grid.empty_length[1] = 0.1", "needs the axis 'empty_start' too"),
-        ],
+        [("sweep.grid.empty_length[0, 1]", "needs the axis 'empty_start' too")],
         False,
     ),
     (

@@ -38,11 +38,25 @@ def errors_of(tmp_path: Path, sweep: dict) -> list[tuple[str, str]]:
 
 
 def test_unknown_axis_path_is_named(tmp_path):
+    """The same problem at every value of the axis is said once, an unknown key first (the
+    follow-on ``required`` of a model's table after it)."""
     errors = errors_of(tmp_path, {"grid": {"network.delay.vale": [0.0, 0.1]}})
-    assert (
-        'sweep.grid."network.delay.vale"[0] = 0.0',
+    assert errors[0] == (
+        'sweep.grid."network.delay.vale"[0, 1]',
         "network.delay.vale: unknown key; did you mean 'value'?",
-    ) in errors
+    )
+    typo = [
+        {"model": "uniform", "low": 0.0, "hihg": 0.001},
+        {"model": "uniform", "low": 0.0, "hihg": 0.002},
+    ]
+    errors = errors_of(tmp_path, {"grid": {"network.delay": typo, "loss_rate": [0.0, 0.1]}})
+    assert errors == [
+        (
+            'sweep.grid."network.delay"[0, 1]',
+            "network.delay.hihg: unknown key; did you mean 'high'?",
+        ),
+        ('sweep.grid."network.delay"[0, 1]', "network.delay.high: required by model 'uniform'"),
+    ]
 
 
 def test_empty_axis_is_named(tmp_path):

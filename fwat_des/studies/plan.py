@@ -115,8 +115,41 @@ def plan_runs(
             )
             errors.append((f"sweep.grid[{point}]", text))
     if errors:
-        raise ScenarioError(list(dict.fromkeys(errors)))
+        raise ScenarioError(_root_causes_first(list(dict.fromkeys(errors)), axes))
     return runs
+
+
+def _root_causes_first(
+    errors: list[tuple[str, str]], axes: Sequence[Axis]
+) -> list[tuple[str, str]]:
+    """The same problem at several values of one axis said once (``sweep.grid."x"[0, 1]``),
+    and an unknown key — the usual root cause of the rest — before the others."""
+    where_of = {a.where(k): (a, k) for a in axes for k in range(len(a.values))}
+    merged: dict[tuple[Any, str], list[int]] = {}
+    out: list[tuple[str, str] | tuple[Any, str]] = []
+    for where, text in errors:
+        if where in where_of:
+            axis, k = where_of[where]
+            key = (axis.name, text)
+            if key not in merged:
+                merged[key] = []
+                out.append(key)
+            merged[key].append(k)
+        else:
+            out.append((where, text))
+    result = []
+    for where, text in out:
+        ks = merged.get((where, text))
+        if ks is None:
+            result.append((where, text))
+            continue
+        axis = next(a for a in axes if a.name == where)
+        if len(ks) == 1:
+            result.append((axis.where(ks[0]), text))
+        else:
+            table = "sweep.cases" if axis.kind == "case" else "sweep.grid"
+            result.append((f"{table}.{path_key(axis.name)}[{', '.join(map(str, ks))}]", text))
+    return sorted(result, key=lambda e: "unknown key" not in e[1])
 
 
 def _owner(axes: Sequence[Axis], ks: Sequence[int], path: str) -> int | None:
