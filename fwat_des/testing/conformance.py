@@ -45,13 +45,9 @@ def _scenario(cls: Any, params: dict[str, Any], n: int, **changes: Any) -> dict[
     }
     if second:
         data["agents"]["v0"] = {"uniform": [0.0, 0.5]}
-    for path, value in changes.items():
-        node = data
-        *head, last = path.split(".")
-        for part in head:
-            node = node.setdefault(part, {})
-        node[last] = value
-    return data
+    from ..scenario.load import apply_overrides
+
+    return apply_overrides(data, changes)
 
 
 def _engines(cls: Any) -> list[str]:
@@ -110,24 +106,38 @@ def check_law(cls: Any, **params: Any) -> None:
         Listing every property that failed.
     """
     from ..model.laws import LAWS, register_law
+
+    run_checks("law", LAWS, register_law, cls, lambda: _check(cls, params))
+
+
+def run_checks(
+    kind: str,
+    registry: Any,
+    register: Callable[[Any], Any],
+    cls: Any,
+    check: Callable[[], list[str]],
+) -> None:
+    """``check()`` with ``cls`` registered (for the check only, if it was not), and one
+    AssertionError listing every failure it returns; a class the registry refuses fails
+    the property **registers**."""
     from ..model.plugins import PluginError
 
     name = getattr(cls, "name", None)
     added = False
-    if LAWS.get(name) is not cls:  # type: ignore[arg-type]
+    if registry.get(name) is not cls:
         try:
-            register_law(cls)
+            register(cls)
         except PluginError as exc:
             raise AssertionError(f"registers: {exc}") from None
         added = True
     try:
-        failures = _check(cls, params)
+        failures = check()
     finally:
         if added:
-            LAWS.unregister(name)  # type: ignore[arg-type]
+            registry.unregister(name)
     if failures:
         raise AssertionError(
-            f"law {name!r} fails {len(failures)} check(s):\n"
+            f"{kind} {name!r} fails {len(failures)} check(s):\n"
             + "\n".join(f"- {f}" for f in failures)
         )
 

@@ -95,28 +95,11 @@ def check_loss_model(cls: Any, **params: Any) -> None:
 
 def _check_model(kind: str, cls: Any, params: dict[str, Any]) -> None:
     from ..model.links import DELAYS, LOSSES, register_delay_model, register_loss_model
-    from ..model.plugins import PluginError
+    from .conformance import run_checks
 
     registry = DELAYS if kind == "delay" else LOSSES
     register = register_delay_model if kind == "delay" else register_loss_model
-    name = getattr(cls, "name", None)
-    added = False
-    if registry.get(name) is not cls:  # type: ignore[arg-type]
-        try:
-            register(cls)
-        except PluginError as exc:
-            raise AssertionError(f"registers: {exc}") from None
-        added = True
-    try:
-        failures = _properties(kind, cls, params)
-    finally:
-        if added:
-            registry.unregister(name)  # type: ignore[arg-type]
-    if failures:
-        raise AssertionError(
-            f"{kind} model {name!r} fails {len(failures)} check(s):\n"
-            + "\n".join(f"- {f}" for f in failures)
-        )
+    run_checks(f"{kind} model", registry, register, cls, lambda: _properties(kind, cls, params))
 
 
 def _properties(kind: str, cls: Any, params: dict[str, Any]) -> list[str]:
