@@ -124,31 +124,27 @@ def _root_causes_first(
 ) -> list[tuple[str, str]]:
     """The same problem at several values of one axis said once (``sweep.grid."x"[0, 1]``),
     and an unknown key — the usual root cause of the rest — before the others."""
-    where_of = {a.where(k): (a, k) for a in axes for k in range(len(a.values))}
-    merged: dict[tuple[Any, str], list[int]] = {}
-    out: list[tuple[str, str] | tuple[Any, str]] = []
+    value_at = {a.where(k): (a, k) for a in axes for k in range(len(a.values))}
+    # in order of first appearance: (where, text, None) as it is, or (axis, text, its values)
+    said: list[tuple[Any, str, list[int] | None]] = []
+    per_axis: dict[tuple[str, str], list[int]] = {}
     for where, text in errors:
-        if where in where_of:
-            axis, k = where_of[where]
-            key = (axis.name, text)
-            if key not in merged:
-                merged[key] = []
-                out.append(key)
-            merged[key].append(k)
-        else:
-            out.append((where, text))
-    result = []
-    for where, text in out:
-        ks = merged.get((where, text))
-        if ks is None:
-            result.append((where, text))
+        if where not in value_at:
+            said.append((where, text, None))
             continue
-        axis = next(a for a in axes if a.name == where)
-        if len(ks) == 1:
-            result.append((axis.where(ks[0]), text))
-        else:
-            table = "sweep.cases" if axis.kind == "case" else "sweep.grid"
-            result.append((f"{table}.{path_key(axis.name)}[{', '.join(map(str, ks))}]", text))
+        axis, k = value_at[where]
+        if (axis.name, text) not in per_axis:
+            per_axis[(axis.name, text)] = []
+            said.append((axis, text, per_axis[(axis.name, text)]))
+        per_axis[(axis.name, text)].append(k)
+    result = []
+    for where, text, ks in said:
+        if ks is not None and len(ks) == 1:
+            where = where.where(ks[0])
+        elif ks is not None:
+            table = "sweep.cases" if where.kind == "case" else "sweep.grid"
+            where = f"{table}.{path_key(where.name)}[{', '.join(map(str, ks))}]"
+        result.append((where, text))
     return sorted(result, key=lambda e: "unknown key" not in e[1])
 
 
