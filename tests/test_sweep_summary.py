@@ -8,6 +8,7 @@ import itertools
 
 import numpy as np
 import pandas as pd
+import pytest
 
 from fwat_des.studies.aggregate import axis_label
 from fwat_des.studies.figures import plot_lines
@@ -79,3 +80,85 @@ def test_axes_are_labelled_in_words():
     assert axis_label("sampling.jitter") == "sampling jitter (s)"
     assert axis_label("loss_rate") == "mean loss rate"
     assert axis_label("my case") == "my case"  # a case axis keeps its name
+
+
+STUDY_WITH_NAMES = """\
+[sweep]
+base = "base.toml"
+repeats = 1
+[sweep.grid]
+"network.delay.high" = [0.0, 0.002]
+"protocol.eta" = [1.0, 2.0]
+[sweep.axes."network.delay.high"]
+label = "largest delay"
+unit = "s"
+[sweep.axes."protocol.eta"]
+unit = "1"
+[[sweep.figures]]
+kind = "lines"
+metric = "disagreement_at_tf"
+x = "network.delay.high"
+hue = "protocol.eta"
+"""
+
+
+def study_dir(tmp_path, text: str):
+    from test_study_errors import BASE_TOML
+
+    (tmp_path / "base.toml").write_text(
+        BASE_TOML + 'delay = { model = "uniform", low = 0.0, high = 0.001 }\n'  # in [network]
+    )
+    (tmp_path / "study.toml").write_text(text)
+    return tmp_path / "study.toml"
+
+
+def test_a_study_names_its_axes_on_the_figures(tmp_path):
+    from fwat_des.studies.figures import axis_names, draw
+    from fwat_des.studies.study import load_study
+
+    study = load_study(study_dir(tmp_path, STUDY_WITH_NAMES))
+    meta = study.describe()  # what sweep.json records, and figures are drawn from
+    assert meta["axes"][0] | {"values": None} == {
+        "name": "network.delay.high",
+        "kind": "path",
+        "values": None,
+        "labels": [0.0, 0.002],
+        "label": "largest delay",
+        "unit": "s",
+    }
+    names = axis_names(meta)
+    # the label with its unit; a unit alone keeps the default label
+    assert names == {"network.delay.high": "largest delay (s)", "protocol.eta": "η (1)"}
+    runs = pd.DataFrame(
+        [
+            {"network.delay.high": d, "protocol.eta": e, "repeat": 0, "status": "ok"}
+            | {"disagreement_at_tf": 1e-3 * (1 + d) * e}
+            for d in (0.0, 0.002)
+            for e in (1.0, 2.0)
+        ]
+    )
+    fig = draw(runs, meta["figures"][0], names)
+    assert fig.axes[0].get_xlabel() == "largest delay (s)"
+    assert fig.legends[0].get_title().get_text() == "η (1)"
+    assert axis_label("network.delay.high", names) == "largest delay (s)"
+
+
+def test_axis_names_that_are_not_axes_or_not_text_are_errors(tmp_path):
+    import fwat_des as fd
+    from fwat_des.studies.study import load_study
+
+    text = STUDY_WITH_NAMES.replace('unit = "1"', 'unti = "1"') + (
+        '[sweep.axes."network.loss.p"]\nlabel = "p"\n[sweep.axes."network.delay.high".more]\n'
+    )
+    text = text.replace('label = "largest delay"', "label = 3")
+    with pytest.raises(fd.ScenarioError) as info:
+        load_study(study_dir(tmp_path, text))
+    assert info.value.errors == [  # every problem at once, in file order
+        ('sweep.axes."network.delay.high".label', "must be a non-empty string"),
+        ('sweep.axes."network.delay.high".more', "unknown key"),
+        ('sweep.axes."protocol.eta".unti', "unknown key; did you mean 'unit'?"),
+        (
+            'sweep.axes."network.loss.p"',
+            "not an axis of sweep.grid or sweep.cases (axes: 'network.delay.high', 'protocol.eta')",
+        ),
+    ]

@@ -66,9 +66,12 @@ SECONDS_KEYS = frozenset(
 )
 
 
-def axis_label(axis: str) -> str:
-    """A readable label of an axis: its own for the common ones, else its dotted path
-    without the section (``network.delay.high`` → ``delay high (s)``)."""
+def axis_label(axis: str, names: Mapping[str, str] | None = None) -> str:
+    """A readable label of an axis: the study's own (``names``, from ``[sweep.axes]``), a
+    fixed one for the common axes, else its dotted path without the section
+    (``network.delay.high`` → ``delay high (s)``)."""
+    if names and axis in names:
+        return names[axis]
     known = {
         "network.delay.value": "delay (s)",
         "loss_rate": "mean loss rate",

@@ -8,10 +8,11 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from ..scenario.load import path_key
+from ..scenario.messages import unknown_key
 
 #: Derived axes: name → (group, what the value is). See :func:`_derived_overrides`.
 DERIVED_AXES: dict[str, tuple[str, str]] = {
@@ -31,12 +32,21 @@ def canonical(value: Any) -> str:
 @dataclass(frozen=True)
 class Axis:
     """One axis of the grid: its column ``name``, its ``kind`` (path | case | derived), the
-    ``values`` it sets (for cases: the ``set`` tables) and the ``labels`` the column holds."""
+    ``values`` it sets (for cases: the ``set`` tables) and the ``labels`` the column holds;
+    ``label`` and ``unit`` name it on figure axes (``[sweep.axes.NAME]``)."""
 
     name: str
     kind: str
     values: tuple[Any, ...]
     labels: tuple[Any, ...]
+    label: str | None = None
+    unit: str | None = None
+
+    def describe(self) -> dict[str, Any]:
+        """The axis as ``sweep.json`` records it."""
+        entry = {"name": self.name, "kind": self.kind}
+        entry |= {"values": list(self.values), "labels": list(self.labels)}
+        return entry | {k: v for k, v in (("label", self.label), ("unit", self.unit)) if v}
 
     def where(self, k: int) -> str:
         """``sweep.grid."network.loss.p"[2] = 1.5`` — the study path of value ``k``."""
@@ -100,6 +110,38 @@ def parse_axes(grid: Any, cases: Any, errors: list[tuple[str, str]]) -> list[Axi
         duplicates(tuple(case_labels), where, errors, what="label")
         axes.append(Axis(name, "case", tuple(sets), tuple(case_labels)))
     return axes
+
+
+#: keys of one ``[sweep.axes.NAME]`` table
+AXIS_TEXT_KEYS = ("label", "unit")
+
+
+def name_axes(axes: list[Axis], table: Any, errors: list[tuple[str, str]]) -> list[Axis]:
+    """``axes`` with the figure label and unit ``[sweep.axes]`` gives some of them
+    (``{"network.delay.high": {"label": "largest delay", "unit": "s"}}``)."""
+    if not isinstance(table, Mapping):
+        errors.append(("sweep.axes", "must be a table of axis → {label, unit}"))
+        return axes
+    by_name = {a.name: a for a in axes}
+    for name, entry in table.items():
+        where = f"sweep.axes.{path_key(name)}"
+        if name not in by_name:
+            known = ", ".join(repr(a) for a in by_name) or "none"
+            errors.append((where, f"not an axis of sweep.grid or sweep.cases (axes: {known})"))
+            continue
+        if not isinstance(entry, Mapping):
+            errors.append((where, "must be a table {label = ..., unit = ...}"))
+            continue
+        text: dict[str, str] = {}
+        for key, value in entry.items():
+            if key not in AXIS_TEXT_KEYS:
+                errors.append((f"{where}.{path_key(key)}", unknown_key(key, AXIS_TEXT_KEYS)))
+            elif not isinstance(value, str) or not value.strip():
+                errors.append((f"{where}.{key}", "must be a non-empty string"))
+            else:
+                text[key] = value
+        by_name[name] = replace(by_name[name], **text)
+    return [by_name[a.name] for a in axes]
 
 
 def _axis_name_ok(name: Any, where: str, errors: list[tuple[str, str]]) -> bool:

@@ -67,6 +67,7 @@ def plot_heatmap(
     where: Mapping[str, Any] | None = None,
     log: bool | None = None,
     title: str | None = None,
+    axis_names: Mapping[str, str] | None = None,
 ) -> Figure:
     """``metric`` over ``x`` × ``y`` (median over repeats and any other axis; a rate is the
     share of runs), one panel per ``facet`` × ``row`` value, one colour scale."""
@@ -147,13 +148,16 @@ def plot_heatmap(
             )
             ax.set_yticks(range(len(ys)), [fmt_value(v) for v in ys], fontsize=7)
             if a == len(rs) - 1:
-                ax.set_xlabel(axis_label(x), fontsize=8)
+                ax.set_xlabel(axis_label(x, axis_names), fontsize=8)
             if b == 0:
                 ax.set_ylabel(
-                    axis_label(y) if row is None else f"{fmt_value(r)}\n{axis_label(y)}", fontsize=8
+                    axis_label(y, axis_names)
+                    if row is None
+                    else f"{fmt_value(r)}\n{axis_label(y, axis_names)}",
+                    fontsize=8,
                 )
             if facet is not None:
-                ax.set_title(_facet_title(facet, f), fontsize=9, loc="left")
+                ax.set_title(_facet_title(facet, f, axis_names), fontsize=9, loc="left")
     if image is not None:
         label = metric + (" (median over repeats)" if metric not in RATES else "")
         cb = fig.colorbar(image, ax=axs, shrink=0.9, pad=0.02)
@@ -185,6 +189,7 @@ def plot_lines(
     log: bool | None = None,
     xlog: bool = False,
     title: str | None = None,
+    axis_names: Mapping[str, str] | None = None,
 ) -> Figure:
     """The median of ``metric`` over ``x`` with its inter-quartile band, one line per ``hue``
     value (or per metric when several are given), one panel per ``facet`` value."""
@@ -247,12 +252,12 @@ def plot_lines(
             ax.set_xscale("symlog", linthresh=min((abs(v) for v in pos.values() if v), default=1.0))
         if not numeric:
             ax.set_xticks(list(pos.values()), [fmt_value(v) for v in xs], fontsize=7)
-        ax.set_xlabel(axis_label(x), fontsize=8)
+        ax.set_xlabel(axis_label(x, axis_names), fontsize=8)
         if b == 0:
             ax.set_ylabel(metrics[0] if len(metrics) == 1 else "value", fontsize=8)
         ax.tick_params(labelsize=7)
         if facet is not None:
-            ax.set_title(_facet_title(facet, f), fontsize=9, loc="left")
+            ax.set_title(_facet_title(facet, f, axis_names), fontsize=9, loc="left")
     # a log axis where the medians are positive and span more than a decade (a linear one
     # showed 2.60–2.72 s as "2.72×10⁰"), the same on every panel (they share y)
     values = np.concatenate(medians) if medians else np.array([])
@@ -271,7 +276,7 @@ def plot_lines(
             loc="outside right upper",
             frameon=False,
             fontsize=7.5,
-            title=hue if hue is not None else None,
+            title=axis_label(hue, axis_names) if hue is not None else None,
             title_fontsize=8,
         )
     note = "median and inter-quartile band over repeats"
@@ -293,9 +298,11 @@ def _suptitle(
         fig.supxlabel(note, fontsize=6.5, color="0.4", x=0.99, ha="right")
 
 
-def _facet_title(axis: str, value: Any) -> str:
+def _facet_title(axis: str, value: Any, axis_names: Mapping[str, str] | None) -> str:
     """A panel's title: a label as it is, a number with its axis (``sampling.period = 0.001``)."""
-    return str(value) if isinstance(value, str) else f"{axis_label(axis)} = {fmt_value(value)}"
+    if isinstance(value, str):
+        return value
+    return f"{axis_label(axis, axis_names)} = {fmt_value(value)}"
 
 
 def figure_name(spec: Mapping[str, Any]) -> str:
@@ -305,6 +312,23 @@ def figure_name(spec: Mapping[str, Any]) -> str:
     return f"{spec['kind']}_{metric}"
 
 
-def draw(runs: pd.DataFrame, spec: Mapping[str, Any]) -> Figure:
+def draw(
+    runs: pd.DataFrame, spec: Mapping[str, Any], axis_names: Mapping[str, str] | None = None
+) -> Figure:
+    """The figure of one ``[[sweep.figures]]`` table; ``axis_names`` are the axes' own labels
+    (:func:`axis_names` of a study's ``sweep.json``)."""
     kw = {k: v for k, v in spec.items() if k not in ("kind", "name")}
-    return (plot_heatmap if spec["kind"] == "heatmap" else plot_lines)(runs, **kw)
+    plot = plot_heatmap if spec["kind"] == "heatmap" else plot_lines
+    return plot(runs, axis_names=axis_names, **kw)
+
+
+def axis_names(meta: Mapping[str, Any]) -> dict[str, str]:
+    """The figure labels a study gives its axes: ``label (unit)``, the default label with the
+    unit, or the label alone."""
+    names = {}
+    for axis in meta.get("axes", []):
+        label, unit = axis.get("label"), axis.get("unit")
+        if label or unit:
+            text = label or axis_label(axis["name"]).removesuffix(" (s)")
+            names[axis["name"]] = f"{text} ({unit})" if unit else text
+    return names

@@ -37,7 +37,7 @@ from typing import Any
 from ..scenario.load import Scenario, ScenarioError, apply_overrides, load_scenario, path_key
 from ..scenario.messages import unknown_key
 from ..scenario.tomlfile import read_toml
-from .axes import DERIVED_AXES, Axis, parse_axes
+from .axes import DERIVED_AXES, Axis, name_axes, parse_axes
 from .plan import SWEEP_STREAM, Run, digest, plan_runs, run_seed
 
 __all__ = [
@@ -66,6 +66,7 @@ SWEEP_KEYS = (
     "timeout",
     "figures",
     "tables",
+    "axes",
     "full",
 )
 #: Keys ``[sweep.full]`` may replace when ``--full`` is given.
@@ -108,10 +109,7 @@ class Study:
             "source": self.source,
             "fingerprint": self.fingerprint(),
             "base": self.base,
-            "axes": [
-                {"name": a.name, "kind": a.kind, "values": list(a.values), "labels": list(a.labels)}
-                for a in self.axes
-            ],
+            "axes": [a.describe() for a in self.axes],
             "repeats": self.repeats,
             "common_seed": list(self.common_seed),
             "measures": list(self.measures),
@@ -135,6 +133,7 @@ def make_study(
     keep: Sequence[str] = (),
     figures: Sequence[Mapping[str, Any]] = (),
     tables: Sequence[Mapping[str, Any]] = (),
+    axis_names: Mapping[str, Mapping[str, str]] | None = None,
     name: str | None = None,
     description: str | None = None,
     source: str | None = None,
@@ -154,6 +153,8 @@ def make_study(
     except ScenarioError as exc:
         errors += [(f"{base_where}: {p}" if p else base_where, m) for p, m in exc.errors]
     axes = parse_axes(grid or {}, cases or {}, errors)
+    if axis_names is not None:
+        axes = name_axes(axes, axis_names, errors)
     if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
         errors.append((repeats_where, "must be an integer ≥ 1"))
         repeats = 1
@@ -354,6 +355,7 @@ def load_study(path: str | Path, *, full: bool = False) -> Study:
             keep=sweep.get("keep", []),
             figures=figures,
             tables=tables,
+            axis_names=sweep.get("axes"),
             name=sweep.get("name") if isinstance(sweep.get("name"), str) else None,
             description=sweep.get("description")
             if isinstance(sweep.get("description"), str)

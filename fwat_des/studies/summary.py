@@ -15,7 +15,7 @@ if TYPE_CHECKING:
 
 
 from .aggregate import RATES, fmt_value, metric_values, select, stats
-from .figures import DPI, draw, figure_name
+from .figures import DPI, axis_names, draw, figure_name
 
 __all__ = ["default_figures", "figure_errors", "summary_markdown", "write_sweep_outputs"]
 
@@ -199,8 +199,9 @@ def write_sweep_outputs(
     axes = [a["name"] for a in meta.get("axes", [])]
     specs = list(meta.get("figures") or []) or default_figures(runs, axes)
     paths = []
+    names = axis_names(meta)
     for spec in specs:
-        fig = draw(runs, spec)
+        fig = draw(runs, spec, names)
         path = directory / f"{figure_name(spec)}.png"
         fig.savefig(path, dpi=DPI)
         paths.append(path)

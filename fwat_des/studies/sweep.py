@@ -283,6 +283,7 @@ def sweep(
     common_seed: Sequence[str] = (),
     measures: Sequence[str] = (),
     keep: Sequence[str] = (),
+    axes: Mapping[str, Mapping[str, str]] | None = None,
     workers: int | None = None,
     out: str | Path | None = None,
     resume: bool = False,
@@ -308,6 +309,9 @@ def sweep(
         axes left out of the seed (paired runs), extra columns (``"check"``, ...), the
         tables of each finished run to keep in ``out`` (``["states"]``; read them back with
         :func:`fwat_des.load_study`).
+    axes : mapping of str to mapping, optional
+        Figure labels of some axes, as ``[sweep.axes]`` of a study file:
+        ``{"network.delay.high": {"label": "largest delay", "unit": "s"}}``.
     out, resume, retry_crashed, timeout, progress, workers
         See :func:`run_study`.
 
@@ -332,6 +336,7 @@ def sweep(
         measures=measures,
         timeout=timeout,
         keep=keep,
+        axis_names=axes,
     )
     return run_study(
         study,
