@@ -140,7 +140,7 @@ def name_axes(axes: list[Axis], table: Any, errors: list[tuple[str, str]]) -> li
                 errors.append((f"{where}.{key}", "must be a non-empty string"))
             else:
                 text[key] = value
-        by_name[name] = replace(by_name[name], **text)
+        by_name[name] = replace(by_name[name], label=text.get("label"), unit=text.get("unit"))
     return [by_name[a.name] for a in axes]
 
 
