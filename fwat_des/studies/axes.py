@@ -44,7 +44,7 @@ class Axis:
 
     def describe(self) -> dict[str, Any]:
         """The axis as ``sweep.json`` records it."""
-        entry = {"name": self.name, "kind": self.kind}
+        entry: dict[str, Any] = {"name": self.name, "kind": self.kind}
         entry |= {"values": list(self.values), "labels": list(self.labels)}
         return entry | {k: v for k, v in (("label", self.label), ("unit", self.unit)) if v}
 
