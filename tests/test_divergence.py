@@ -3,6 +3,7 @@ the guards keep the same scenarios finite. Each case is predicted by ``fwat-des 
 
 from __future__ import annotations
 
+import re
 import warnings
 
 import numpy as np
@@ -207,3 +208,31 @@ def test_nan_in_a_neighbours_message_ends_the_run_as_diverged(make, monkeypatch,
     assert res.states.t.max() < 0.501
     monkeypatch.undo()  # without the fault the same scenario settles
     assert fd.simulate(sc, engine=engine).metrics["status"] == "ok"
+
+
+@pytest.mark.parametrize("engine", ["agents", "scalar", "vector"])
+def test_the_divergence_event_names_the_input_that_produced_the_state(make, engine):
+    """The state that blew up was reached under the input held since the agent's last
+    sample — the one its states row logged there — not the new input computed from it."""
+
+    sc = make({"agents.x0": {"uniform": [0.0, 40.0]}}, topology=RING)
+    res = fd.simulate(sc, engine=engine)
+    (detail,) = res.events.detail[res.events.kind == "diverged"]
+    found = re.fullmatch(
+        r"agent (\d+): state (\S+) at t = (\S+) s, reached under u = (\S+) held since t = (\S+) s",
+        detail,
+    )
+    assert found, detail
+    i, state, t, held, since = found.groups()
+    row = res.states[(res.states.agent == int(i)) & (res.states.t == float(since))].iloc[0]
+    # 6 significant digits are printed: compare to that precision
+    assert float(held) == pytest.approx(row.u, rel=1e-5)
+    assert float(state) == pytest.approx(row.x + row.u * (float(t) - row.t), rel=1e-5)
+    assert abs(float(state)) > sc.log.blowup
+
+
+def test_a_non_finite_input_at_a_finite_state_is_named_as_such(make):
+    base = {"agents.n": 50, "protocol.eta": 1.0, "log.every": 1, "time.tf": 1.0}
+    res = fd.simulate(make(base, topology=REGULAR))
+    (detail,) = res.events.detail[res.events.kind == "diverged"]
+    assert re.fullmatch(r"agent \d+: input u = -?inf at state \S+", detail), detail

@@ -32,7 +32,19 @@ def test_example1_reaches_average_consensus_by_tf_and_follows_the_paper():
     times = np.unique(res.states.t.to_numpy())
     cont = fd.reference.continuous(sc, times)
     assert np.abs(res.states.x.to_numpy() - cont.x.to_numpy()).max() < 1e-3
-    assert set(res.events.kind) == {"switch"}
+    assert set(res.events.kind) == {"start", "switch"}
+
+
+def test_events_name_the_starting_graph_and_no_switch_at_the_end():
+    """Example 1 cycles G1, G2, G3 every 0.5 s over [0, 4.5]: the events are the start in G1
+    and the switches at 0.5, 1.0, ..., 4.0 — not one at t = end = 4.5, where no input
+    computed acts any more."""
+    res = fd.simulate(fd.load_scenario(SCENARIOS / "paper_example1.toml"))
+    order = ["G1", "G2", "G3"]
+    expected = [(0.0, "start", "G1")] + [
+        (0.5 * k, "switch", f"{order[(k - 1) % 3]} -> {order[k % 3]}") for k in range(1, 9)
+    ]
+    assert list(res.events.itertuples(index=False, name=None)) == expected
 
 
 def test_pal_vs_fwat_claims():

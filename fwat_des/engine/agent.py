@@ -174,13 +174,14 @@ class Agent(SampledAgent):
         except (OverflowError, ZeroDivisionError):
             u = math.nan
         u = sim.guarded(t, u)
-        x = self.dynamics.value(i, t)
+        dyn = self.dynamics
+        x = dyn.value(i, t)
         if not (math.isfinite(u) and math.isfinite(x) and abs(x) <= sim.blowup):
-            sim.diverge(t, f"agent {i}: u = {u:.6g}, x = {x:.6g}")
+            sim.diverge_agent(t, i, x, u, dyn.u[i], dyn.t[i])
             return
         if abs(u) > self.max_abs_input:
             self.max_abs_input = abs(u)
-        self.dynamics.commit(i, t, u)
+        dyn.commit(i, t, u)
         if self.as_sent:
             self._past.hold(t, x, u)
 
@@ -275,7 +276,9 @@ class SecondOrderAgent(SampledAgent):
         values = [*us, *pos, *vi]
         # blowup is judged on positions (the hand for unicycles), as in the reference
         if not all(math.isfinite(v) for v in values) or max(map(abs, pos)) > sim.blowup:
-            sim.diverge(t, f"agent {i}: u = {us}, position = {pos}, velocity = {vi}")
+            state = (*pos, *vi)
+            ok = all(map(math.isfinite, state)) and max(map(abs, pos)) <= sim.blowup
+            sim.diverge_agent(t, i, state, tuple(us), dyn.u[i], dyn.t[i], state_ok=ok)
             return
         size = max(map(abs, us))
         if size > self.max_abs_input:

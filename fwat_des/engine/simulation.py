@@ -207,6 +207,33 @@ class Simulation:
             ev.callbacks.append(lambda _ev: events.__delitem__(t_ns))
         return ev
 
+    def diverge_agent(
+        self,
+        t_ns: int,
+        i: int,
+        state: Any,
+        u: Any,
+        held: Any,
+        since_ns: int,
+        state_ok: bool | None = None,
+    ) -> None:
+        """Agent ``i`` diverged at ``t_ns``: its ``state`` there is past ``log.blowup`` or not
+        finite, or the input ``u`` it computed there is not finite. The event says which, and
+        names the input that produced the state — the one ``held`` since ``since_ns``, not the
+        new ``u`` (which was computed from that state and never applied). ``state_ok`` is the
+        caller's verdict on the state where it is not "every value finite and within blowup"."""
+        if state_ok is None:
+            values = [*state] if isinstance(state, tuple | list) else [state]
+            state_ok = all(math.isfinite(v) and abs(v) <= self.blowup for v in values)
+        if state_ok:
+            detail = f"agent {i}: input u = {_fmt(u)} at state {_fmt(state)}"
+        else:
+            detail = (
+                f"agent {i}: state {_fmt(state)} at t = {to_s(t_ns):.6g} s, reached under "
+                f"u = {_fmt(held)} held since t = {to_s(since_ns):.6g} s"
+            )
+        self.diverge(t_ns, detail)
+
     def diverge(self, t_ns: int, detail: str) -> None:
         if self.diverged_at is None:
             self.diverged_at = t_ns
@@ -357,3 +384,10 @@ def build_result(sim: Simulation, extra: dict[str, Any]) -> Result:
     metrics["eta_bound"] = finite_or_none(1.0 / lam2**2) if lam2 else None
     metrics.update(extra)
     return Result(states, messages, events_df, metrics, sc)
+
+
+def _fmt(value: Any) -> str:
+    """A number, or a tuple of them (a coordinate vector), to 6 significant digits."""
+    if isinstance(value, tuple | list):
+        return "(" + ", ".join(f"{float(v):.6g}" for v in value) + ")"
+    return f"{float(value):.6g}"

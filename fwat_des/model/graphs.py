@@ -232,16 +232,21 @@ class Topology:
         return max(vals) if vals else 0.0
 
     def events(self) -> list[tuple[float, str, str]]:
-        """Switches and empty-interval bounds inside ``(t0, end]`` as ``(t, kind, detail)``."""
-        out: list[tuple[int, int, str, str]] = []
-        prev = self.segments[0]
+        """The topology's events as ``(t, kind, detail)``: the graph in force at t0
+        (``start``), the switches and empty-interval starts in ``[t0, end)`` and the
+        empty-interval ends in ``[t0, end]``. (A switch at ``end`` changes nothing: no input
+        computed at ``end`` acts within the run.)"""
+        first = self.segments[0]
+        out: list[tuple[int, int, str, str]] = [(first.start_ns, -1, "start", str(first.graph))]
+        t0, stop = first.start_ns, self.segments[-1].stop_ns  # stop: end + 1 ns
+        end = stop - 1
+        prev = first
         for seg in self.segments[1:]:
-            if seg.graph != prev.graph:
+            if seg.graph != prev.graph and seg.start_ns < end:
                 out.append((seg.start_ns, 1, "switch", f"{prev.graph} -> {seg.graph}"))
             prev = seg
-        t0, stop = self.segments[0].start_ns, self.segments[-1].stop_ns
         for a, b in self.empty_intervals_ns:
-            if t0 <= a < stop:
+            if t0 <= a < end:
                 out.append((a, 0, "empty_start", f"[{to_s(a):g}, {to_s(b):g})"))
             if t0 <= b < stop:
                 out.append((b, 2, "empty_end", f"[{to_s(a):g}, {to_s(b):g})"))

@@ -140,7 +140,7 @@ class ScalarCohorts(Joining):
         for i, ui in zip(members, us, strict=True):
             xi = xt[i]
             if not (isfinite(ui) and isfinite(xi) and abs(xi) <= blowup):
-                sim.diverge(t, f"agent {i}: u = {ui:.6g}, x = {xi:.6g}")
+                sim.diverge_agent(t, i, xi, ui, u[i], tk[i])
                 continue
             if abs(ui) > max_abs[i]:
                 max_abs[i] = abs(ui)
@@ -196,7 +196,7 @@ class ScalarCohorts(Joining):
                         ui = min(max(ui, -limit), limit)
             xi = xt[i]
             if not (-inf < ui < inf and -bound <= xi <= bound):
-                sim.diverge(t, f"agent {i}: u = {ui:.6g}, x = {xi:.6g}")
+                sim.diverge_agent(t, i, xi, ui, u[i], tk[i])
                 continue
             size = ui if ui > 0.0 else -ui  # abs(ui), inline
             if size > max_abs[i]:

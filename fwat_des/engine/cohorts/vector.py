@@ -199,7 +199,8 @@ class Cohorts(Joining):
         good = np.isfinite(u) & np.isfinite(xi) & (np.abs(xi) <= sim.blowup)
         if not good.all():
             b = int(np.argmin(good))
-            sim.diverge(t, f"agent {M[b]}: u = {float(u[b]):.6g}, x = {float(xi[b]):.6g}")
+            i = int(M[b])
+            sim.diverge_agent(t, i, float(xi[b]), float(u[b]), self.dyn.u[i], int(self.dyn.t[i]))
             M, u, xi = M[good], u[good], xi[good]
         self.max_abs[M] = np.maximum(self.max_abs[M], np.abs(u))
         self.dyn.commit_many(M, t, xi, u)
