@@ -135,7 +135,7 @@ def write_run_files(
     """The files of a run directory, written into ``directory``; returns their names."""
     import json
 
-    import tomli_w
+    from ..scenario.tomlwrite import applicable, dumps
 
     names = []
     for table in TABLES:
@@ -146,13 +146,13 @@ def write_run_files(
     text = json.dumps(json_safe(res.metrics), indent=2, allow_nan=False)
     (directory / METRICS_FILE).write_text(text + "\n", encoding="utf-8")
     names.append(METRICS_FILE)
-    data = res.scenario.to_dict()
+    data = applicable(res.scenario.to_dict())
     data["provenance"] = dict(provenance)
     header = (
         "# The resolved scenario of this run (defaults filled in, --set overrides applied),\n"
         "# written by fwat-des run; `fwat-des run scenario.toml --out DIR` runs it again.\n\n"
     )
-    (directory / SCENARIO_FILE).write_text(header + tomli_w.dumps(data), encoding="utf-8")
+    (directory / SCENARIO_FILE).write_text(header + dumps(data), encoding="utf-8")
     names.append(SCENARIO_FILE)
     reference = continuous_overlay(res)
     if reference is not None:
