@@ -146,6 +146,10 @@ class Registry(Generic[T]):
     def shipped(self, name: str) -> bool:
         return name in self._shipped
 
+    def shipped_names(self) -> tuple[str, ...]:
+        """The shipped names, in registration order (no entry point is loaded)."""
+        return tuple(n for n in self._items if n in self._shipped)
+
     def user_items(self) -> dict[str, T]:
         return dict(self._user)
 
