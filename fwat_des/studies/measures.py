@@ -106,6 +106,8 @@ class Measure:
     columns: tuple[str, ...]
     fn: Callable[[Result], Mapping[str, Any]]
     booleans: tuple[str, ...] = ()
+    #: what it measures, in a sentence (docs/study.md lists the shipped ones)
+    description: str = ""
 
     @property
     def plugin_module(self) -> str | None:
@@ -140,6 +142,7 @@ def register_measure(
     *,
     columns: Sequence[str],
     booleans: Sequence[str] = (),
+    description: str = "",
     replace: bool = False,
 ) -> Any:
     """Register a sweep measure (also a decorator: ``@register_measure("name", columns=...)``).
@@ -153,10 +156,13 @@ def register_measure(
         :class:`~fwat_des.output.results.Result`; a missing column is null.
     columns : sequence of str
         The columns it fills in the runs table (float64; those in ``booleans``: bool).
+    description : str
+        What it measures, in a sentence.
     """
 
     def add(f: Callable[[Result], Mapping[str, Any]]) -> Callable[[Result], Mapping[str, Any]]:
-        MEASURES.register(name, Measure(name, tuple(columns), f, tuple(booleans)), replace=replace)
+        measure = Measure(name, tuple(columns), f, tuple(booleans), description)
+        MEASURES.register(name, measure, replace=replace)
         return f
 
     return add if fn is None else add(fn)
@@ -175,11 +181,27 @@ for _measure in (
         ),
         _check,
         ("pred_overshoots",),
+        "What fwat-des check predicts for the run's scenario: λmax, c = η·λmax² (η·λmax for "
+        "pal and pt-linear), the unstable window before tf, the round-off amplification over "
+        "it, the disagreement growth of the first sample and whether it overshoots.",
     ),
     Measure(
-        "end_window", ("disagreement_window_start", "end_growth", "roundoff_growth"), _end_window
+        "end_window",
+        ("disagreement_window_start", "end_growth", "roundoff_growth"),
+        _end_window,
+        (),
+        "What happened in the unstable window before tf (as check predicts it): the "
+        "disagreement at its start and its growth to tf, also relative to round-off "
+        "(ε·max|x| at the window start).",
     ),
-    Measure("first_sample", ("first_sample_growth",), _first_sample),
+    Measure(
+        "first_sample",
+        ("first_sample_growth",),
+        _first_sample,
+        (),
+        "The measured disagreement growth over the first logged step (with log.every = 1: "
+        "over the first sample).",
+    ),
 ):
     MEASURES.ship(_measure.name, _measure)
 

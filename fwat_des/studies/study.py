@@ -37,6 +37,7 @@ from typing import Any
 from ..scenario.load import Scenario, ScenarioError, apply_overrides, load_scenario, path_key
 from ..scenario.messages import unknown_key
 from ..scenario.tomlfile import read_toml
+from . import study_schema
 from .axes import DERIVED_AXES, Axis, name_axes, parse_axes
 from .plan import SWEEP_STREAM, Run, digest, plan_runs, run_seed
 
@@ -51,26 +52,9 @@ __all__ = [
     "run_seed",
 ]
 
-#: Study keys (``[sweep]``), for the unknown-key check.
-SWEEP_KEYS = (
-    "plugins",
-    "keep",
-    "name",
-    "description",
-    "base",
-    "repeats",
-    "grid",
-    "cases",
-    "common_seed",
-    "measures",
-    "timeout",
-    "figures",
-    "tables",
-    "axes",
-    "full",
-)
-#: Keys ``[sweep.full]`` may replace when ``--full`` is given.
-FULL_KEYS = ("repeats", "grid", "cases")
+#: Study keys (``[sweep]``) and the keys ``[sweep.full]`` may replace when ``--full`` is
+#: given, for the unknown-key check: those of the documented model
+SWEEP_KEYS, FULL_KEYS = study_schema.SWEEP_KEYS, study_schema.FULL_KEYS
 
 
 @dataclass(frozen=True)

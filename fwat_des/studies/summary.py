@@ -14,16 +14,14 @@ if TYPE_CHECKING:
     import pandas as pd
 
 
+from . import study_schema
 from .aggregate import RATES, fmt_value, metric_values, select, stats
 from .figures import DPI, axis_names, draw, figure_name
 
 __all__ = ["default_figures", "figure_errors", "summary_markdown", "write_sweep_outputs"]
 
-FIGURE_KEYS = {
-    "heatmap": {"kind", "metric", "x", "y", "facet", "row", "where", "log", "name", "title"},
-    "lines": {"kind", "metric", "x", "hue", "facet", "where", "log", "xlog", "name", "title"},
-}
-TABLE_KEYS = {"by", "metrics", "where", "title"}
+#: the keys of a figure by kind, and of a table (the documented model's)
+FIGURE_KEYS, TABLE_KEYS = study_schema.FIGURE_KEYS, study_schema.TABLE_KEYS
 
 
 def figure_errors(
