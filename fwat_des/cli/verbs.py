@@ -134,6 +134,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .sweep import add_sweep_parser
 
     add_sweep_parser(verbs)
+    from .schema_verb import add_schema_parser
+
+    add_schema_parser(verbs)
 
     plot = verbs.add_parser(
         "plot",
@@ -157,7 +160,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
     if args.verb is None:
         parser.print_usage(sys.stderr)
-        _err("fwat-des: error: a VERB is required (run, check, sweep, plot)")
+        _err("fwat-des: error: a VERB is required (run, check, sweep, schema, plot)")
         return EXIT_BAD_INPUT
 
     from ..output.interrupts import exit_code, ignored_signals, signals_as_interrupts
