@@ -35,10 +35,13 @@ KEY_DOCS: dict[str, tuple[str, str]] = {
         'provenance = { source = "scenarios/paper_example1.toml" }',
     ),
     # [time]
-    "time.t0": ("Start of the run: the first sample instant.", "t0 = 0.0"),
+    "time.t0": (
+        "Start of the run: the initial states hold at t0 and the sampling clocks start there.",
+        "t0 = 0.0",
+    ),
     "time.tf": (
-        "The prescribed time: the law's gain is η/(tf − t), its input is 0 from tf on, and "
-        "the metrics *_at_tf are read at tf. Must be > t0.",
+        "The prescribed time: a prescribed-time law's gain is η/(tf − t) and its input 0 from "
+        "tf on; the metrics *_at_tf are read at tf. Must be > t0.",
         "tf = 4.0",
     ),
     "time.end": (
@@ -129,7 +132,8 @@ KEY_DOCS: dict[str, tuple[str, str]] = {
     # [sensing]
     "sensing.mode": (
         "How an agent learns its neighbours' states: 'local' (it measures x_j − x_i exactly "
-        "at its sample instant, without the network) or 'messages' (from the state x_j each "
+        "at its sample instant, without the network; fwat still sends its s_i over it) or "
+        "'messages' (from the state x_j each "
         "neighbour last sent, which arrived strictly before now: delays and losses apply; a "
         "zero delay is one sample).",
         'mode = "messages"',
