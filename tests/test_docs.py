@@ -387,3 +387,19 @@ def test_the_schema_line_of_the_example_is_a_comment_that_names_the_shipped_sche
     assert first.startswith("#:schema ")
     target = (EXAMPLE1.parent / first.split(maxsplit=1)[1]).resolve()
     assert target == (ROOT / "docs" / "scenario.schema.json").resolve()
+
+
+def test_a_reader_that_leaves_early_gets_no_error(tmp_path):
+    """`fwat-des schema | head -1`: the rest of the output has nowhere to go; the command
+    stops quietly (exit 141, as a shell reports a process ended by SIGPIPE)."""
+    import subprocess
+    import sys
+
+    code = "import sys; from fwat_des.cli import main; sys.exit(main(['schema']))"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    proc.stdout.close()  # the reader leaves before the command writes (it is still importing)
+    _, err = proc.communicate(timeout=60)
+    assert err == b""
+    assert proc.returncode == 141

@@ -9,6 +9,8 @@ from typing import Any
 #: exit codes (contract): 0 done (a diverged run is a result), 2 bad input, 1 anything else;
 #: an interrupt exits 128 + its signal (fwat_des.output.interrupts.exit_code)
 EXIT_OK, EXIT_ERROR, EXIT_BAD_INPUT = 0, 1, 2
+#: the reader of stdout went away (`fwat-des schema | head`): 128 + SIGPIPE, as a shell says
+EXIT_BROKEN_PIPE = 141
 
 
 class BadInput(Exception):

@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any
 from ..model.engines import ENGINES  # (a light module: --help stays fast)
 from .common import (
     EXIT_BAD_INPUT,
+    EXIT_BROKEN_PIPE,
     EXIT_ERROR,
     EXIT_OK,
     BadInput,
@@ -174,6 +175,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             for path, message in exc.errors:
                 _err(f"{path}: {message}" if path else message)
             return EXIT_BAD_INPUT
+        except BrokenPipeError:  # `fwat-des schema | head`: the reader left; say nothing
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # (nor at exit)
+            return EXIT_BROKEN_PIPE
         except KeyboardInterrupt as exc:
             with ignored_signals():  # a second Ctrl-C while this is said: no traceback
                 _err(getattr(exc, "message", "interrupted"))
