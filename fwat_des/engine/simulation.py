@@ -61,11 +61,10 @@ from ..model.dynamics import (
     make_dynamics,
 )
 from ..model.engines import choose_engine, synchronous
-from ..model.graphs import Topology
 from ..model.laws import Law, make_law
 from ..output.metrics import compute_metrics, finite_or_none
 from ..output.results import EVENT_COLUMNS, Result
-from ..scenario.initial import initial_states
+from ..scenario.derived import initial_states_of, topology_of
 from ..scenario.load import Scenario, validated
 from .agent import Agent, SampledAgent, SecondOrderAgent
 from .cohorts import scalar
@@ -114,7 +113,7 @@ class Simulation:
         self.end_ns = to_ns(sc.time.end_time)
         self.h_ns = to_ns(sc.sampling.period)
         self.env = simpy.Environment(initial_time=self.t0_ns)
-        self.topology = Topology(sc)
+        self.topology = topology_of(sc)
         self.law: Law = make_law(sc.protocol, sc.time.tf)
         self.engine = choose_engine(sc, self.law, engine)
         guard = sc.protocol.guard
@@ -131,11 +130,11 @@ class Simulation:
             cohorts = scalar.ScalarCohorts if self.engine == "scalar" else cohort.Cohorts
             self.cohorts: scalar.ScalarCohorts | cohort.Cohorts = cohorts(self)
             self.network = self.cohorts.network
-            self.dynamics = self.cohorts.dynamics(initial_states(sc), self.t0_ns)
+            self.dynamics = self.cohorts.dynamics(initial_states_of(sc), self.t0_ns)
             self.agents = [CohortAgent(self, i) for i in range(sc.agents.n)]
         else:
             self.network = Network(sc)
-            self.dynamics = make_dynamics(sc, initial_states(sc), self.t0_ns)
+            self.dynamics = make_dynamics(sc, initial_states_of(sc), self.t0_ns)
             agent_class: type[SampledAgent] = Agent if self.law.order == 1 else SecondOrderAgent
             self.agents = [agent_class(self, i) for i in range(sc.agents.n)]
         self.samples: dict[int, Event] = {}

@@ -13,6 +13,7 @@ from numpy.typing import ArrayLike
 
 from ..model.clock import to_ns, to_s
 from ..model.graphs import Topology
+from ..scenario.derived import topology_of
 from ..scenario.schema import Scenario
 from .operators import OperatorCache, Operators
 from .second_law import (
@@ -277,7 +278,7 @@ def continuous(
     t0, end, tf = sc.time.t0, sc.time.end_time, sc.time.tf
     if t.size and (not np.all(np.isfinite(t)) or t[0] < t0 or t[-1] > end):
         raise ValueError(f"times must lie in [t0, end] = [{t0:g}, {end:g}]")
-    topo = Topology(sc)
+    topo = topology_of(sc)
     n = sc.agents.n
     ops = OperatorCache(topo, n)
     P0, V0, off = second_initial(sc)

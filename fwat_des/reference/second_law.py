@@ -54,7 +54,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from ..model.clock import to_ns, to_s
-from ..scenario.initial import initial_states
+from ..scenario.derived import initial_states_of
 from ..scenario.schema import Scenario
 from .operators import Operators
 
@@ -147,7 +147,7 @@ def second_initial(sc: Scenario) -> tuple[Array, Array, Array]:
     """Positions, velocities and offsets, each (n, d)."""
     ag = sc.agents
     n = ag.n
-    init = initial_states(sc)
+    init = initial_states_of(sc)
     if ag.dynamics == "double":
         P = np.array(init["x"], dtype=float).reshape(n, 1)
         V = np.array(init["v"], dtype=float).reshape(n, 1)

@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 
 from ..model.clock import NS_PER_S, log_times_ns, to_ns, to_s
-from ..model.graphs import Topology
+from ..scenario.derived import topology_of
 from ..scenario.schema import Scenario
 from .operators import OperatorCache
 from .second_law import second_frame, second_initial, second_law, second_params
@@ -55,7 +55,7 @@ def sampled(scenario: Scenario) -> pd.DataFrame:
     sc = scenario
     p = second_params(sc)
     dyn = sc.agents.dynamics
-    topo = Topology(sc)
+    topo = topology_of(sc)
     n = sc.agents.n
     ops = OperatorCache(topo, n)
     P, V, off = second_initial(sc)

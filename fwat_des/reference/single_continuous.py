@@ -13,7 +13,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..model.clock import to_ns, to_s
 from ..model.graphs import Topology
-from ..scenario.initial import initial_states
+from ..scenario.derived import initial_states_of, topology_of
 from ..scenario.schema import Scenario
 from .operators import OperatorCache, Operators
 from .single_law import MatrixLaw, matrix_law, single_frame
@@ -48,7 +48,7 @@ class _Continuous:
         self.n = sc.agents.n
         self.ops = OperatorCache(topo, self.n)
         self.t0, self.tf = sc.time.t0, sc.time.tf
-        self.x0 = np.array(initial_states(sc)["x"], dtype=float)
+        self.x0 = np.array(initial_states_of(sc)["x"], dtype=float)
         scale = float(np.max(np.abs(self.x0))) if self.n else 0.0
         self.scale = scale if scale > 0 else 1.0
         self.atol = ATOL * self.scale
@@ -276,7 +276,7 @@ def continuous(
     if t.size and (not np.all(np.isfinite(t)) or t[0] < t0 or t[-1] > end):
         raise ValueError(f"times must lie in [t0, end] = [{t0:g}, {end:g}]")
     t_max = float(t[-1]) if t.size else t0
-    solver = _Continuous(sc, law, Topology(sc), t_max, Budget(max_evaluations))
+    solver = _Continuous(sc, law, topology_of(sc), t_max, Budget(max_evaluations))
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         X = solver.states(t)
         U = solver.inputs(t, X)

@@ -10,8 +10,7 @@ import numpy as np
 import pandas as pd
 
 from ..model.clock import NS_PER_S, log_times_ns, to_ns, to_s
-from ..model.graphs import Topology
-from ..scenario.initial import initial_states
+from ..scenario.derived import initial_states_of, topology_of
 from ..scenario.schema import Scenario
 from .operators import OperatorCache
 from .single_law import matrix_law, single_frame
@@ -51,7 +50,7 @@ def sampled(scenario: Scenario) -> pd.DataFrame:
     """
     sc = scenario
     law = matrix_law(sc)
-    topo = Topology(sc)
+    topo = topology_of(sc)
     n = sc.agents.n
     ops_cache = OperatorCache(topo, n)
     t0_ns, h_ns = to_ns(sc.time.t0), to_ns(sc.sampling.period)
@@ -73,7 +72,7 @@ def sampled(scenario: Scenario) -> pd.DataFrame:
     U = np.empty((len(log_ns), n))
     zeros = np.zeros(n)
     step = np.empty(n)
-    x = np.array(initial_states(sc)["x"], dtype=float)
+    x = np.array(initial_states_of(sc)["x"], dtype=float)
     row, diverged_at = 0, None
     # the samples of the log rows as Python ints (one comparison per sample), and the first
     # sample whose input is 0 (freeze_before, tf)

@@ -192,10 +192,10 @@ def _link_model_errors(sc: Scenario) -> list[tuple[str, str]]:
                 todo.append((where, cls, spec, only, skip))
     if not todo:
         return []
-    from ..model.graphs import Topology
+    from .derived import topology_of
 
     try:
-        topology = Topology(sc)
+        topology = topology_of(sc)
     except ScenarioError:
         return []  # (simulate reports it)
     pairs = sorted(

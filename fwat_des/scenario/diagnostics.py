@@ -33,9 +33,9 @@ def semantic_warnings(sc: Scenario) -> list[str]:
 
     Runs on a scenario that passed :func:`semantic_errors`.
     """
-    from ..model.graphs import Topology
+    from .derived import topology_of
 
-    topo = Topology(sc)
+    topo = topology_of(sc)
     out = []
     for name in topo.used_graphs:
         where = f"topology.graphs.{path_key(name)}"
@@ -71,10 +71,9 @@ def diagnostics(sc: Scenario, *, residual_tol: float = RESIDUAL_TOL) -> dict[str
     None where it does not apply) and the estimated cost of the nominal preview
     (``nominal_cost_s``). The nominal preview itself runs the sampled reference, a part above
     this one: :func:`fwat_des.output.preview.check_diagnostics` adds it (``nominal``)."""
-    from ..model.graphs import Topology
-    from .initial import initial_states
+    from .derived import initial_states_of, topology_of
 
-    topo = Topology(sc)
+    topo = topology_of(sc)
     n = sc.agents.n
     graphs = {name: _graph_entry(topo, name) for name in topo.graphs}
     lam2 = topo.lambda2_min()
@@ -105,7 +104,7 @@ def diagnostics(sc: Scenario, *, residual_tol: float = RESIDUAL_TOL) -> dict[str
     if pr.law == "fwat-double":
         out["first_sample"] = _first_sample_tracking(sc, topo)
     if sc.agents.dynamics == "single" and pr.law in ("fwat", "pal"):
-        x0 = initial_states(sc)["x"]
+        x0 = initial_states_of(sc)["x"]
         edges = topo.edges_at(to_ns(sc.time.t0))
         out["first_sample"] = _first_sample(x0, edges, n, pr.law, pr.param("eta"), sc)
     out["residual"] = residual_prediction(sc, residual_tol, topo)
@@ -168,11 +167,11 @@ def _first_sample_tracking(sc: Scenario, topo) -> dict:
     by about h·η2/(t1 − t0)·(e^{−e0} − 1), which "overshoots" when that exceeds |e0| (the
     sampled law then oscillates or overflows)."""
     from ..model.spectra import sparse_laplacian
-    from .initial import initial_states
+    from .derived import initial_states_of
 
     pr, ag = sc.protocol, sc.agents
     n = ag.n
-    init = initial_states(sc)
+    init = initial_states_of(sc)
     if ag.dynamics == "unicycle":
         ell = ag.hand_length
         th = init["heading"]

@@ -312,6 +312,9 @@ def load_scenario(
     if law_errors:
         raise ScenarioError(law_errors)
     from .checks import semantic_errors
+    from .derived import remember
+
+    remember(scenario)  # its topology and initial states, derived once (checks, warnings, run)
     from .diagnostics import semantic_warnings
 
     errors = semantic_errors(scenario)

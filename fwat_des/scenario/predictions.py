@@ -185,8 +185,7 @@ def residual_prediction(
     h is lowered by ``(tol/r)^{1/(c·λ2^p)}`` (``K ∝ 1/h``; not iterated). A larger gain
     also widens the end window (``check``'s round-off line says what it costs).
     """
-    from ..model.graphs import Topology
-    from .initial import initial_states
+    from .derived import initial_states_of, topology_of
 
     pr = sc.protocol
     out: dict[str, Any] = {"predicted": False, "tolerance": tol}
@@ -201,13 +200,13 @@ def residual_prediction(
     if sc.agents.dynamics != "single":
         out["reason"] = f"{sc.agents.dynamics} dynamics: only single integrators are predicted"
         return out
-    x0 = np.asarray(initial_states(sc)["x"], dtype=float)
+    x0 = np.asarray(initial_states_of(sc)["x"], dtype=float)
     if len(x0) < 2 or np.ptp(x0) == 0:
         out["reason"] = "no initial disagreement"
         return out
     name, p = PREDICTED_LAWS[pr.law]
     gain = pr.param(name)
-    topo = Topology(sc) if topo is None else topo
+    topo = topology_of(sc) if topo is None else topo
     n = sc.agents.n
     # a huge gain overflows the factors: the ratio is then inf (said so), never a warning
     with np.errstate(all="ignore"):
@@ -367,9 +366,9 @@ def delay_margin(sc: Scenario, topo: Topology | None = None) -> dict[str, Any] |
     ):
         return None
     if topo is None:
-        from ..model.graphs import Topology
+        from .derived import topology_of
 
-        topo = Topology(sc)
+        topo = topology_of(sc)
     k, lmax, h = pr.param("k"), topo.lambda_max(), sc.sampling.period
     tau = float(delay.params().value)
     d = to_ns(tau) // to_ns(h) + 1
@@ -423,9 +422,9 @@ def nominal_cost_s(sc: Scenario, topo: Topology | None = None) -> float:
     edges)) + c·n·log rows`` with the constants above (a by the dynamics; edges: the
     largest graph's)."""
     if topo is None:
-        from ..model.graphs import Topology
+        from .derived import topology_of
 
-        topo = Topology(sc)
+        topo = topology_of(sc)
     h = to_ns(sc.sampling.period)
     samples = (to_ns(sc.time.end_time) - to_ns(sc.time.t0)) // h + 1
     edges = max((len(topo.graphs[g]) for g in topo.used_graphs), default=0)

@@ -22,9 +22,9 @@ def suspicious_inputs(sc: Scenario) -> list[str]:
             "time, so the metrics at tf (disagreement_at_tf, consensus_error_at_tf) are empty"
         )
     if sc.network.links:
-        from ..model.graphs import Topology
+        from .derived import topology_of
 
-        topo = Topology(sc)
+        topo = topology_of(sc)
         edges = set().union(*(topo.graphs[name] for name in topo.used_graphs))
         for k, link in enumerate(sc.network.links):
             pair = (min(link.src, link.dst), max(link.src, link.dst))
