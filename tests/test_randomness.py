@@ -123,21 +123,46 @@ def test_seed_words_are_numpys_seed_sequence_state(seed):
         np.testing.assert_array_equal(one[i], ref.generate_state(4, np.uint64))
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2**32 - 1, 2**40 + 3, 2**64 - 1, 12345678901234567890123])
+def test_pcg64_rows_are_numpys_pcg64(seed):
+    """The bank's own PCG64 stepping gives Generator(PCG64(SeedSequence(...))).random()'s
+    doubles bit for bit, for seeds of one to three words and ids up to 2³² − 1, drawn in
+    pieces of any length and for any subset of streams."""
+    from fwat_des.model.pcg import PCG64Rows
+    from fwat_des.model.streams import streams
+
+    rng = np.random.default_rng(seed % 2**32)
+    ids = np.concatenate([rng.integers(0, 2**32, size=(40, 2)), [[0, 0], [2**32 - 1, 1]]])
+    pcg = PCG64Rows(seed_words(seed, "delay", ids))
+    refs = streams(seed, "delay", ids)
+    for k in (1, 3, 70, 2):
+        rows = np.sort(rng.choice(len(ids), size=rng.integers(1, len(ids) + 1), replace=False))
+        got = pcg.doubles(rows, k)
+        want = np.stack([refs[r].random(k) for r in rows.tolist()], axis=1)
+        assert got.tobytes() == want.tobytes()
+
+
+def _uniform(r, out):
+    r.random(out=out)
+
+
 @pytest.mark.parametrize(
-    "raw",
+    ("raw", "vectorised"),
     [
-        lambda r, out: r.random(out=out),
-        lambda r, out: r.standard_exponential(out=out),
-        lambda r, out: r.standard_normal(out=out),
+        (_uniform, False),
+        (_uniform, True),  # the bank steps the streams itself: no Generator objects
+        (lambda r, out: r.standard_exponential(out=out), False),
+        (lambda r, out: r.standard_normal(out=out), False),
     ],
-    ids=["uniform", "exponential", "normal"],
+    ids=["uniform", "uniform-pcg-rows", "exponential", "normal"],
 )
 @pytest.mark.parametrize("block", [2, 7, 256])
-def test_stream_bank_hands_out_what_each_stream_would(raw, block):
+def test_stream_bank_hands_out_what_each_stream_would(raw, vectorised, block):
     """Rows asked for 0–3 draws at a time, in random subsets, get exactly the values a
-    BufferedDraws on ``stream(seed, kind, *ids)`` hands out, whatever the block size."""
+    BufferedDraws on ``stream(seed, kind, *ids)`` hands out, whatever the block size — also
+    when the bank steps the uniform streams itself (``uniform=True``)."""
     ids = np.array([[0, 1], [5, 7], [999, 3], [0, 0], [2**31, 17]])
-    bank = StreamBank(3, "loss", ids, raw, block=block)
+    bank = StreamBank(3, "loss", ids, raw, block=block, uniform=vectorised)
 
     def sample(rng, size):
         out = np.empty(size)

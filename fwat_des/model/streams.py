@@ -16,6 +16,8 @@ import numpy as np
 from numpy.random.bit_generator import ISeedSequence
 from numpy.typing import NDArray
 
+from .pcg import PCG64Rows
+
 #: kind → integer code used as the first element of the spawn key
 KINDS: dict[str, int] = {
     "x0": 1,  # initial state of agent i
@@ -180,11 +182,13 @@ class StreamBank:
     so block sizes change speed only.
     """
 
-    def __init__(self, seed: int, kind: str, ids, raw, block: int = 256, scale=None):
+    def __init__(self, seed: int, kind: str, ids, raw, block: int = 256, scale=None, uniform=False):
         ids = np.asarray(ids, dtype=np.int64).reshape(len(ids), -1)
         self._words = seed_words(seed, kind, ids)
         self._rngs: list[np.random.Generator | None] = [None] * len(ids)
         self._raw = raw  # raw(rng, out): fill ``out`` with the stream's next draws
+        # uniform: raw is Generator.random, drawn for every row at once (no Generator objects)
+        self._pcg = PCG64Rows(self._words) if uniform else None
         self._scale = scale  # element-wise map of raw draws to values, or None
         self.block = block
         # values × rows: rows drawn from together (links sending at one instant) sit side by
@@ -198,6 +202,14 @@ class StreamBank:
         p_rows = pos[rows]
         for p in np.unique(p_rows).tolist():  # rows at one position: one 2-D copy (usually all)
             same = rows[p_rows == p]
+            keep = block - p
+            if self._pcg is not None:  # (k, rows) already, as the buffer is laid out
+                drawn = self._pcg.doubles(same, p)
+                if keep:
+                    buf[:keep, same] = buf[p:, same]
+                buf[keep:, same] = drawn if self._scale is None else self._scale(drawn)
+                pos[same] = 0
+                continue
             fresh = np.empty((len(same), p))
             for k, r in enumerate(same.tolist()):
                 rng = rngs[r]
@@ -206,7 +218,6 @@ class StreamBank:
                 self._raw(rng, fresh[k])
             if self._scale is not None:
                 fresh = self._scale(fresh)
-            keep = block - p
             if keep:
                 buf[:keep, same] = buf[p:, same]
             buf[keep:, same] = fresh.T

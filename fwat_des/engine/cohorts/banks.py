@@ -130,9 +130,9 @@ class LinkBanks:
                 continue
             self.delay_const[links] = model.offset_ns
             block = bank_block(self.n_links, samples)
-            self.delay_groups.append(
-                (links, StreamBank(seed, "delay", pairs[links], model.raw, block, model.scale))
-            )
+            uniform = type(model) is UniformDelay  # its raw draws are Generator.random's
+            bank = StreamBank(seed, "delay", pairs[links], model.raw, block, model.scale, uniform)
+            self.delay_groups.append((links, bank))
         self._delay_rows = self._row_maps(self.delay_groups)
         self._delay_model_rows = self._row_maps(self.delay_models)
 
@@ -150,16 +150,16 @@ class LinkBanks:
             if cls is NoLoss:
                 continue
             if cls is BernoulliLoss:
-                bank = StreamBank(seed, "loss", pairs[links], uniforms, bank_block(L, samples))
+                block = bank_block(L, samples)
+                bank = StreamBank(seed, "loss", pairs[links], uniforms, block, uniform=True)
                 self.bern_groups.append((links, bank, spec.params().p))
             elif cls is not GilbertElliottLoss:
                 models = _link_models("loss", cls, spec, seed, pairs[links])
                 self.loss_models.append((links, ModelDraws(models, "block", np.bool_)))
             else:  # gilbert_elliott: one draw for the first state, two per message
                 spec = spec.params()
-                bank = StreamBank(
-                    seed, "loss", pairs[links], uniforms, bank_block(L, 2 * samples + 1)
-                )
+                block = bank_block(L, 2 * samples + 1)
+                bank = StreamBank(seed, "loss", pairs[links], uniforms, block, uniform=True)
                 total = spec.p_gb + spec.p_bg
                 p_bad = spec.p_gb / total if total > 0 else 0.0
                 bad = bank.take(np.arange(len(links)))[:, 0] < p_bad
