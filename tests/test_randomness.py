@@ -206,3 +206,16 @@ def test_stream_bank_block_takes_are_the_streams_draws(block):
         assert out.shape == (k, len(rows))
         for col, r in enumerate(rows.tolist()):
             assert out[:, col].tolist() == [refs[r].next() for _ in range(k)]
+
+
+@pytest.mark.parametrize(("key", "dim"), [("x0", 1), ("v0", 1), ("position0", 2)])
+def test_uniform_initial_states_are_each_agents_own_stream(key, dim):
+    """Drawn for every agent at once, agent i's initial value is still
+    ``stream(seed, kind, i).uniform(low, high, size=dim)`` — exactly."""
+    from fwat_des.scenario.initial import _draw
+    from fwat_des.scenario.schema_types import Uniform
+
+    spec = Uniform(uniform=(-2.5, 7.0))
+    got = _draw(spec, key, 11, 300, dim)
+    want = np.array([stream(11, key, i).uniform(-2.5, 7.0, size=dim) for i in range(300)])
+    assert got.tobytes() == (want[:, 0] if dim == 1 else want).tobytes()

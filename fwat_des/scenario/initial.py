@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model.streams import streams
+from ..model.pcg import PCG64Rows
+from ..model.streams import seed_words, streams
 from .schema import Scenario
 from .schema_types import Normal, Uniform
 
@@ -16,11 +17,15 @@ def _draw(spec, kind: str, seed: int, n: int, dim: int) -> np.ndarray:
         return np.zeros((n,) if dim == 1 else (n, dim))
     if isinstance(spec, tuple):
         return np.array(spec, dtype=float)
+    ids = np.arange(n).reshape(n, 1)
+    if isinstance(spec, Uniform):  # Generator.uniform: low + (high − low)·U, every agent at once
+        low, high = spec.uniform
+        u = PCG64Rows(seed_words(seed, kind, ids)).doubles(np.arange(n), dim).T
+        out = low + (high - low) * u
+        return out[:, 0].copy() if dim == 1 else out
     out = np.empty((n, dim))
-    for i, rng in enumerate(streams(seed, kind, np.arange(n).reshape(n, 1))):
-        if isinstance(spec, Uniform):
-            out[i] = rng.uniform(spec.uniform[0], spec.uniform[1], size=dim)
-        elif isinstance(spec, Normal):
+    for i, rng in enumerate(streams(seed, kind, ids)):
+        if isinstance(spec, Normal):
             out[i] = rng.normal(spec.normal[0], spec.normal[1], size=dim)
         else:  # pragma: no cover
             raise TypeError(spec)
