@@ -94,31 +94,38 @@ class LinkBanks:
         self.src, self.dst = arr[:, 0].copy(), arr[:, 1].copy()
         self.index = {p: k for k, p in enumerate(pairs)}
         net = sc.network
-        overrides = {(lk.src, lk.dst): lk for lk in net.links}
-        specs = [link_specs(net, overrides.get(p)) for p in pairs]
-        delay_spec, loss_spec = [d for d, _ in specs], [lo for _, lo in specs]
         # outages: (start, end, links or None for all)
         self.outages = [
             (a, b, None if key is None else np.array([self.index.get(key, -1)]))
             for key, spans in outages_ns(sc).items()
             for a, b in spans
         ]
-        self._setup_delays(sc.seed, arr, delay_spec, samples_per_agent)
-        self._setup_losses(sc.seed, arr, loss_spec, samples_per_agent)
+        self._setup_delays(sc.seed, arr, self._groups(net, 0), samples_per_agent)
+        self._setup_losses(sc.seed, arr, self._groups(net, 1), samples_per_agent)
 
     # models: links grouped by their (shared) spec object -----------------------------------
-    @staticmethod
-    def _groups(specs: list[Any]) -> list[tuple[Any, np.ndarray]]:
-        by_id: dict[int, tuple[Any, list[int]]] = {}
-        for k, spec in enumerate(specs):
-            by_id.setdefault(id(spec), (spec, []))[1].append(k)
-        return [(spec, np.array(rows, dtype=np.int64)) for spec, rows in by_id.values()]
+    def _groups(self, net: Any, which: int) -> list[tuple[Any, np.ndarray]]:
+        """The links by the delay (``which`` 0) or loss (1) spec they draw from: the
+        ``[network]`` one, and each ``[[network.links]]`` override's own (links in order).
+        Per override, not per link: a 10⁵-agent network has 6·10⁵ links and a few overrides."""
+        default = link_specs(net, None)[which]
+        own: dict[int, tuple[Any, list[int]]] = {}
+        for lk in net.links:
+            k = self.index.get((lk.src, lk.dst))
+            spec = link_specs(net, lk)[which]
+            if k is not None and spec is not default:
+                own.setdefault(id(spec), (spec, []))[1].append(k)
+        rows = np.ones(self.n_links, dtype=bool)
+        for _spec, ks in own.values():
+            rows[ks] = False
+        groups = [(default, np.flatnonzero(rows))] if rows.any() else []
+        return groups + [(spec, np.array(sorted(ks), dtype=np.int64)) for spec, ks in own.values()]
 
-    def _setup_delays(self, seed, pairs, specs, samples):
+    def _setup_delays(self, seed, pairs, groups, samples):
         self.delay_const = np.zeros(self.n_links, dtype=np.int64)
         self.delay_groups = []  # (links, bank)
         self.delay_models = []  # (links, ModelDraws): models drawn link by link
-        for spec, links in self._groups(specs):
+        for spec, links in groups:
             cls = DELAYS[spec.model]
             if cls not in (ConstantDelay, *BANKED_DELAYS):
                 models = _link_models("delay", cls, spec, seed, pairs[links])
@@ -136,7 +143,7 @@ class LinkBanks:
         self._delay_rows = self._row_maps(self.delay_groups)
         self._delay_model_rows = self._row_maps(self.delay_models)
 
-    def _setup_losses(self, seed, pairs, specs, samples):
+    def _setup_losses(self, seed, pairs, groups, samples):
         L = self.n_links
         self.bern_groups = []  # (links, bank, p)
         self.ge_groups = []  # (links, bank, loss_good, loss_bad, p_gb, p_bg, bad)
@@ -145,7 +152,7 @@ class LinkBanks:
         def uniforms(rng, out):
             rng.random(out=out)
 
-        for spec, links in self._groups(specs):
+        for spec, links in groups:
             cls = LOSSES[spec.model]
             if cls is NoLoss:
                 continue
