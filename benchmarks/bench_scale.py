@@ -1,0 +1,190 @@
+"""Scale rows of the engine benchmark (S1, S2, S4, S5): set-up, memory and ``check`` at 10⁵
+agents, and a sweep's overhead over its runs. Run through ``bench_engine.py`` (``--only
+S1,S2``) or alone::
+
+    python benchmarks/bench_scale.py [--quick] [--only S1,S5]
+
+Each ratio is measured in one run, its parts side by side (this machine is shared): the SimPy
+floor at the same n is timed in the same process as the set-up it is compared with. Memory
+is measured in a fresh interpreter (its peak RSS, less the same interpreter's after imports).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import textwrap
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(HERE))
+
+from bench_engine import floor_seconds, p1_scenario, row  # noqa: E402
+
+import fwat_des as fd  # noqa: E402
+
+
+def _child(code: str) -> dict:
+    """Run ``code`` in a fresh interpreter; it prints one JSON object last."""
+    proc = subprocess.run(
+        [sys.executable, "-c", textwrap.dedent(code)],
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=ROOT,
+    )
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def bench_s1(n: int) -> list[dict]:
+    """Set-up per agent: ``load_scenario`` plus a two-sample ``simulate`` (everything before
+    the first sample, and its tables), against the floor's cost per agent-sample at n."""
+    t = time.perf_counter()
+    sc = p1_scenario(n, 2, messages=False)
+    load = time.perf_counter() - t
+    t = time.perf_counter()
+    fd.simulate(sc)
+    first = time.perf_counter() - t
+    floor = floor_seconds(n, 20) / (20 * n)
+    ratio = (load + first) / n / floor
+    return [
+        row(
+            "S1",
+            f"set-up per agent at n = {n} (load + a 2-sample run) ÷ floor per agent-sample",
+            f"{ratio:.0f}× ({load:.1f} s load + {first:.1f} s run; floor {1e6 * floor:.2f} µs)",
+            "≤ 20",
+            ratio <= 20,
+        )
+    ]
+
+
+def bench_s2(n: int, samples: int) -> list[dict]:
+    """Peak RSS per agent (log every 100, messages off), less the states table and the
+    interpreter with its imports."""
+    got = _child(
+        f"""
+        import json, resource, sys
+        sys.path.insert(0, "benchmarks")
+        import fwat_des as fd
+        from bench_engine import p1_scenario
+        sc = p1_scenario(10, 2, messages=False)
+        fd.simulate(sc)  # every import a run makes, before the baseline
+        base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+        sc = fd.load_scenario(p1_scenario({n}, {samples}, messages=False), {{"log.every": 100}},
+                              warn=False)
+        res = fd.simulate(sc)
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+        table = int(res.states.memory_usage(index=False, deep=True).sum())
+        print(json.dumps({{"base": base, "peak": peak, "table": table}}))
+        """
+    )
+    per = (got["peak"] - got["base"] - got["table"]) / n
+    return [
+        row(
+            "S2",
+            f"peak RSS per agent at n = {n}, {samples} samples (less states table, imports)",
+            f"{per / 1024:.1f} KB (peak {got['peak'] / 2**20:.0f} MB)",
+            "≤ 4 KB",
+            per <= 4096,
+        )
+    ]
+
+
+def bench_s4(n: int) -> list[dict]:
+    """``fwat-des check`` (a fresh process, spectra included) ÷ one sample instant of the
+    engine at n (the difference of a 22- and a 2-sample run, over 20)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "big.toml"
+        data = p1_scenario(n, 2, messages=False).to_dict()
+        from fwat_des.scenario.tomlwrite import dumps
+
+        path.write_text(dumps(data), encoding="utf-8")
+        t = time.perf_counter()
+        subprocess.run(
+            [str(Path(sys.executable).parent / "fwat-des"), "check", str(path)],
+            capture_output=True,
+            check=False,
+        )
+        check = time.perf_counter() - t
+    runs = {}
+    for samples in (2, 22):
+        sc = p1_scenario(n, samples, messages=False)
+        t = time.perf_counter()
+        fd.simulate(sc)
+        runs[samples] = time.perf_counter() - t
+    instant = max(runs[22] - runs[2], 1e-9) / 20
+    ratio = check / instant
+    return [
+        row(
+            "S4",
+            f"fwat-des check at n = {n} ÷ one sample instant of the engine",
+            f"{ratio:.0f}× ({check:.1f} s vs {instant:.3f} s)",
+            "≤ 50",
+            ratio <= 50,
+        )
+    ]
+
+
+def bench_s5(runs: int) -> list[dict]:
+    """A sweep of ``runs`` Example 1-sized runs on 1 worker (figures excluded) ÷ the sum of
+    the same runs' own ``simulate`` times, measured serially in this process."""
+    from fwat_des.studies.study import make_study, scenario_of
+    from fwat_des.studies.sweep import run_study
+
+    base = fd.load_scenario(ROOT / "scenarios" / "paper_example1.toml", warn=False)
+    study = make_study(base, {"protocol.eta": [2.0, 3.0, 4.0, 5.0]}, repeats=max(1, runs // 4))
+    own = 0.0
+    for run in study.plan:
+        sc = scenario_of(study, run)
+        t = time.perf_counter()
+        fd.simulate(sc)
+        own += time.perf_counter() - t
+    with tempfile.TemporaryDirectory() as tmp:
+        t = time.perf_counter()
+        run_study(study, Path(tmp) / "s", workers=1, progress=False)
+        wall = time.perf_counter() - t
+    ratio = wall / own
+    return [
+        row(
+            "S5",
+            f"{len(study.plan)}-run sweep, 1 worker: wall ÷ the runs' own simulate times",
+            f"{ratio:.2f} ({wall:.1f} s vs {own:.1f} s)",
+            "≤ 1.10",
+            ratio <= 1.10,
+        )
+    ]
+
+
+def plan(quick: bool) -> dict:
+    """The rows, by id, as ``bench_engine.py`` runs them."""
+    n = 10_000 if quick else 100_000
+    return {
+        "S1": lambda: bench_s1(n),
+        "S2": lambda: bench_s2(n, 20 if quick else 100),
+        "S4": lambda: bench_s4(n),
+        "S5": lambda: bench_s5(20 if quick else 200),
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="n = 10⁴ instead of 10⁵")
+    ap.add_argument("--only", help="comma-separated row ids, e.g. S1,S5")
+    args = ap.parse_args(argv)
+    rows = []
+    for key, fn in plan(args.quick).items():
+        if not args.only or key in args.only.split(","):
+            rows.extend(fn())
+    for r in rows:
+        mark = "pass" if r["pass"] else "FAIL"
+        print(f"{r['id']:<4} {r['measure']}  {r['figure']}  (target {r['target']}) {mark}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
