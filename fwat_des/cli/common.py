@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -48,11 +49,35 @@ def load_plugins(specs: list[str]) -> None:
         raise BadInput(errors)
 
 
-def write_sweep_outputs(directory: Path, runs: Any) -> list[Path]:
+def write_sweep_outputs(
+    directory: Path, runs: Any, formats: Sequence[str] = ("png",)
+) -> list[Path]:
     from ..studies.store import read_meta
     from ..studies.summary import write_sweep_outputs
 
-    return write_sweep_outputs(directory, runs, read_meta(directory))
+    return write_sweep_outputs(directory, runs, read_meta(directory), formats)
+
+
+def format_option(parser: Any, what: str) -> None:
+    """``--format png|pdf|svg``: the file formats of the figures, a comma-separated list."""
+    parser.add_argument(
+        "--format",
+        dest="formats",
+        default="png",
+        metavar="FMT[,FMT]",
+        help=f"write {what} as png, pdf or svg, or several: --format png,pdf (default png)",
+    )
+
+
+def formats_of(args: Any, errors: list[tuple[str, str]]) -> tuple[str, ...]:
+    """The figure formats ``--format`` names; a bad value is appended to ``errors``."""
+    from ..output.manifest import FIGURE_FORMATS, parse_formats
+
+    try:
+        return parse_formats(args.formats)
+    except ValueError as exc:
+        errors.append(("--format", str(exc)))
+        return FIGURE_FORMATS[:1]
 
 
 def _describe(exc: BaseException) -> str:

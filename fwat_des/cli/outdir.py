@@ -17,7 +17,14 @@ import os
 from collections.abc import Sequence
 from pathlib import Path
 
-from ..output.manifest import ATOMIC_TMP, MANIFEST, RUN_FILES, read_manifest, run_output_names
+from ..output.manifest import (
+    ATOMIC_TMP,
+    MANIFEST,
+    RUN_FILES,
+    figure_files,
+    read_manifest,
+    run_output_names,
+)
 
 #: how many offending names an error message lists
 SHOWN_NAMES = 5
@@ -34,11 +41,11 @@ def sweep_output_names(directory: Path) -> frozenset[str]:
     from ..studies.store import META, RUNS
     from ..studies.summary import DEFAULT_FIGURE_NAMES, SUMMARY
 
-    names = {RUNS, META, SUMMARY, MANIFEST} | {f"{n}.png" for n in DEFAULT_FIGURE_NAMES}
+    names = {RUNS, META, SUMMARY, MANIFEST} | figure_files(DEFAULT_FIGURE_NAMES)
     try:
         meta = json.loads((directory / META).read_text(encoding="utf-8"))
         specs = meta.get("figures") or []
-        names |= {f"{figure_name(spec)}.png" for spec in specs}
+        names |= figure_files(figure_name(spec) for spec in specs)
     except (OSError, ValueError, AttributeError, KeyError, TypeError):
         pass  # no sweep.json, or not readable: the default figures only
     return frozenset(names)

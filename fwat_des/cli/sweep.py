@@ -24,7 +24,16 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from .common import EXIT_ERROR, EXIT_OK, BadInput, _err, _out, plugin_option
+from .common import (
+    EXIT_ERROR,
+    EXIT_OK,
+    BadInput,
+    _err,
+    _out,
+    format_option,
+    formats_of,
+    plugin_option,
+)
 from .common import write_sweep_outputs as _write_sweep_outputs
 
 STATUS_ORDER = ("ok", "diverged", "failed", "crashed", "timeout")
@@ -90,6 +99,7 @@ def add_sweep_parser(verbs: Any) -> None:
     sweep.add_argument(
         "--no-figures", action="store_true", help="do not draw the figures nor write summary.md"
     )
+    format_option(sweep, "the study's figures")
     sweep.add_argument(
         "--progress",
         action=argparse.BooleanOptionalAction,
@@ -117,6 +127,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         errors.append(("--timeout", "must be > 0 seconds"))
     if args.retry_crashed and not args.resume:
         errors.append(("--retry-crashed", "only with --resume (it runs crashed runs again)"))
+    formats = formats_of(args, errors)
     out = Path(os.path.abspath(args.out))
     recover_swap(out)
     target, staged, resume = out, False, args.resume
@@ -184,7 +195,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                 progress=args.progress,
             )
         if not args.no_figures:
-            written += [p.name for p in _write_sweep_outputs(target, runs)]
+            written += [p.name for p in _write_sweep_outputs(target, runs, formats)]
         write_manifest(target, "sweep", written)  # last: what a later --overwrite may replace
         if staged:
             swap_in(target, out)

@@ -30,6 +30,8 @@ from .common import (
     _describe,
     _err,
     _out,
+    format_option,
+    formats_of,
     load_plugins,
     plugin_option,
 )
@@ -83,9 +85,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="simulate a scenario and write its tables, metrics and figures",
         description="Simulate a scenario. Writes DIR/states.parquet, messages.parquet, "
         "events.parquet, metrics.json, scenario.toml (the resolved scenario with provenance) "
-        "and PNG figures, all at once: DIR appears only when complete. An existing DIR is "
-        "replaced only with --overwrite, and only if it holds nothing but an earlier run's "
-        "output (never the scenario file, the current directory or files of your own).",
+        "and the figures (PNG; --format for PDF or SVG), all at once: DIR appears only when "
+        "complete. An existing DIR is replaced only with --overwrite, and only if it holds "
+        "nothing but an earlier run's output (never the scenario file, the current directory "
+        "or files of your own).",
     )
     scenario_args(run)
     run.add_argument("--out", required=True, metavar="DIR", help="output directory")
@@ -95,7 +98,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="replace DIR if it holds an earlier run's output (refused if it holds anything "
         "else: the files in the way are named)",
     )
-    run.add_argument("--no-figures", action="store_true", help="do not draw the PNG figures")
+    run.add_argument("--no-figures", action="store_true", help="do not draw the figures")
+    format_option(run, "the figures")
     run.add_argument(
         "--engine",
         choices=ENGINES,
@@ -194,6 +198,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     out = Path(os.path.abspath(args.out))
     clean_siblings(out)  # what a killed run left beside it: its temporary or old directory
     errors += run_out_problems(out, args.scenario, overwrite=args.overwrite, shown=args.out)
+    formats = formats_of(args, errors)
     sc = _load_collecting(args.scenario, overrides, errors)
     if sc is not None and args.engine != "auto":
         from ..model.engines import choose_engine
@@ -213,7 +218,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     with _progress_bar(sc) as progress:
         res = simulate(sc, progress=progress, engine=args.engine)
-    written = write_run(out, res, provenance(args.scenario, args.overrides), args.no_figures)
+    prov = provenance(args.scenario, args.overrides)
+    written = write_run(out, res, prov, args.no_figures, formats=formats)
     for line in summary_lines(res, out, written):
         _out(line)
     return EXIT_OK

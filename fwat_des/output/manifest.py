@@ -13,7 +13,7 @@ import json
 import os
 import re
 import uuid
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -28,13 +28,42 @@ METRICS_FILE, SCENARIO_FILE, REFERENCE_FILE = "metrics.json", "scenario.toml", "
 RUN_FILES = frozenset(
     {f"{t}.parquet" for t in TABLES} | {METRICS_FILE, SCENARIO_FILE, REFERENCE_FILE}
 )
+#: the file formats figures can be written in (``--format``), the first the default
+FIGURE_FORMATS = ("png", "pdf", "svg")
+
+
+def figure_files(stems: Iterable[str]) -> set[str]:
+    """``STEM.EXT`` for every stem and every figure format."""
+    return {f"{stem}.{ext}" for stem in stems for ext in FIGURE_FORMATS}
+
+
+def parse_formats(text: str | Sequence[str]) -> tuple[str, ...]:
+    """The figure formats of ``--format png,pdf`` (or of a list), in order, each once.
+
+    Raises
+    ------
+    ValueError
+        For an empty list or a format not in :data:`FIGURE_FORMATS` (every one named).
+    """
+    items = text.split(",") if isinstance(text, str) else list(text)
+    names = [str(item).strip().lower().lstrip(".") for item in items]
+    names = [n for n in names if n]
+    known = ", ".join(FIGURE_FORMATS)
+    if not names:
+        raise ValueError(f"name at least one format ({known}; a comma-separated list)")
+    unknown = [n for n in names if n not in FIGURE_FORMATS]
+    if unknown:
+        listed = ", ".join(repr(n) for n in dict.fromkeys(unknown))
+        word = "format" if len(set(unknown)) == 1 else "formats"
+        raise ValueError(f"unknown {word} {listed} (known: {known}; e.g. png,pdf)")
+    return tuple(dict.fromkeys(names))
 
 
 def run_output_names() -> frozenset[str]:
     """Every name a run directory can hold: its files, its figures, its manifest."""
     from .plotting import ANIMATION, FIGURES
 
-    figures = {f"{name}.png" for kinds in FIGURES.values() for name in kinds}
+    figures = figure_files(name for kinds in FIGURES.values() for name in kinds)
     return RUN_FILES | figures | {ANIMATION, MANIFEST}
 
 

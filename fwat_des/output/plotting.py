@@ -20,7 +20,7 @@ stem and a ``kind`` of :func:`plot_result` / ``Result.plot``.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -41,6 +41,7 @@ __all__ = [
     "plot_disagreement",
     "plot_result",
     "plot_states",
+    "save_figure",
     "write_figures",
 ]
 
@@ -87,9 +88,11 @@ def write_figures(
     tf: float,
     dpi: int = DPI,
     animation: bool = True,
+    formats: Sequence[str] = ("png",),
     **kwargs: Any,
 ) -> list[Path]:
-    """Write every figure of the states' dynamics as ``directory/NAME.png``.
+    """Write every figure of the states' dynamics as ``directory/NAME.EXT``, one file per
+    format of ``formats`` (``"png"``, ``"pdf"``, ``"svg"``).
 
     For single integrators: ``states.png`` and ``disagreement.png``; double integrators add
     ``velocity.png`` and ``tracking.png`` (the paper's Fig. 4); formations write
@@ -103,12 +106,27 @@ def write_figures(
     dynamics = dynamics_of(states)
     for name, fn in FIGURES.get(dynamics, {}).items():
         fig = fn(states, events, tf=tf, **kwargs)
-        path = directory / f"{name}.png"
-        fig.savefig(path, dpi=dpi)
-        paths.append(path)
+        paths += save_figure(fig, directory / name, formats, dpi=dpi)
     if dynamics == "unicycle" and animation and len(states):
         path = directory / ANIMATION
         write_animation(path, states, scenario=kwargs.get("scenario"))
+        paths.append(path)
+    return paths
+
+
+def save_figure(fig: Figure, stem: Path, formats: Sequence[str], *, dpi: int = DPI) -> list[Path]:
+    """Write ``fig`` as ``stem.EXT`` for each format; returns the paths.
+
+    The layout is worked out once: ``savefig`` would run the figure's layout engine again for
+    every file (a pass over every text's extent, as costly as drawing it).
+    """
+    if len(formats) > 1 and fig.get_layout_engine() is not None:
+        fig.draw_without_rendering()  # the layout, with positions kept for every format
+        fig.set_layout_engine("none")
+    paths = []
+    for ext in formats:
+        path = stem.with_name(f"{stem.name}.{ext}")
+        fig.savefig(path, dpi=dpi, format=ext)
         paths.append(path)
     return paths
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -101,22 +102,35 @@ class Result:
             raise KeyError(f"no column {column!r} in the states table ({list(self.states)})")
         return self.states.pivot(index="t", columns="agent", values=column).sort_index()
 
-    def save(self, directory: str | Path, *, figures: bool = True, overwrite: bool = False):
+    def save(
+        self,
+        directory: str | Path,
+        *,
+        figures: bool = True,
+        overwrite: bool = False,
+        format: str | Sequence[str] = "png",
+    ):
         """Write the run directory ``fwat-des run`` writes: the tables, ``metrics.json``, the
         resolved ``scenario.toml`` and (``figures``) the figures; :func:`load_run` reads it
         back. All at once: the directory appears only when complete.
 
         An existing non-empty ``directory`` is replaced only with ``overwrite``, and only if
-        it holds nothing but an earlier run's output (never files of your own).
+        it holds nothing but an earlier run's output (never files of your own). ``format``:
+        the figures' file format, ``"png"``, ``"pdf"`` or ``"svg"``, or several
+        (``"png,pdf"`` or ``["png", "pdf"]``), as ``fwat-des run --format``.
 
         Returns
         -------
         list of str
             The names of the files written.
         """
+        from .manifest import parse_formats
         from .rundir import save_result
 
-        return save_result(self, Path(directory), figures=figures, overwrite=overwrite)
+        formats = parse_formats(format)  # a bad one: ValueError before anything is written
+        return save_result(
+            self, Path(directory), figures=figures, overwrite=overwrite, formats=formats
+        )
 
     # -- notebooks -----------------------------------------------------------------------------
 

@@ -63,7 +63,14 @@ def provenance(source: str, overrides: Sequence[str]) -> dict[str, str]:
     return prov
 
 
-def write_run(out: Path, res: Result, provenance: dict[str, str], no_figures: bool) -> list[str]:
+def write_run(
+    out: Path,
+    res: Result,
+    provenance: dict[str, str],
+    no_figures: bool,
+    *,
+    formats: Sequence[str] = ("png",),
+) -> list[str]:
     """Write every file into a temporary sibling of ``out``, then rename it into place.
 
     The temporary directory is removed on any exception (KeyboardInterrupt included); while
@@ -83,7 +90,7 @@ def write_run(out: Path, res: Result, provenance: dict[str, str], no_figures: bo
     try:
         with writer_lock(tmp) as lock:
             os.chmod(tmp, 0o777 & ~_umask())
-            names = write_run_files(tmp, res, provenance, figures=not no_figures)
+            names = write_run_files(tmp, res, provenance, figures=() if no_figures else formats)
             write_manifest(tmp, "run", names)
             lock.unlink()  # still held until the swap is done; never part of the output
             _replace_dir(tmp, out)
@@ -93,7 +100,14 @@ def write_run(out: Path, res: Result, provenance: dict[str, str], no_figures: bo
     return names
 
 
-def save_result(res: Result, directory: Path, *, figures: bool, overwrite: bool) -> list[str]:
+def save_result(
+    res: Result,
+    directory: Path,
+    *,
+    figures: bool,
+    overwrite: bool,
+    formats: Sequence[str] = ("png",),
+) -> list[str]:
     """:meth:`~fwat_des.output.results.Result.save`: :func:`write_run`, where ``directory``
     may be replaced (as ``fwat-des run --overwrite`` decides: only an earlier run's output,
     never files of one's own or the current directory)."""
@@ -126,13 +140,19 @@ def save_result(res: Result, directory: Path, *, figures: bool, overwrite: bool)
                     else "it contains the current directory"
                 )
                 raise FileExistsError(f"refusing to replace {directory}: {why}")
-    return write_run(directory, res, provenance("fwat_des.Result.save", []), not figures)
+    prov = provenance("fwat_des.Result.save", [])
+    return write_run(directory, res, prov, not figures, formats=formats)
 
 
 def write_run_files(
-    directory: Path, res: Result, provenance: Mapping[str, str], *, figures: bool = True
+    directory: Path,
+    res: Result,
+    provenance: Mapping[str, str],
+    *,
+    figures: Sequence[str] = ("png",),
 ) -> list[str]:
-    """The files of a run directory, written into ``directory``; returns their names."""
+    """The files of a run directory, written into ``directory``; returns their names.
+    ``figures``: the formats to draw the figures in (none: no figures)."""
     import json
 
     import tomli_w
@@ -169,6 +189,7 @@ def write_run_files(
             title=figure_title(res.scenario.name, res.scenario.protocol.law),
             reference=reference,
             scenario=res.scenario,
+            formats=figures,
         )
         names += [p.name for p in paths]
     return names

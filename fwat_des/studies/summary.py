@@ -190,10 +190,15 @@ def summary_markdown(runs: pd.DataFrame, meta: Mapping[str, Any]) -> str:
 
 
 def write_sweep_outputs(
-    directory: str | Path, runs: pd.DataFrame, meta: Mapping[str, Any]
+    directory: str | Path,
+    runs: pd.DataFrame,
+    meta: Mapping[str, Any],
+    formats: Sequence[str] = ("png",),
 ) -> list[Path]:
-    """Write the study's figures (PNG) and ``summary.md`` into ``directory``; return the paths."""
+    """Write the study's figures (one file per format of ``formats``: ``"png"``, ``"pdf"``,
+    ``"svg"``) and ``summary.md`` into ``directory``; return the paths."""
     from ..output.manifest import atomic_write_bytes
+    from ..output.plotting import save_figure
 
     directory = Path(directory)
     axes = [a["name"] for a in meta.get("axes", [])]
@@ -202,9 +207,7 @@ def write_sweep_outputs(
     names = axis_names(meta)
     for spec in specs:
         fig = draw(runs, spec, names)
-        path = directory / f"{figure_name(spec)}.png"
-        fig.savefig(path, dpi=DPI)
-        paths.append(path)
+        paths += save_figure(fig, directory / figure_name(spec), formats, dpi=DPI)
     summary = directory / SUMMARY
     atomic_write_bytes(summary, summary_markdown(runs, meta).encode("utf-8"))
     paths.append(summary)
