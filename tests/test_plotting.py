@@ -247,7 +247,7 @@ def test_diverged_run_is_marked():
     fig = plotting.plot_states(_states(values, times), events, tf=1.0)
     ax = fig.axes[0]
     assert "diverged" in [t.get_text() for t in ax.get_legend().get_texts()]
-    assert any(t.get_text().startswith("diverged at t = 0.02") for t in ax.texts)
+    assert ax.get_title("right").startswith("diverged at t = 0.02")  # above the axes
     assert ax.get_xlim()[1] == pytest.approx(1.0)  # tf still shown
 
 

@@ -22,6 +22,17 @@ MAX_LEGEND_AGENTS = 10
 #: Above this many switches the switch instants are not drawn (they would grey the plot out).
 MAX_SWITCH_LINES = 400
 
+#: the graph labels at the switch lines: font size (points), the gid they carry, and the
+#: estimate of their width (CHAR_EM font sizes a character) by which they are thinned
+GRAPH_LABEL_SIZE = 7.0
+GRAPH_LABEL_GID = "fwat-graph-label"
+CHAR_EM = 0.7
+#: what is known of the axes' width while the figure is built: its share of the figure before
+#: the layout, of which the layout keeps at least this much (tick labels, outside legend)
+LAYOUT_SHARE = 0.75
+#: points between a switch line and its label, and at least between two labels
+LABEL_OFFSET, LABEL_GAP = 2.0, 3.0
+
 SWITCH_COLOR = "0.55"
 EMPTY_COLOR = "0.88"
 TF_COLOR = "0.15"
@@ -98,6 +109,11 @@ def time_axis(
         label = None
 
     marks = [(tf, r"$t_f$", "--")] + ([(t1, r"$t_1$", ":")] if t1 is not None else [])
+    right = max(hi, tf)  # a run that stopped early (diverged) still shows where tf is
+    if not right > lo:
+        right = lo + 1.0
+    if len(switches) <= MAX_SWITCH_LINES:
+        graph_labels(ax, ev, lo, right, marks=[when for when, _, _ in marks])
     for when, text, style in marks:
         ax.axvline(when, color=TF_COLOR, ls=style, lw=1.0, zorder=1.5)
         ax.annotate(
@@ -111,24 +127,15 @@ def time_axis(
             fontsize=11,
         )
 
-    right = max(hi, tf)  # a run that stopped early (diverged) still shows where tf is
-    if not right > lo:
-        right = lo + 1.0
     for s, kind, _ in ev:
         if kind == "diverged":
             ax.axvline(s, color=DIVERGED_COLOR, ls=":", lw=1.4, zorder=2, label="diverged")
-            left_half = s < lo + 0.5 * (right - lo)
-            ax.annotate(
-                f"diverged at t = {s:.4g} s",
-                xy=(s, 0.5),
-                xycoords=xt,
-                xytext=(5 if left_half else -5, 0),
-                textcoords="offset points",
-                ha="left" if left_half else "right",
-                va="center",
-                color=DIVERGED_COLOR,
-                fontsize=9,
-            )
+            # above the axes, right (the title is left): never over a curve
+            said = ax.get_title("right")
+            text = f"diverged at t = {s:.4g} s"
+            if text not in said:
+                text = f"{said}; {text}" if said else text
+                ax.set_title(text, loc="right", color=DIVERGED_COLOR, fontsize=9, pad=16)
 
     ax.set_xlim(lo, right)
     ax.set_xlabel(r"time $t$ (s)")
@@ -142,6 +149,76 @@ def time_axis(
             va="bottom",
             fontsize=7,
             color="0.4",
+        )
+
+
+def graph_segments(ev: list[tuple[float, str, str]]) -> list[tuple[float, str]]:
+    """Where each graph starts, as ``(t, name)``: the graph at t0 (the ``start`` event, or
+    the first switch's ``A -> B`` in a table without one), every switch outside an empty
+    interval, ``"empty"`` where an empty interval starts and the graph in force where it
+    ends."""
+    out: list[tuple[float, str]] = []
+    current: str | None = None
+    empty_since: float | None = None
+    for s, kind, detail in ev:
+        if kind == "start":
+            current = detail
+            out.append((s, detail))
+        elif kind == "switch":
+            before, _, after = detail.partition(" -> ")
+            if current is None and not out and after:
+                out.append((float("-inf"), before))  # no start event: at the plot's left edge
+            current = after or detail
+            if empty_since is None:
+                out.append((s, current))
+        elif kind == "empty_start" and empty_since is None:
+            empty_since = s
+            out.append((s, "empty"))
+        elif kind == "empty_end":
+            empty_since = None
+            if current is not None:
+                out.append((s, current))
+    return out
+
+
+def graph_labels(
+    ax: Axes, ev: list[tuple[float, str, str]], lo: float, hi: float, *, marks: list[float]
+) -> None:
+    """Name the graph that starts at each switch line, in the top margin beside it.
+
+    Left to right, a label is drawn only where it fits: one that would overlap the one
+    before, the t_f (t_1) mark or run past the right edge is left out — dense switches get
+    a label every so often. Widths are estimated (:data:`CHAR_EM` per character, the axes at
+    :data:`LAYOUT_SHARE` of their width before the layout), so that they err on the wide
+    side.
+    """
+    if not hi > lo:
+        return
+    width_pt = ax.get_position().width * root_figure(ax).get_figwidth() * 72.0 * LAYOUT_SHARE
+    per_pt = (hi - lo) / width_pt  # data units per point
+    half_mark = 0.5 * 11.0 * CHAR_EM * 1.5  # the mark's "t_f" (11 pt), either side of it
+    taken = [(m - half_mark * per_pt, m + half_mark * per_pt) for m in marks]
+    xt = ax.get_xaxis_transform()
+    for s, name in graph_segments(ev):
+        s = max(s, lo)
+        if s > hi:
+            continue
+        a = s + LABEL_OFFSET * per_pt
+        b = a + (len(name) * GRAPH_LABEL_SIZE * CHAR_EM + LABEL_GAP) * per_pt
+        if b > hi or any(a < y and x < b for x, y in taken):
+            continue
+        taken.append((a, b))
+        ax.annotate(
+            name,
+            xy=(s, 1.0),
+            xycoords=xt,
+            xytext=(LABEL_OFFSET, 2),
+            textcoords="offset points",
+            ha="left",
+            va="bottom",
+            fontsize=GRAPH_LABEL_SIZE,
+            color="0.35",
+            gid=GRAPH_LABEL_GID,
         )
 
 
