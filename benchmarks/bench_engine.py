@@ -279,6 +279,13 @@ def bench_p8(repeats):
     return [row("P8", "fwat-des --help wall time", f"{w:.3f} s", "≤ 0.5 s", w <= 0.5)]
 
 
+def bench_p9(repeats):
+    """The whole ``fwat-des run`` of Example 1 against --no-figures and bare imports."""
+    from bench_command import rows
+
+    return rows(repeats, row)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="small sizes, fewer repeats")
@@ -296,6 +303,7 @@ def main(argv=None) -> int:
         "P6": lambda: bench_p6(1000, 300 if q else 4000, 3 if q else 5),  # P1, zero delay
         "P7": lambda: bench_p7(1000, 1000 if q else 4000),
         "P8": lambda: bench_p8(3 if q else 5),
+        "P9": lambda: bench_p9(3 if q else 7),
     }
     only = set(args.only.split(",")) if args.only else set(plan)
     rows = []

@@ -38,4 +38,13 @@ def test_quick_benchmark_rows_print_a_table(tmp_path):
 def test_quick_benchmark_every_row(tmp_path):
     _stdout, data = _run(tmp_path)
     ids = {r["id"] for r in data["rows"]}
-    assert {"P1", "P2", "P2-mem", "P3", "P4", "P5", "P6", "P7", "P8"} <= ids
+    assert {"P1", "P2", "P2-mem", "P3", "P4", "P5", "P6", "P7", "P8", "P9", "P9-imp"} <= ids
+
+
+@pytest.mark.slow
+def test_the_whole_command_row_prints_its_ratios(tmp_path):
+    stdout, data = _run(tmp_path, "--only", "P9")
+    assert [r["id"] for r in data["rows"]] == ["P9", "P9-imp"]
+    share, ratios = data["rows"][0]["figure"], data["rows"][1]["figure"]
+    assert "%" in share and "--no-figures" in share and share.split()[0] in stdout
+    assert ratios.count("×") == 2 and "imports" in ratios

@@ -235,7 +235,9 @@ def test_many_agents_use_a_colormap_and_no_legend():
     values = np.outer(1.0 - times, np.linspace(0.0, 1.0, 25))
     fig = plotting.plot_states(_states(values, times), NO_EVENTS, tf=1.0)
     ax = fig.axes[0]
-    assert len(ax.get_lines()) == 25 + 1  # agents + tf
+    [agents] = ax.collections[-1:]  # one LineCollection, one artist whatever the agents
+    assert len(agents.get_segments()) == 25 and len(set(map(tuple, agents.get_colors()))) == 25
+    assert len(ax.get_lines()) == 1  # tf
     assert ax.get_legend() is None
     assert any(t.get_text() == "25 agents" for t in ax.texts)
 

@@ -11,7 +11,6 @@ from dataclasses import dataclass
 from functools import cached_property
 from typing import TYPE_CHECKING
 
-import networkx as nx
 import numpy as np
 
 from .clock import to_ns, to_s
@@ -62,6 +61,8 @@ def _generate(name: str, spec, n: int, seed: int) -> frozenset[Edge]:
         own = int(stream(seed, "graph", name_id(name)).integers(0, 2**31 - 1))
     if gen == "erdos_renyi":
         return gnp_edges(n, spec.p, own)
+    import networkx as nx  # here only: a run on explicit or closed-form graphs never loads it
+
     if gen == "random_regular":
         g = nx.random_regular_graph(spec.d, n, seed=_Deadline(own, name, spec.d, n))
     elif gen == "random_geometric":

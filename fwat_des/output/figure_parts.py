@@ -40,10 +40,11 @@ DIVERGED_COLOR = "#c0392b"
 
 
 def reference_line(ax: Axes, x: Any, y: Any, *, labelled: bool = True, lw: float = 0.8) -> None:
-    """The continuous-time solution drawn over a run: thin black dashes."""
-    ax.plot(
-        x, y, color="black", lw=lw, ls=(0, (3, 3)), label="continuous time" if labelled else None
-    )
+    """The continuous-time solution drawn over a run: thin black dashes (``y`` a column per
+    agent: one ``plot`` call, one legend entry)."""
+    lines = ax.plot(x, y, color="black", lw=lw, ls=(0, (3, 3)))
+    for k, line in enumerate(lines):
+        line.set_label("continuous time" if labelled and k == 0 else "_nolegend_")
 
 
 #: the gid of the lines of one run drawn by ``label=``/``color=``: ``RUN_GID + k``

@@ -117,12 +117,19 @@ def write_figures(
 def save_figure(fig: Figure, stem: Path, formats: Sequence[str], *, dpi: int = DPI) -> list[Path]:
     """Write ``fig`` as ``stem.EXT`` for each format; returns the paths.
 
-    The layout is worked out once: ``savefig`` would run the figure's layout engine again for
-    every file (a pass over every text's extent, as costly as drawing it).
+    The figure's layout is worked out once, here, and its engine then removed: with an
+    engine, ``savefig`` draws every figure twice (once with drawing disabled, to lay it out)
+    and would lay it out again for every file. The pixels are the same (the layout is
+    computed at the ``dpi`` it is drawn at).
     """
-    if len(formats) > 1 and fig.get_layout_engine() is not None:
-        fig.draw_without_rendering()  # the layout, with positions kept for every format
-        fig.set_layout_engine("none")
+    engine = fig.get_layout_engine()
+    if engine is not None:
+        from matplotlib import rc_context
+
+        fig.set_dpi(dpi)
+        engine.execute(fig)
+        with rc_context({"figure.autolayout": False, "figure.constrained_layout.use": False}):
+            fig.set_layout_engine(None)  # None: no engine at all ("none" keeps a placeholder)
     paths = []
     for ext in formats:
         path = stem.with_name(f"{stem.name}.{ext}")

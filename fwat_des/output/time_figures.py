@@ -65,25 +65,36 @@ def plot_states(
             line.set_gid(gid)
             line.set_label(label if k == 0 and label is not None else "_nolegend_")
     elif n > MAX_LEGEND_AGENTS:
-        from matplotlib import colormaps
-
-        colors = colormaps["viridis"](np.linspace(0.0, 0.95, n))
-        lines = ax.plot(t, wide.to_numpy(dtype=float), lw=0.9, **markers(t))
-        for line, color in zip(lines, colors, strict=True):
-            line.set_color(color)
+        agent_lines(ax, t, wide.to_numpy(dtype=float))
     else:
         for agent in wide.columns:
             y = wide[agent].to_numpy(dtype=float)
             ax.plot(t, y, lw=1.5, label=f"agent {agent}", **markers(t))
     if reference is not None and column in reference.columns and len(reference):
         ref = reference.pivot(index="t", columns="agent", values=column).sort_index()
-        rt = ref.index.to_numpy(dtype=float)
-        for k, agent in enumerate(ref.columns):
-            reference_line(ax, rt, ref[agent].to_numpy(dtype=float), labelled=k == 0)
+        reference_line(ax, ref.index.to_numpy(dtype=float), ref.to_numpy(dtype=float))
     time_axis(ax, t, events, tf, t1=t1_of(scenario))
     ax.set_ylabel(ylabel or rf"${column}_i(t)$")
     finish(ax, title, legend=True, note=f"{n} agents" if n > MAX_LEGEND_AGENTS else None)
     return fig
+
+
+def agent_lines(ax: Axes, t: Any, values: Any) -> None:
+    """Many agents' lines (``values``: times × agents), coloured along viridis: one
+    LineCollection, one artist to draw whatever the number of agents (dots on few points)."""
+    import numpy as np
+    from matplotlib import colormaps
+    from matplotlib.collections import LineCollection
+
+    n = values.shape[1]
+    colors = colormaps["viridis"](np.linspace(0.0, 0.95, n))
+    if markers(t):  # a run that diverged early: its few points are dotted
+        for line, color in zip(ax.plot(t, values, lw=0.9, **markers(t)), colors, strict=True):
+            line.set_color(color)
+        return
+    segments = np.stack([np.broadcast_to(t[:, None], values.shape), values], axis=-1)
+    ax.add_collection(LineCollection(segments.transpose(1, 0, 2), colors=colors, lw=0.9))
+    ax.autoscale_view()
 
 
 def plot_disagreement(
