@@ -92,8 +92,8 @@ def agent_lines(ax: Axes, t: Any, values: Any) -> None:
         for line, color in zip(ax.plot(t, values, lw=0.9, **markers(t)), colors, strict=True):
             line.set_color(color)
         return
-    segments = np.stack([np.broadcast_to(t[:, None], values.shape), values], axis=-1)
-    ax.add_collection(LineCollection(segments.transpose(1, 0, 2), colors=colors, lw=0.9))
+    segments = [np.column_stack([t, values[:, k]]) for k in range(n)]  # (times × 2) each
+    ax.add_collection(LineCollection(segments, colors=colors, lw=0.9))
     ax.autoscale_view()
 
 
