@@ -48,7 +48,6 @@ def plot_states(
     ``ax``) every agent of this run is drawn in one colour — ``color``, or the next of the
     cycle after the runs already on ``ax`` — with one legend entry, ``label``.
     """
-    import numpy as np
 
     fig, ax = new_figure(ax)
     wide = (
