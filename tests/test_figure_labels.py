@@ -159,3 +159,24 @@ def test_diverged_at_is_above_the_axes_clear_of_every_curve(kind, when):
     [title] = texts_of(fig, lambda s: s == "a long-ish title")
     others = [title, *mark_texts(ax, r"$t_f$"), *graph_label_texts(ax)]
     assert_apart([box, *(t.get_window_extent(renderer) for t in others)])
+
+
+def test_runs_overlaid_on_one_axes_are_labelled_once():
+    res = run(0.25)
+    fig = res.plot("states", reference=False, label="first")
+    ax = fig.axes[0]
+    once = sorted((t.xy[0], t.get_text()) for t in graph_label_texts(ax))
+    res.plot("states", ax=ax, reference=False, label="second")
+    assert sorted((t.xy[0], t.get_text()) for t in graph_label_texts(ax)) == once
+
+
+def test_a_table_that_starts_late_names_the_graph_then_in_force():
+    times = np.linspace(0.6, 1.0, 50)
+    states = pd.DataFrame({"t": times, "agent": 0, "x": 1.0 - times, "u": 0.0})
+    events = pd.DataFrame(
+        {"t": [0.0, 0.25, 0.5, 0.8], "kind": ["start", "switch", "switch", "switch"]}
+        | {"detail": ["G1", "G1 -> G2", "G2 -> G3", "G3 -> G1"]}
+    )
+    fig = plotting.plot_states(states, events, tf=1.0)
+    got = [(t.xy[0], t.get_text()) for t in graph_label_texts(fig.axes[0])]
+    assert got == [(0.6, "G3"), (0.8, "G1")]  # G3 since 0.5, at the left edge

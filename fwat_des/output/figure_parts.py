@@ -32,6 +32,8 @@ CHAR_EM = 0.7
 LAYOUT_SHARE = 0.75
 #: points between a switch line and its label, and at least between two labels
 LABEL_OFFSET, LABEL_GAP = 2.0, 3.0
+#: the font size of the t_f and t_1 marks above the axes, and their width in characters
+MARK_SIZE, MARK_CHARS = 11.0, 1.5
 
 SWITCH_COLOR = "0.55"
 EMPTY_COLOR = "0.88"
@@ -125,7 +127,7 @@ def time_axis(
             textcoords="offset points",
             ha="center",
             va="bottom",
-            fontsize=11,
+            fontsize=MARK_SIZE,
         )
 
     for s, kind, _ in ev:
@@ -197,16 +199,23 @@ def graph_labels(
         return
     width_pt = ax.get_position().width * root_figure(ax).get_figwidth() * 72.0 * LAYOUT_SHARE
     per_pt = (hi - lo) / width_pt  # data units per point
-    half_mark = 0.5 * 11.0 * CHAR_EM * 1.5  # the mark's "t_f" (11 pt), either side of it
-    taken = [(m - half_mark * per_pt, m + half_mark * per_pt) for m in marks]
-    xt = ax.get_xaxis_transform()
-    for s, name in graph_segments(ev):
-        s = max(s, lo)
-        if s > hi:
-            continue
+    half_mark = 0.5 * MARK_SIZE * CHAR_EM * MARK_CHARS * per_pt  # t_f, either side of tf
+
+    def extent(s: float, name: str) -> tuple[float, float]:
         a = s + LABEL_OFFSET * per_pt
-        b = a + (len(name) * GRAPH_LABEL_SIZE * CHAR_EM + LABEL_GAP) * per_pt
-        if b > hi or any(a < y and x < b for x, y in taken):
+        return a, a + (len(name) * GRAPH_LABEL_SIZE * CHAR_EM + LABEL_GAP) * per_pt
+
+    # runs overlaid on one axes: the labels already there stay, and are not drawn twice
+    there = {(t.xy[0], t.get_text()) for t in ax.texts if t.get_gid() == GRAPH_LABEL_GID}
+    taken = [(m - half_mark, m + half_mark) for m in marks] + [extent(*p) for p in there]
+    xt = ax.get_xaxis_transform()
+    segments = graph_segments(ev)
+    for k, (s, name) in enumerate(segments):
+        if k + 1 < len(segments) and segments[k + 1][0] <= lo:
+            continue  # over before the plotted range starts
+        s = max(s, lo)
+        a, b = extent(s, name)
+        if s > hi or b > hi or (s, name) in there or any(a < y and x < b for x, y in taken):
             continue
         taken.append((a, b))
         ax.annotate(
