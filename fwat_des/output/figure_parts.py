@@ -206,7 +206,13 @@ def graph_labels(
         return a, a + (len(name) * GRAPH_LABEL_SIZE * CHAR_EM + LABEL_GAP) * per_pt
 
     # runs overlaid on one axes: the labels already there stay, and are not drawn twice
-    there = {(t.xy[0], t.get_text()) for t in ax.texts if t.get_gid() == GRAPH_LABEL_GID}
+    from matplotlib.text import Annotation
+
+    there = {
+        (float(t.xy[0]), t.get_text())  # the label's annotated point (s, 1)
+        for t in ax.texts
+        if isinstance(t, Annotation) and t.get_gid() == GRAPH_LABEL_GID
+    }
     taken = [(m - half_mark, m + half_mark) for m in marks] + [extent(*p) for p in there]
     xt = ax.get_xaxis_transform()
     segments = graph_segments(ev)
