@@ -3,9 +3,9 @@ time in a fresh interpreter, against the same run with ``--no-figures`` and agai
 ``python -c "import ..."`` of the dependencies the run loads — the three measured alternately,
 so that a machine that slows down slows all three.
 
-    python benchmarks/bench_engine.py --only P9 [--quick]
+    python benchmarks/bench_engine.py --only R1 [--quick]
 
-(rows P9 and P9-imp of ``bench_engine.py``). Wall time is what one waits for; the CPU time of the
+(rows R1 and R1-imp of ``bench_engine.py``). Wall time is what one waits for; the CPU time of the
 child (user + system) is printed beside it, steadier on a shared machine.
 """
 
@@ -70,13 +70,13 @@ def measure(repeats: int) -> dict[str, tuple[float, float]]:
 
 
 def rows(repeats: int, row) -> list[dict]:
-    """The benchmark's P9 rows (``row`` builds one, as in bench_engine.py)."""
+    """The benchmark's R1 rows (``row`` builds one, as in bench_engine.py)."""
     m = measure(repeats)
     (run_w, run_c), (bare_w, bare_c), (imp_w, imp_c) = m["run"], m["no-figures"], m["imports"]
     share_w, share_c = (run_w - bare_w) / run_w, (run_c - bare_c) / run_c
     return [
         row(
-            "P9",
+            "R1",
             "fwat-des run Example 1, whole command (fresh interpreter): figures' share",
             f"{share_w:.0%} (run {run_w:.2f} s, --no-figures {bare_w:.2f} s; "
             f"CPU {share_c:.0%}: {run_c:.2f} vs {bare_c:.2f} s)",
@@ -84,7 +84,7 @@ def rows(repeats: int, row) -> list[dict]:
             share_w <= FIGURES_SHARE,
         ),
         row(
-            "P9-imp",
+            "R1-imp",
             "the same ÷ a bare import of its dependencies; --no-figures ÷ that import",
             f"{run_w / imp_w:.2f}×, {bare_w / imp_w:.2f}× (imports {imp_w:.2f} s, "
             f"CPU {imp_c:.2f} s)",

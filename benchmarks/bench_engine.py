@@ -1,7 +1,8 @@
 """Engine benchmark: every row of the performance issue, measured side by side in one run.
 
-    python benchmarks/bench_engine.py            # full size (about 12 minutes)
-    python benchmarks/bench_engine.py --quick    # a fast look (about 2 minutes)
+    python benchmarks/bench_engine.py            # full size (about 20 minutes)
+    python benchmarks/bench_engine.py --quick    # a fast look (about 4 minutes)
+    python benchmarks/bench_engine.py --only S1,S2  # some rows
     python benchmarks/bench_engine.py --json out.json
 
 Each timing is a median over repeats, and the SimPy floor (one ``env.timeout`` per
@@ -279,7 +280,7 @@ def bench_p8(repeats):
     return [row("P8", "fwat-des --help wall time", f"{w:.3f} s", "≤ 0.5 s", w <= 0.5)]
 
 
-def bench_p9(repeats):
+def bench_r1(repeats):
     """The whole ``fwat-des run`` of Example 1 against --no-figures and bare imports."""
     from bench_command import rows
 
@@ -303,8 +304,11 @@ def main(argv=None) -> int:
         "P6": lambda: bench_p6(1000, 300 if q else 4000, 3 if q else 5),  # P1, zero delay
         "P7": lambda: bench_p7(1000, 1000 if q else 4000),
         "P8": lambda: bench_p8(3 if q else 5),
-        "P9": lambda: bench_p9(3 if q else 7),
+        "R1": lambda: bench_r1(3 if q else 7),
     }
+    from bench_scale import plan as scale_plan  # S1, S2, S4, S5: set-up, memory, check, sweeps
+
+    plan |= scale_plan(q)
     only = set(args.only.split(",")) if args.only else set(plan)
     rows = []
     for key, fn in plan.items():

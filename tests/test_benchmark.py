@@ -38,13 +38,21 @@ def test_quick_benchmark_rows_print_a_table(tmp_path):
 def test_quick_benchmark_every_row(tmp_path):
     _stdout, data = _run(tmp_path)
     ids = {r["id"] for r in data["rows"]}
-    assert {"P1", "P2", "P2-mem", "P3", "P4", "P5", "P6", "P7", "P8", "P9", "P9-imp"} <= ids
+    assert {"P1", "P2", "P2-mem", "P3", "P4", "P5", "P6", "P7", "P8", "R1", "R1-imp"} <= ids
+    assert {"S1", "S2", "S4", "S5"} <= ids  # the scale rows (benchmarks/bench_scale.py)
+
+
+@pytest.mark.slow
+def test_the_scale_rows_print_their_ratios(tmp_path):
+    stdout, data = _run(tmp_path, "--only", "S1,S5")
+    assert [r["id"] for r in data["rows"]] == ["S1", "S5"]
+    assert "floor" in data["rows"][0]["figure"] and "vs" in data["rows"][1]["figure"]
 
 
 @pytest.mark.slow
 def test_the_whole_command_row_prints_its_ratios(tmp_path):
-    stdout, data = _run(tmp_path, "--only", "P9")
-    assert [r["id"] for r in data["rows"]] == ["P9", "P9-imp"]
+    stdout, data = _run(tmp_path, "--only", "R1")
+    assert [r["id"] for r in data["rows"]] == ["R1", "R1-imp"]
     share, ratios = data["rows"][0]["figure"], data["rows"][1]["figure"]
     assert "%" in share and "--no-figures" in share and share.split()[0] in stdout
     assert ratios.count("×") == 2 and "imports" in ratios

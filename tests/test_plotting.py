@@ -181,7 +181,7 @@ def test_second_order_figures_are_written(tmp_path):
         ("paper_example2.toml", ["tracking", "velocity", "states", "disagreement"]),
         ("paper_formation.toml", ["trajectories", "displacement_error", "tracking"]),
     ):
-        sc = fd.load_scenario(root / name, short)
+        sc = fd.load_scenario(root / name, short, warn=False)  # (end before tf: meant here)
         res = fd.simulate(sc)
         out = tmp_path / name
         out.mkdir()
