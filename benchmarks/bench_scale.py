@@ -132,22 +132,17 @@ def bench_s4(n: int) -> list[dict]:
 
 def bench_s5(runs: int) -> list[dict]:
     """A sweep of ``runs`` Example 1-sized runs on 1 worker (figures excluded) ÷ the sum of
-    the same runs' own ``simulate`` times, measured serially in this process."""
-    from fwat_des.studies.study import make_study, scenario_of
+    the runs' own ``simulate`` times, as each worker measured its run (``wall_time_s``)."""
+    from fwat_des.studies.study import make_study
     from fwat_des.studies.sweep import run_study
 
     base = fd.load_scenario(ROOT / "scenarios" / "paper_example1.toml", warn=False)
     study = make_study(base, {"protocol.eta": [2.0, 3.0, 4.0, 5.0]}, repeats=max(1, runs // 4))
-    own = 0.0
-    for run in study.plan:
-        sc = scenario_of(study, run)
-        t = time.perf_counter()
-        fd.simulate(sc)
-        own += time.perf_counter() - t
     with tempfile.TemporaryDirectory() as tmp:
         t = time.perf_counter()
-        run_study(study, Path(tmp) / "s", workers=1, progress=False)
+        table = run_study(study, Path(tmp) / "s", workers=1, progress=False)
         wall = time.perf_counter() - t
+    own = float(table["wall_time_s"].sum())
     ratio = wall / own
     return [
         row(
