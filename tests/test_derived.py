@@ -77,3 +77,22 @@ def test_what_is_derived_goes_with_the_scenario():
     del sc
     gc.collect()
     assert key not in derived._DERIVED
+
+
+def test_directed_pairs_are_every_used_graphs_links_sorted():
+    """The links' numbering of the vector engines: both directions of every edge of every
+    graph the schedule uses (not the unused one), once each, sorted."""
+    from fwat_des.engine.cohorts.schedule import directed_pairs
+
+    topology = {
+        "graphs": {
+            "a": {"edges": [[0, 1], [2, 1], [3, 0]]},
+            "b": {"edges": [[1, 0], [2, 3]]},
+            "unused": {"edges": [[0, 2]]},
+            "none": {"edges": []},
+        },
+        "schedule": [[0.0, "a"], [1.0, "none"], [2.0, "b"]],
+    }
+    sc = fd.load_scenario(EXAMPLE, {"topology": topology}, warn=False)
+    want = sorted({(0, 1), (1, 0), (1, 2), (2, 1), (0, 3), (3, 0), (2, 3), (3, 2)})
+    assert directed_pairs(derived.topology_of(sc)) == want

@@ -291,10 +291,17 @@ class Schedule:
 
 
 def directed_pairs(topology) -> list[tuple[int, int]]:
-    """Every directed link of the graphs the schedule uses, sorted: the links' numbering."""
-    return sorted(
-        {p for g in topology.used_graphs for i, j in topology.graphs[g] for p in ((i, j), (j, i))}
-    )
+    """Every directed link of the graphs the schedule uses, sorted: the links' numbering.
+    (Sorted and made unique in numpy, as the keys ``i·n + j``: a set of 6·10⁵ tuples and its
+    sort took 3 s at 10⁵ agents.)"""
+    n = max(topology.n, 1)
+    edges = [np.array(list(topology.graphs[g]), dtype=np.int64) for g in topology.used_graphs]
+    edges = [e.reshape(-1, 2) for e in edges if e.size]
+    if not edges:
+        return []
+    e = np.concatenate(edges)
+    keys = np.unique(np.concatenate([e[:, 0] * n + e[:, 1], e[:, 1] * n + e[:, 0]]))
+    return list(zip((keys // n).tolist(), (keys % n).tolist(), strict=True))
 
 
 def verdicts_of(arrived):
