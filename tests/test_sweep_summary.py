@@ -79,6 +79,7 @@ def test_axes_are_labelled_in_words():
     assert axis_label("protocol.guard.gain_cap") == "guard gain cap"
     assert axis_label("sampling.jitter") == "sampling jitter (s)"
     assert axis_label("loss_rate") == "mean loss rate"
+    assert axis_label("loss_model") == "loss model"
     assert axis_label("my case") == "my case"  # a case axis keeps its name
 
 

@@ -75,6 +75,7 @@ def axis_label(axis: str, names: Mapping[str, str] | None = None) -> str:
     known = {
         "network.delay.value": "delay (s)",
         "loss_rate": "mean loss rate",
+        "loss_model": "loss model",
         "loss_burst": "mean loss burst (messages)",
         "empty_start": "empty interval start (s)",
         "empty_length": "empty interval length (s)",
