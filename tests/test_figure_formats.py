@@ -139,3 +139,25 @@ def test_sweep_writes_the_studys_figures_in_the_formats_asked(tmp_path, capsys):
     assert main([*args[:3], str(tmp_path / "other"), "--format", "bmp"]) == 2
     assert "--format: unknown format 'bmp'" in capsys.readouterr().err
     assert not (tmp_path / "other").exists()
+
+
+def test_plot_redraws_a_run_and_a_sweep_in_the_formats_asked(tmp_path, scenario, capsys):
+    from test_sweep_summary import STUDY_WITH_NAMES, study_dir
+
+    run = tmp_path / "run"
+    assert main(["run", str(scenario), "--out", str(run), "--no-figures"]) == 0
+    assert main(["plot", str(run), "--format", "svg"]) == 0
+    drawn = {p.name for p in run.iterdir() if p.suffix in (".png", ".pdf", ".svg")}
+    assert drawn == {"states.svg", "disagreement.svg"}
+    for name in drawn:
+        assert_readable(run / name)
+    study = study_dir(tmp_path, STUDY_WITH_NAMES)
+    sweep = tmp_path / "sweep"
+    assert main(["sweep", str(study), "--out", str(sweep), "--workers", "1", "--no-progress"]) == 0
+    assert main(["plot", str(sweep), "--format", "pdf"]) == 0
+    assert_readable(sweep / "lines_disagreement_at_tf.pdf")
+    capsys.readouterr()
+    # a bad format and a missing directory: both said, exit 2
+    assert main(["plot", str(tmp_path / "nowhere"), "--format", "gif"]) == 2
+    err = capsys.readouterr().err
+    assert "--format: unknown format 'gif'" in err and "nowhere: no such directory" in err

@@ -146,12 +146,13 @@ def build_parser() -> argparse.ArgumentParser:
     plot = verbs.add_parser(
         "plot",
         help="redraw the figures of a run or sweep directory",
-        description="Redraw the PNG figures of a run directory from its parquet tables, or "
+        description="Redraw the figures of a run directory from its parquet tables, or "
         "of a sweep directory (runs.parquet) with its summary.md.",
     )
     plot.add_argument(
         "dir", metavar="DIR", help="a directory written by 'fwat-des run' or 'fwat-des sweep'"
     )
+    format_option(plot, "the figures")
     plot.set_defaults(func=cmd_plot)
     return parser
 
@@ -364,11 +365,14 @@ def cmd_plot(args: argparse.Namespace) -> int:
     import tomllib
 
     directory = Path(args.dir)
+    errors: list[tuple[str, str]] = []
+    formats = formats_of(args, errors)
     if not directory.is_dir():
-        raise BadInput([(args.dir, "no such directory")])
+        errors.append((args.dir, "no such directory"))
+    if errors:
+        raise BadInput(errors)
     if (directory / "runs.parquet").is_file():
-        return _plot_sweep(directory)
-    errors = []
+        return _plot_sweep(directory, formats)
     for name in ("states.parquet", "events.parquet", "scenario.toml"):
         if not (directory / name).is_file():
             errors.append((str(directory / name), "missing (not a run directory?)"))
@@ -402,7 +406,14 @@ def cmd_plot(args: argparse.Namespace) -> int:
     except ScenarioError:
         scenario = None  # figures that need offsets or t1 then do without them
     paths = write_figures(
-        directory, states, events, tf=float(tf), title=title, reference=reference, scenario=scenario
+        directory,
+        states,
+        events,
+        tf=float(tf),
+        title=title,
+        reference=reference,
+        scenario=scenario,
+        formats=formats,
     )
     if paths:
         _out("wrote " + " ".join(str(p) for p in paths))
@@ -415,12 +426,12 @@ def cmd_plot(args: argparse.Namespace) -> int:
 # sweep
 
 
-def _plot_sweep(directory: Path) -> int:
+def _plot_sweep(directory: Path, formats: tuple[str, ...]) -> int:
     import pandas as pd
 
     if not (directory / "sweep.json").is_file():
         raise BadInput([(str(directory / "sweep.json"), "missing (not a sweep directory?)")])
     runs = pd.read_parquet(directory / "runs.parquet")
-    paths = _write_sweep_outputs(directory, runs)
+    paths = _write_sweep_outputs(directory, runs, formats)
     _out("wrote " + " ".join(str(p) for p in paths))
     return EXIT_OK
