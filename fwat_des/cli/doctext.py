@@ -55,6 +55,8 @@ _NAMES = {
 
 def type_text(node: dict[str, Any]) -> str:
     """A JSON Schema node in words: ``number > 0, ≤ 1e+09``, ``list of [number, string]``."""
+    if "allOf" in node and len(node["allOf"]) == 1:  # (pydantic 2.6: a $ref with siblings)
+        node = {**{k: v for k, v in node.items() if k != "allOf"}, **node["allOf"][0]}
     if "$ref" in node:
         return _NAMES.get(node["$ref"].rsplit("/", 1)[-1], "table")
     if "const" in node:

@@ -21,7 +21,12 @@ def schema_text(study: bool = False) -> str:
         from ..scenario.json_schema import scenario_json_schema
 
         schema = scenario_json_schema()
-    return json.dumps(schema, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
+    from ..scenario.json_schema import canonical
+
+    text = json.dumps(
+        canonical(schema), indent=2, ensure_ascii=False, allow_nan=False, sort_keys=True
+    )
+    return text + "\n"
 
 
 def add_schema_parser(verbs: Any) -> None:

@@ -34,6 +34,9 @@ LAYOUT_SHARE = 0.75
 LABEL_OFFSET, LABEL_GAP = 2.0, 3.0
 #: the font size of the t_f and t_1 marks above the axes, and their width in characters
 MARK_SIZE, MARK_CHARS = 11.0, 1.5
+#: points between the axes' top and the titles: over the marks (2 pt up, and their mathtext
+#: up to 1.6 em tall — matplotlib 3.8 draws "$t_f$" 13.5 pt tall at 11 pt, 3.11 less)
+TITLE_PAD = 2.0 + 1.8 * MARK_SIZE
 
 SWITCH_COLOR = "0.55"
 EMPTY_COLOR = "0.88"
@@ -138,7 +141,7 @@ def time_axis(
             text = f"diverged at t = {s:.4g} s"
             if text not in said:
                 text = f"{said}; {text}" if said else text
-                ax.set_title(text, loc="right", color=DIVERGED_COLOR, fontsize=9, pad=16)
+                ax.set_title(text, loc="right", color=DIVERGED_COLOR, fontsize=9, pad=TITLE_PAD)
 
     ax.set_xlim(lo, right)
     ax.set_xlabel(r"time $t$ (s)")
@@ -275,7 +278,7 @@ def finish(ax: Axes, title: str | None, *, legend: bool, note: str | None = None
     ax.grid(True, which="major", color="0.92", lw=0.6)
     ax.set_axisbelow(True)
     if title:
-        ax.set_title(title, fontsize=10, loc="left", pad=16)
+        ax.set_title(title, fontsize=10, loc="left", pad=TITLE_PAD)
     if legend:
         handles, labels = ax.get_legend_handles_labels()
         unique = dict(zip(labels, handles, strict=True))  # one entry per label (overlaid runs)

@@ -93,8 +93,10 @@ def key_paths() -> list[str]:
 
 def scrub(node: Any) -> Any:
     """The schema without pydantic's titles, without null (TOML has none: a key not set is
-    left out) and without defaults JSON cannot hold."""
+    left out), without defaults JSON cannot hold, and a lone ``allOf`` unwrapped."""
     if isinstance(node, dict):
+        if "allOf" in node and len(node["allOf"]) == 1:  # pydantic < 2.9: a $ref with siblings
+            node = {**{k: v for k, v in node.items() if k != "allOf"}, **node["allOf"][0]}
         out: dict[str, Any] = {}
         for k, v in node.items():
             if k == "title" and isinstance(v, str):
@@ -242,3 +244,28 @@ def scenario_json_schema() -> dict[str, Any]:
         "description": "A scenario of fwat_des (TOML). Keys and meanings: docs/scenario.md.",
         **schema,
     }
+
+
+_BOUND_KEYS = ("minimum", "maximum", "exclusiveMinimum", "exclusiveMaximum")
+
+
+def canonical(node: Any) -> Any:
+    """A JSON Schema in one form, whichever pydantic version wrote it: integral bounds as
+    integers (``0``, not ``0.0``), no ``additionalProperties: true`` (the default), and
+    ``type: string`` beside an ``enum`` or ``const`` of strings (pydantic 2.6 writes none of
+    these as pydantic 2.14 does). Printed with sorted keys, the text is then the same."""
+    if isinstance(node, list):
+        return [canonical(v) for v in node]
+    if not isinstance(node, dict):
+        return node
+    out = {k: canonical(v) for k, v in node.items()}
+    for key in _BOUND_KEYS:
+        value = out.get(key)
+        if isinstance(value, float) and value.is_integer():
+            out[key] = int(value)
+    if out.get("additionalProperties") is True:
+        del out["additionalProperties"]
+    values = out.get("enum", [out["const"]] if "const" in out else None)
+    if values and all(isinstance(v, str) for v in values):
+        out.setdefault("type", "string")
+    return out
