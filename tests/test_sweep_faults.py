@@ -293,14 +293,20 @@ def test_an_interrupted_sweep_without_out_does_not_offer_resume(monkeypatch):
     from fwat_des.studies.sweep import SweepInterrupted
 
     monkeypatch.setenv(FAULTS_ENV, "1")
+    # Python's own Ctrl-C handler, whatever an earlier test's library left installed (the full
+    # suite once hung here: the SIGINT never became a KeyboardInterrupt)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     main = threading.main_thread().ident
     timer = threading.Timer(1.5, signal.pthread_kill, (main, signal.SIGINT))  # a real Ctrl-C
     timer.start()
     try:
         with pytest.raises(SweepInterrupted) as info:
-            fd.sweep(BASE, {"name": ["fault:hang"]}, repeats=2, workers=1)
+            # (the time limit only bounds the test should the interrupt be lost: it then
+            # fails, the runs ending `timeout`, instead of waiting for ever)
+            fd.sweep(BASE, {"name": ["fault:hang"]}, repeats=2, workers=1, timeout=60.0)
     finally:
         timer.cancel()
+        signal.signal(signal.SIGINT, previous)
     text = str(info.value)
     assert "not kept" in text and "resume" not in text and "saved" not in text
 
