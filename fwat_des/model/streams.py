@@ -202,25 +202,22 @@ class StreamBank:
         p_rows = pos[rows]
         for p in np.unique(p_rows).tolist():  # rows at one position: one 2-D copy (usually all)
             same = rows[p_rows == p]
-            keep = block - p
-            if self._pcg is not None:  # (k, rows) already, as the buffer is laid out
+            if self._pcg is not None:  # every row at once: (p, rows), as the buffer is laid out
                 drawn = self._pcg.doubles(same, p)
-                if keep:
-                    buf[:keep, same] = buf[p:, same]
-                buf[keep:, same] = drawn if self._scale is None else self._scale(drawn)
-                pos[same] = 0
-                continue
-            fresh = np.empty((len(same), p))
-            for k, r in enumerate(same.tolist()):
-                rng = rngs[r]
-                if rng is None:  # the row's generator: stream(seed, kind, *ids[r]), cheaply
-                    rng = rngs[r] = _generator(self._words[r])
-                self._raw(rng, fresh[k])
-            if self._scale is not None:
-                fresh = self._scale(fresh)
+            else:
+                fresh = np.empty((len(same), p))
+                for k, r in enumerate(same.tolist()):
+                    rng = rngs[r]
+                    if rng is None:  # the row's generator: stream(seed, kind, *ids[r]), cheaply
+                        rng = rngs[r] = _generator(self._words[r])
+                    self._raw(rng, fresh[k])
+                drawn = fresh.T
+            if self._scale is not None:  # (element-wise)
+                drawn = self._scale(drawn)
+            keep = block - p
             if keep:
                 buf[:keep, same] = buf[p:, same]
-            buf[keep:, same] = fresh.T
+            buf[keep:, same] = drawn
             pos[same] = 0
 
     def take(self, rows: np.ndarray, k: int | np.ndarray = 1) -> np.ndarray:
