@@ -10,6 +10,8 @@ from typing import Annotated, Any
 
 from pydantic import BaseModel, TypeAdapter
 
+from ..scenario.json_schema import scrub
+
 
 def toml_value(v: Any) -> str:
     """A default as it would be written in TOML."""
@@ -55,8 +57,6 @@ _NAMES = {
 
 def type_text(node: dict[str, Any]) -> str:
     """A JSON Schema node in words: ``number > 0, ≤ 1e+09``, ``list of [number, string]``."""
-    if "allOf" in node and len(node["allOf"]) == 1:  # (pydantic 2.6: a $ref with siblings)
-        node = {**{k: v for k, v in node.items() if k != "allOf"}, **node["allOf"][0]}
     if "$ref" in node:
         return _NAMES.get(node["$ref"].rsplit("/", 1)[-1], "table")
     if "const" in node:
@@ -96,7 +96,9 @@ def _bounds(node: dict[str, Any]) -> str:
 
 def field_type(field: Any, config: Any = None) -> str:
     """The words of one field's type and constraints (from its own JSON Schema)."""
-    node = TypeAdapter(Annotated[field.annotation, field], config=config).json_schema()
+    node = scrub(  # as the shipped schema: one form, whichever pydantic wrote it
+        TypeAdapter(Annotated[field.annotation, field], config=config).json_schema()
+    )
     node.pop("default", None)
     return type_text(node)
 
