@@ -9,8 +9,8 @@ import itertools
 import numpy as np
 import pandas as pd
 import pytest
+from test_plotting import three_graph_run  # the figures tests' scenario
 
-import fwat_des
 from fwat_des.output import plotting
 from fwat_des.output.figure_parts import (
     GRAPH_LABEL_GID,
@@ -22,27 +22,7 @@ from fwat_des.output.figure_parts import (
 
 def run(cycle_period: float, empty=()):
     """Three graphs in turn every ``cycle_period`` s, t in [0, 1.2], tf = 1."""
-    sc = fwat_des.load_scenario(
-        {
-            "name": "labels",
-            "seed": 5,
-            "time": {"tf": 1.0, "end": 1.2},
-            "agents": {"n": 4, "x0": {"uniform": [0.0, 1.0]}},
-            "protocol": {"law": "fwat", "eta": 3.0},
-            "sampling": {"period": 2e-3},
-            "topology": {
-                "graphs": {
-                    "G1": {"edges": [[0, 1], [0, 3], [2, 1]]},
-                    "G2": {"edges": [[0, 3], [2, 1], [2, 3]]},
-                    "G3": {"edges": [[1, 0], [0, 3], [3, 2]]},
-                },
-                "cycle": {"period": cycle_period, "order": ["G1", "G2", "G3"]},
-                "empty_intervals": [list(e) for e in empty],
-            },
-        },
-        warn=False,
-    )
-    return fwat_des.simulate(sc)
+    return three_graph_run(cycle_period, empty)
 
 
 def drawn(fig):

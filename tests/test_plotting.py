@@ -23,9 +23,17 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 @pytest.fixture(scope="module")
 def result():
     """Example-1 graphs on a short horizon, with an empty interval: switches, shading, tf."""
+    res = three_graph_run(0.25, empty=[(0.5, 0.6)], name="plot-test")
+    assert res.metrics["status"] == "ok"
+    return res
+
+
+def three_graph_run(cycle_period: float, empty=(), name: str = "labels"):
+    """Example 1's three graphs in turn every ``cycle_period`` s, t in [0, 1.2], tf = 1,
+    with the ``empty`` intervals."""
     sc = fwat_des.load_scenario(
         {
-            "name": "plot-test",
+            "name": name,
             "seed": 5,
             "time": {"tf": 1.0, "end": 1.2},
             "agents": {"n": 4, "x0": {"uniform": [0.0, 1.0]}},
@@ -37,15 +45,13 @@ def result():
                     "G2": {"edges": [[0, 3], [2, 1], [2, 3]]},
                     "G3": {"edges": [[1, 0], [0, 3], [3, 2]]},
                 },
-                "cycle": {"period": 0.25, "order": ["G1", "G2", "G3"]},
-                "empty_intervals": [[0.5, 0.6]],
+                "cycle": {"period": cycle_period, "order": ["G1", "G2", "G3"]},
+                "empty_intervals": [list(e) for e in empty],
             },
         },
         warn=False,
     )
-    res = fwat_des.simulate(sc)
-    assert res.metrics["status"] == "ok"
-    return res
+    return fwat_des.simulate(sc)
 
 
 def _states(values: np.ndarray, times: np.ndarray) -> pd.DataFrame:
