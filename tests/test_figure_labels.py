@@ -9,6 +9,7 @@ import itertools
 import numpy as np
 import pandas as pd
 import pytest
+from matplotlib.transforms import Bbox
 from test_plotting import three_graph_run  # the figures tests' scenario
 
 from fwat_des.output import plotting
@@ -17,6 +18,7 @@ from fwat_des.output.figure_parts import (
     MAX_SWITCH_LINES,
     event_list,
     graph_segments,
+    mark_texts,
 )
 
 
@@ -35,8 +37,11 @@ def graph_label_texts(ax):
     return [t for t in ax.texts if t.get_gid() == GRAPH_LABEL_GID]
 
 
-def mark_texts(ax, text):
-    return [t for t in ax.texts if t.get_text() == text]
+def mark_box(ax, renderer, sub="f"):
+    """The box around the mark t_sub (its t and its subscript, two texts)."""
+    texts = mark_texts(ax, sub)
+    assert [t.get_text() for t in texts] == ["t", sub]
+    return Bbox.union([t.get_window_extent(renderer) for t in texts])
 
 
 def texts_of(fig, predicate):
@@ -76,7 +81,7 @@ def test_the_graph_that_starts_is_named_at_each_switch():
         assert set(got) <= set(graph_segments(events))  # the others may be thinned out
         renderer = drawn(fig)
         boxes = [t.get_window_extent(renderer) for t in labels]
-        tf_box = mark_texts(ax, r"$t_f$")[0].get_window_extent(renderer)
+        tf_box = mark_box(ax, renderer)
         assert_apart([*boxes, tf_box])
         frame = ax.get_window_extent(renderer)
         for box in boxes:  # in the top margin, within the axes' width
@@ -137,8 +142,9 @@ def test_diverged_at_is_above_the_axes_clear_of_every_curve(kind, when):
     # curves are clipped to the axes: a text wholly above the axes' top cannot cover one
     assert box.y0 >= frame.y1
     [title] = texts_of(fig, lambda s: s == "a long-ish title")
-    others = [title, *mark_texts(ax, r"$t_f$"), *graph_label_texts(ax)]
-    assert_apart([box, *(t.get_window_extent(renderer) for t in others)])
+    others = [title, *graph_label_texts(ax)]
+    boxes = [t.get_window_extent(renderer) for t in others]
+    assert_apart([box, mark_box(ax, renderer), *boxes])
 
 
 def test_runs_overlaid_on_one_axes_are_labelled_once():

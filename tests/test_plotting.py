@@ -15,7 +15,7 @@ import pytest
 import fwat_des
 import fwat_des.output.metrics
 from fwat_des.output import formation_figures, plotting
-from fwat_des.output.figure_parts import empty_spans
+from fwat_des.output.figure_parts import empty_spans, mark_texts
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -83,7 +83,7 @@ def test_plot_states_draws_each_agent_and_the_markings(result):
     # tf: a dashed vertical line at 1.0, labelled t_f
     dashed = [ln for ln in ax.get_lines() if ln.get_linestyle() == "--"]
     assert any(np.allclose(ln.get_xdata(), 1.0) for ln in dashed)
-    assert any(t.get_text() == "$t_f$" for t in ax.texts)
+    assert [t.get_text() for t in mark_texts(ax, "f")] == ["t", "f"]
     # the empty interval [0.5, 0.6) is shaded
     spans = [p for p in ax.patches if p.get_label() == "no edges"]
     assert len(spans) == 1
@@ -151,7 +151,7 @@ def test_plot_into_a_subfigure_returns_the_figure_that_holds_it(result):
 
 def test_result_plot_dispatches_on_kind(result):
     fig = result.plot()
-    assert fig.axes[0].get_ylabel() == "$x_i(t)$"
+    assert fig.axes[0].get_ylabel() == "xᵢ(t)"
     assert fig.axes[0].get_yscale() == "linear"
     assert result.plot("disagreement").axes[0].get_yscale() == "log"
     with pytest.raises(ValueError, match="no figure 'phase'"):

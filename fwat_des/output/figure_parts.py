@@ -4,6 +4,7 @@ the legend and title."""
 
 from __future__ import annotations
 
+import functools
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -32,11 +33,14 @@ CHAR_EM = 0.7
 LAYOUT_SHARE = 0.75
 #: points between a switch line and its label, and at least between two labels
 LABEL_OFFSET, LABEL_GAP = 2.0, 3.0
-#: the font size of the t_f and t_1 marks above the axes, and their width in characters
-MARK_SIZE, MARK_CHARS = 11.0, 1.5
-#: points between the axes' top and the titles: over the marks (2 pt up, and their mathtext
-#: up to 1.6 em tall — matplotlib 3.8 draws "$t_f$" 13.5 pt tall at 11 pt, 3.11 less)
-TITLE_PAD = 2.0 + 1.8 * MARK_SIZE
+#: the t_f and t_1 marks above the axes: the font size of the t and of its subscript, the
+#: points from the axes' top to the t's baseline and down from there to the subscript's, their
+#: width in characters, and the gid prefix of their texts
+MARK_SIZE, SUB_SIZE, MARK_RISE, MARK_DROP, MARK_CHARS = 11.0, 8.0, 4.5, 3.0, 1.5
+MARK_GID = "fwat-mark-t_"
+#: points between the axes' top and the titles: over the marks (the t's baseline, and its
+#: ascender, at most a font size)
+TITLE_PAD = MARK_RISE + MARK_SIZE + 2.0
 
 SWITCH_COLOR = "0.55"
 EMPTY_COLOR = "0.88"
@@ -74,7 +78,9 @@ def new_figure(ax: Axes | None) -> tuple[Figure, Axes]:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=FIGSIZE, layout="constrained")
+    from .margins import MarginLayout
+
+    fig = Figure(figsize=FIGSIZE, layout=MarginLayout(top_pad=TITLE_PAD))
     FigureCanvasAgg(fig)
     return fig, fig.add_subplot()
 
@@ -114,24 +120,15 @@ def time_axis(
         ax.axvspan(a, b, color=EMPTY_COLOR, lw=0, zorder=0, label=label)
         label = None
 
-    marks = [(tf, r"$t_f$", "--")] + ([(t1, r"$t_1$", ":")] if t1 is not None else [])
+    marks = [(tf, "f", "--")] + ([(t1, "1", ":")] if t1 is not None else [])
     right = max(hi, tf)  # a run that stopped early (diverged) still shows where tf is
     if not right > lo:
         right = lo + 1.0
     if len(switches) <= MAX_SWITCH_LINES:
         graph_labels(ax, ev, lo, right, marks=[when for when, _, _ in marks])
-    for when, text, style in marks:
+    for when, sub, style in marks:
         ax.axvline(when, color=TF_COLOR, ls=style, lw=1.0, zorder=1.5)
-        ax.annotate(
-            text,
-            xy=(when, 1.0),
-            xycoords=xt,
-            xytext=(0, 2),
-            textcoords="offset points",
-            ha="center",
-            va="bottom",
-            fontsize=MARK_SIZE,
-        )
+        time_mark(ax, when, sub)
 
     for s, kind, _ in ev:
         if kind == "diverged":
@@ -141,10 +138,12 @@ def time_axis(
             text = f"diverged at t = {s:.4g} s"
             if text not in said:
                 text = f"{said}; {text}" if said else text
-                ax.set_title(text, loc="right", color=DIVERGED_COLOR, fontsize=9, pad=TITLE_PAD)
+                ax.set_title(
+                    text, loc="right", color=DIVERGED_COLOR, fontsize=9, pad=TITLE_PAD, y=1.0
+                )
 
     ax.set_xlim(lo, right)
-    ax.set_xlabel(r"time $t$ (s)")
+    ax.set_xlabel("time t (s)")
     if len(switches) > MAX_SWITCH_LINES:
         ax.text(
             0.99,
@@ -156,6 +155,27 @@ def time_axis(
             fontsize=7,
             color="0.4",
         )
+
+
+def time_mark(ax: Axes, when: float, sub: str) -> None:
+    """``t`` with the subscript ``sub`` (t_f, t_1), centred above the axes at x = ``when``: two
+    plain texts (with the gid ``MARK_GID + sub``), not mathtext, whose parser costs a figure
+    more than the rest of its text."""
+    common: dict[str, Any] = dict(
+        xy=(when, 1.0),
+        xycoords=ax.get_xaxis_transform(),
+        textcoords="offset points",
+        va="baseline",
+        fontstyle="italic",
+        gid=MARK_GID + sub,
+    )
+    ax.annotate("t", xytext=(0.5, MARK_RISE), ha="right", fontsize=MARK_SIZE, **common)
+    ax.annotate(sub, xytext=(0.5, MARK_RISE - MARK_DROP), ha="left", fontsize=SUB_SIZE, **common)
+
+
+def mark_texts(ax: Axes, sub: str) -> list[Any]:
+    """The texts of the mark ``t_sub`` (``"f"``, ``"1"``) drawn on ``ax`` by :func:`time_axis`."""
+    return [t for t in ax.texts if t.get_gid() == MARK_GID + sub]
 
 
 def graph_segments(ev: list[tuple[float, str, str]]) -> list[tuple[float, str]]:
@@ -241,6 +261,65 @@ def graph_labels(
         )
 
 
+#: what a log axis's mathtext tick label is written with in plain text
+_SUPERSCRIPT = str.maketrans("0123456789-−+", "⁰¹²³⁴⁵⁶⁷⁸⁹⁻⁻⁺")
+
+
+def plain_tick(label: str, *, minus: str = "\u2212") -> str:
+    """A log axis's mathtext tick label (``$\\mathdefault{2\\times10^{-3}}$``) as plain text
+    (``2×10⁻³``): drawn without the mathtext parser and its layout, which cost a figure more
+    than everything else in it. A label this does not know is returned as it is (mathtext
+    still draws it)."""
+    import re
+
+    if not (len(label) > 1 and label[0] == label[-1] == "$"):
+        return label
+    inner = label[1:-1]
+    if inner.startswith("\\mathdefault{") and inner.endswith("}"):
+        inner = inner[len("\\mathdefault{") : -1]
+    inner = inner.replace("\\times", "×")
+    inner = re.sub(r"\^\{?([-+]?\d+)\}?", lambda m: m.group(1).translate(_SUPERSCRIPT), inner)
+    if any(c in inner for c in "\\{}^_$"):
+        return label
+    return minus + inner[1:] if inner.startswith("-") else inner
+
+
+def plain_log_ticks(axis: Any) -> None:
+    """Label the log-scaled ``axis`` (``ax.xaxis``/``ax.yaxis``) as the log scale would, in plain
+    text (:func:`plain_tick`): the same ticks and the same labels, without mathtext. Formatters
+    other than the log scale's own (a user's) are left alone."""
+    from matplotlib.ticker import LogFormatterSciNotation
+
+    base = axis.get_transform().base
+    for formatter, setter in (
+        (axis.get_major_formatter(), axis.set_major_formatter),
+        (axis.get_minor_formatter(), axis.set_minor_formatter),
+    ):
+        if type(formatter) is LogFormatterSciNotation:
+            setter(
+                _plain_log_formatter()(
+                    base,
+                    labelOnlyBase=formatter.labelOnlyBase,
+                    minor_thresholds=formatter.minor_thresholds,
+                )
+            )
+
+
+@functools.cache
+def _plain_log_formatter() -> type:
+    """The log scale's formatter with :func:`plain_tick` labels (a class made once, when
+    matplotlib is first needed)."""
+    import matplotlib as mpl
+    from matplotlib.ticker import LogFormatterSciNotation
+
+    class PlainLogFormatter(LogFormatterSciNotation):
+        def __call__(self, x: float, pos: int | None = None) -> str:
+            minus = "\u2212" if mpl.rcParams["axes.unicode_minus"] else "-"
+            return plain_tick(super().__call__(x, pos), minus=minus)
+
+    return PlainLogFormatter
+
+
 def markers(t: Any) -> dict[str, Any]:
     """Dots on a line with few points (a run that diverged early), else nothing."""
     return {"marker": "o", "ms": 3.5} if len(t) < 30 else {}
@@ -278,7 +357,9 @@ def finish(ax: Axes, title: str | None, *, legend: bool, note: str | None = None
     ax.grid(True, which="major", color="0.92", lw=0.6)
     ax.set_axisbelow(True)
     if title:
-        ax.set_title(title, fontsize=10, loc="left", pad=TITLE_PAD)
+        # y given: matplotlib then does not look for tick labels above the axes (there are
+        # none) to lift the title over, which costs a tenth of drawing the figure
+        ax.set_title(title, fontsize=10, loc="left", pad=TITLE_PAD, y=1.0)
     if legend:
         handles, labels = ax.get_legend_handles_labels()
         unique = dict(zip(labels, handles, strict=True))  # one entry per label (overlaid runs)

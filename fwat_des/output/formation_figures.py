@@ -14,7 +14,16 @@ if TYPE_CHECKING:
     from ..scenario.schema import Scenario
 
 
-from .figure_parts import finish, markers, new_figure, reference_line, root_figure, t1_of, time_axis
+from .figure_parts import (
+    finish,
+    markers,
+    new_figure,
+    plain_log_ticks,
+    reference_line,
+    root_figure,
+    t1_of,
+    time_axis,
+)
 
 
 def _offsets(scenario: Scenario | None, n: int) -> Any:
@@ -126,6 +135,7 @@ def plot_displacement_error(
     d = err.to_numpy(dtype=float)
     floor = max(float(np.nanmax(d)) * 1e-16, 1e-300) if len(d) else 1e-16
     ax.set_yscale("log")
+    plain_log_ticks(ax.yaxis)
     ax.plot(t, np.maximum(d, floor), color="C0", lw=1.6, label="simulated", **markers(t))
     if reference is not None and {"hx", "hy"} <= set(reference.columns):
         ref = formation_error(reference, scenario)

@@ -18,6 +18,7 @@ from .figure_parts import (
     finish,
     markers,
     new_figure,
+    plain_log_ticks,
     reference_line,
     run_style,
     t1_of,
@@ -73,7 +74,7 @@ def plot_states(
         ref = reference.pivot(index="t", columns="agent", values=column).sort_index()
         reference_line(ax, ref.index.to_numpy(dtype=float), ref.to_numpy(dtype=float))
     time_axis(ax, t, events, tf, t1=t1_of(scenario))
-    ax.set_ylabel(ylabel or rf"${column}_i(t)$")
+    ax.set_ylabel(ylabel or f"{column}ᵢ(t)")
     finish(ax, title, legend=True, note=f"{n} agents" if n > MAX_LEGEND_AGENTS else None)
     return fig
 
@@ -127,6 +128,7 @@ def plot_disagreement(
     finite = np.isfinite(d)
     t, d = t[finite], d[finite]
     ax.set_yscale("log")
+    plain_log_ticks(ax.yaxis)
     top = float(d.max()) if len(d) else 0.0
     if top > 0:
         floor = max(top * 1e-16, float(np.finfo(float).tiny))
@@ -160,7 +162,7 @@ def plot_disagreement(
             color="0.3",
         )
     time_axis(ax, t, events, tf, t1=t1_of(scenario))
-    ax.set_ylabel(r"disagreement  max$_i\,x_i$ − min$_i\,x_i$")
+    ax.set_ylabel("disagreement  maxᵢ xᵢ − minᵢ xᵢ")
     finish(ax, title, legend=True)
     return fig
 
@@ -168,7 +170,7 @@ def plot_disagreement(
 def plot_velocity(states: pd.DataFrame, events: pd.DataFrame, **kw: Any) -> Figure:
     """v_i(t) for double integrators (paper Fig. 4b)."""
     kw.pop("reference", None)
-    return plot_states(states, events, column="v", ylabel=r"$v_i(t)$", **kw)
+    return plot_states(states, events, column="v", ylabel="vᵢ(t)", **kw)
 
 
 def plot_tracking(states: pd.DataFrame, events: pd.DataFrame, **kw: Any) -> Figure:
@@ -179,5 +181,5 @@ def plot_tracking(states: pd.DataFrame, events: pd.DataFrame, **kw: Any) -> Figu
         import numpy as np
 
         states = states.assign(e=np.hypot(states["ex"], states["ey"]))
-        return plot_states(states, events, column="e", ylabel=r"$\|e_i(t)\|$", **kw)
-    return plot_states(states, events, column="e", ylabel=r"$e_i(t) = v_i + \phi_{1,i}$", **kw)
+        return plot_states(states, events, column="e", ylabel="‖eᵢ(t)‖", **kw)
+    return plot_states(states, events, column="e", ylabel="eᵢ(t) = vᵢ + φ₁,ᵢ", **kw)

@@ -28,6 +28,7 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 
+from ..output.figure_parts import plain_log_ticks
 from .aggregate import RATES, axis_label, fmt_value, levels, metric_values, select, stats
 
 __all__ = ["draw", "figure_name", "plot_heatmap", "plot_lines"]
@@ -250,6 +251,7 @@ def plot_lines(
                     ax.fill_between(px, q1, q3, color=color, alpha=0.18, lw=0)
         if xlog:
             ax.set_xscale("symlog", linthresh=min((abs(v) for v in pos.values() if v), default=1.0))
+            plain_log_ticks(ax.xaxis)
         if not numeric:
             ax.set_xticks(list(pos.values()), [fmt_value(v) for v in xs], fontsize=7)
         ax.set_xlabel(axis_label(x, axis_names), fontsize=8)
@@ -268,6 +270,7 @@ def plot_lines(
     if log:
         for ax in axs[0]:
             ax.set_yscale("log")
+            plain_log_ticks(ax.yaxis)
     handles, labels = axs[0][0].get_legend_handles_labels()
     if handles:
         fig.legend(
