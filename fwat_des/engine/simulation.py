@@ -344,12 +344,12 @@ def simulate(
     wall = time.perf_counter()
     sim = Simulation(scenario, progress, engine)
     sim.run()
-    extra: dict[str, Any] = {"wall_time_s": time.perf_counter() - wall}
-    return build_result(sim, extra)
+    return build_result(sim, wall)
 
 
-def build_result(sim: Simulation, extra: dict[str, Any]) -> Result:
-    """The run's tables and metrics, once it has ended."""
+def build_result(sim: Simulation, wall: float) -> Result:
+    """The run's tables and metrics, once it has ended; ``wall``: the ``perf_counter`` when
+    the run began (``wall_time_s`` counts the engine's set-up, the run and these tables)."""
     sc = sim.scenario
     n = sc.agents.n
     rows = sim.rows_logged
@@ -381,7 +381,7 @@ def build_result(sim: Simulation, extra: dict[str, Any]) -> Result:
         lam2 = None  # only bounds are known (fwat_des.model.spectra): a metric is not a bound
     metrics["lambda2_min"] = lam2
     metrics["eta_bound"] = finite_or_none(1.0 / lam2**2) if lam2 else None
-    metrics.update(extra)
+    metrics["wall_time_s"] = time.perf_counter() - wall
     return Result(states, messages, events_df, metrics, sc)
 
 
