@@ -223,6 +223,10 @@ def bench_p5(runs, n=100, samples=1000, repeats=3):
 
 
 def bench_p6(n, samples, repeats):
+    """P6′: ``reference.sampled`` on the P1 run with zero delay ÷ its own floor, the same
+    sparse products and exponentials per sample in a bare loop (reference_floor.py)."""
+    from reference_floor import floor_seconds as reference_floor
+
     sc = p1_scenario(n, samples, messages=False)
     sync = fd.load_scenario(
         {**sc.to_dict(), "network": {"delay": {"model": "constant", "value": 0.0}}}, warn=False
@@ -234,14 +238,14 @@ def bench_p6(n, samples, repeats):
         fd.reference.sampled(sync)
         return time.perf_counter() - t
 
-    e, r = paired(lambda: engine_seconds(sync), reference_seconds, repeats)
+    r, f = paired(reference_seconds, lambda: reference_floor(sync, samples), repeats)
     return [
         row(
-            "P6",
-            f"reference.sampled vs engine, n = {n}",
-            f"{e / r:.0f}× faster",
-            "≥ 50×",
-            e / r >= 50,
+            "P6′",
+            f"reference.sampled ÷ its bare loop (the same products and exponentials), n = {n}",
+            f"{r / f:.2f} ({r:.3f} s vs {f:.3f} s)",
+            "≤ 1.5",
+            r / f <= 1.5,
         )
     ]
 
@@ -301,7 +305,7 @@ def main(argv=None) -> int:
         ),
         "P4": lambda: bench_p4(3 if q else 15),  # (a run is 40 ms: repeats are cheap)
         "P5": lambda: bench_p5(8 if q else 40, samples=300 if q else 1000, repeats=1 if q else 5),
-        "P6": lambda: bench_p6(1000, 300 if q else 4000, 3 if q else 5),  # P1, zero delay
+        "P6′": lambda: bench_p6(1000, 300 if q else 4000, 3 if q else 7),  # P1, zero delay
         "P7": lambda: bench_p7(1000, 1000 if q else 4000),
         "P8": lambda: bench_p8(3 if q else 5),
         "R1": lambda: bench_r1(3 if q else 7),
