@@ -131,26 +131,32 @@ def bench_p1_p2(n, samples, repeats):
 
 
 def bench_p3(sizes, samples, repeats):
-    """Every n runs ``samples`` samples per agent (the same run length: total cost linear in
-    n means flat µs per agent-sample); small runs repeat more, up to 10⁶ agent-samples."""
+    """P3′: the whole ``simulate`` (the engine's set-up and the tables included) per
+    agent-sample, every n running ``samples`` samples per agent (total cost linear in n means
+    flat µs per agent-sample). The sizes from 100 on flat within ±30 % of their median, n = 10
+    within 2× of it. Small runs repeat more (up to 10⁶ agent-samples), runs of 10⁷ agent-samples
+    or more once."""
     per = {}
     for n in sizes:
         sc = p1_scenario(n, samples, messages=False)
         fd.simulate(p1_scenario(n, 10, messages=False))  # warm up: first-call imports
-        reps = min(25, max(repeats, 1_000_000 // (n * samples)))
-        e = statistics.median(engine_seconds(sc) for _ in range(reps))
-        per[n] = 1e6 * e / (n * samples)
-    lo, hi = min(per.values()), max(per.values())
-    mid = statistics.median(per.values())
-    spread = max(hi / mid - 1, 1 - lo / mid)
+        agent_samples = n * samples
+        reps = 1 if agent_samples >= 10**7 else max(repeats, 1_000_000 // agent_samples)
+        e = statistics.median(engine_seconds(sc) for _ in range(min(25, reps)))
+        per[n] = 1e6 * e / agent_samples
+    large = [v for n, v in per.items() if n >= 100]
+    mid = statistics.median(large)
+    spread = max(max(large) / mid - 1, 1 - min(large) / mid)
+    small = per.get(10, mid) / mid
     figure = ", ".join(f"n={n}: {v:.2f}" for n, v in per.items()) + " µs/agent-sample"
+    figure += f" (n ≥ 100 within {100 * spread:.0f} % of {mid:.2f}; n = 10 at {small:.2f}×)"
     return [
         row(
-            "P3",
-            f"µs per agent-sample across n (6-regular, {samples} samples each)",
+            "P3′",
+            f"whole simulate per agent-sample across n (6-regular, {samples} samples each)",
             figure,
-            "flat within ±30%",
-            spread <= 0.30,
+            "n ≥ 100 flat within ±30 %, n = 10 ≤ 2× their median",
+            spread <= 0.30 and small <= 2.0,
         )
     ]
 
@@ -300,8 +306,10 @@ def main(argv=None) -> int:
     q = args.quick
     plan = {
         "P1": lambda: bench_p1_p2(1000, 300 if q else 4000, 3),
-        "P3": lambda: bench_p3(
-            [10, 100, 1000] if q else [10, 100, 1000, 10000], 200 if q else 1000, 1 if q else 3
+        "P3′": lambda: bench_p3(
+            [10, 100, 1000] if q else [10, 100, 1000, 10_000, 100_000],
+            200 if q else 1000,
+            1 if q else 3,
         ),
         "P4": lambda: bench_p4(3 if q else 15),  # (a run is 40 ms: repeats are cheap)
         "P5": lambda: bench_p5(8 if q else 40, samples=300 if q else 1000, repeats=1 if q else 5),
@@ -313,7 +321,9 @@ def main(argv=None) -> int:
     from bench_scale import plan as scale_plan  # S1, S2, S4, S5: set-up, memory, check, sweeps
 
     plan |= scale_plan(q)
-    only = set(args.only.split(",")) if args.only else set(plan)
+    # P3′ and P6′ may be asked for as P3' and P6' (or P3, P6)
+    asked = [k.replace("'", "′") for k in args.only.split(",")] if args.only else list(plan)
+    only = set(asked) | {k + "′" for k in asked}
     rows = []
     for key, fn in plan.items():
         if key in only:

@@ -7,12 +7,13 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import BASE
+from conftest import BASE, make_scenario
 
 import fwat_des as fd
 from fwat_des.engine.agent import sample_times
 from fwat_des.engine.network import Network
 from fwat_des.engine.simulation import Simulation
+from fwat_des.model import streams as streams_module
 from fwat_des.model.links import DELAYS
 from fwat_des.model.streams import KINDS, BufferedDraws, StreamBank, seed_words, stream
 from fwat_des.scenario.initial import initial_states
@@ -157,12 +158,15 @@ def _uniform(r, out):
     ids=["uniform", "uniform-pcg-rows", "exponential", "normal"],
 )
 @pytest.mark.parametrize("block", [2, 7, 256])
-def test_stream_bank_hands_out_what_each_stream_would(raw, vectorised, block):
+def test_stream_bank_hands_out_what_each_stream_would(raw, vectorised, block, monkeypatch):
     """Rows asked for 0–3 draws at a time, in random subsets, get exactly the values a
     BufferedDraws on ``stream(seed, kind, *ids)`` hands out, whatever the block size — also
-    when the bank steps the uniform streams itself (``uniform=True``)."""
+    when the bank steps the uniform streams itself (``uniform=True``, which it does from
+    ``PCG_ROWS_FROM`` rows on: here from any number)."""
     ids = np.array([[0, 1], [5, 7], [999, 3], [0, 0], [2**31, 17]])
+    monkeypatch.setattr(streams_module, "PCG_ROWS_FROM", 0 if vectorised else 10**9)
     bank = StreamBank(3, "loss", ids, raw, block=block, uniform=vectorised)
+    assert (bank._pcg is not None) == vectorised
 
     def sample(rng, size):
         out = np.empty(size)
@@ -219,3 +223,30 @@ def test_uniform_initial_states_are_each_agents_own_stream(key, dim):
     got = _draw(spec, key, 11, 300, dim)
     want = np.array([stream(11, key, i).uniform(-2.5, 7.0, size=dim) for i in range(300)])
     assert got.tobytes() == (want[:, 0] if dim == 1 else want).tobytes()
+
+
+@pytest.mark.parametrize(
+    "loss",
+    [
+        {"model": "bernoulli", "p": 0.2},
+        {"model": "gilbert_elliott", "p_gb": 0.1, "p_bg": 0.3, "loss_good": 0.02, "loss_bad": 0.6},
+    ],
+)
+@pytest.mark.parametrize("engine", ["auto", "agents"])
+def test_a_run_is_the_same_whether_the_links_streams_are_stepped_in_numpy(
+    loss, engine, monkeypatch
+):
+    """Large networks step their links' uniform streams in numpy (PCG64Rows), small ones
+    through a Generator per link: forced either way, the same run gives the same tables."""
+    sc = make_scenario(
+        {"time.end": 0.4},
+        network={"delay": {"model": "uniform", "low": 0.0, "high": 0.003}, "loss": loss},
+    )
+    runs = []
+    for rows_from in (0, 10**9):  # every bank stepped in numpy; none
+        monkeypatch.setattr(streams_module, "PCG_ROWS_FROM", rows_from)
+        runs.append(fd.simulate(sc, engine=engine))
+    stepped, per_link = runs
+    assert len(stepped.messages) > 1000 and (stepped.messages["status"] == "lost").any()
+    pd.testing.assert_frame_equal(stepped.messages, per_link.messages)
+    pd.testing.assert_frame_equal(stepped.states, per_link.states)

@@ -171,6 +171,15 @@ def streams(seed: int, kind: str, ids) -> list[np.random.Generator]:
     return [_generator(w) for w in seed_words(seed, kind, ids)]
 
 
+#: from this many rows on, a bank of uniform draws steps the streams itself (PCG64Rows, about
+#: 15 numpy operations a value over every row) rather than through a Generator per row (5 µs
+#: and 776 bytes each to create, a Python call a row at every refill). Measured here, a
+#: refill of all rows: 60 rows 1 ms per row vs 25 ms stepped, 6 000 rows 93 vs 134 ms,
+#: 60 000 rows 550 vs 740 ms (after 1.4 s creating the generators), 600 000 rows 1.7 s
+#: (after 8.6 s) vs 0.9 s. The values are the same either way (tests/test_randomness.py).
+PCG_ROWS_FROM = 2**15
+
+
 class StreamBank:
     """The buffered draws of many streams of one kind (``stream(seed, kind, *ids[r])`` for
     row r), handed out to many rows at once: ``raw(rng, out)`` draws, ``scale`` (optional)
@@ -187,8 +196,10 @@ class StreamBank:
         self._words = seed_words(seed, kind, ids)
         self._rngs: list[np.random.Generator | None] = [None] * len(ids)
         self._raw = raw  # raw(rng, out): fill ``out`` with the stream's next draws
-        # uniform: raw is Generator.random, drawn for every row at once (no Generator objects)
-        self._pcg = PCG64Rows(self._words) if uniform else None
+        # uniform: raw is Generator.random, so that many rows can be drawn at once with no
+        # Generator objects (:data:`PCG_ROWS_FROM`)
+        stepped = uniform and len(ids) >= PCG_ROWS_FROM
+        self._pcg = PCG64Rows(self._words) if stepped else None
         self._scale = scale  # element-wise map of raw draws to values, or None
         self.block = block
         # values × rows: rows drawn from together (links sending at one instant) sit side by
