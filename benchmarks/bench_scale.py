@@ -66,19 +66,26 @@ def bench_s1(n: int) -> list[dict]:
 def bench_s2(n: int, samples: int) -> list[dict]:
     """Peak RSS per agent (log every 100, messages off), less the states table and the
     interpreter with its imports."""
+    # VmHWM: the child's own peak RSS (ru_maxrss of a child can carry the parent's peak over
+    # its exec on Linux: after S1, 1 GB that the child never had)
     got = _child(
         f"""
-        import json, resource, sys
+        import json, sys
         sys.path.insert(0, "benchmarks")
         import fwat_des as fd
         from bench_engine import p1_scenario
+
+        def peak_rss():
+            status = open("/proc/self/status").read()
+            return int(status.split("VmHWM:")[1].split()[0]) * 1024
+
         sc = p1_scenario(10, 2, messages=False)
         fd.simulate(sc)  # every import a run makes, before the baseline
-        base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+        base = peak_rss()
         sc = fd.load_scenario(p1_scenario({n}, {samples}, messages=False), {{"log.every": 100}},
                               warn=False)
         res = fd.simulate(sc)
-        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+        peak = peak_rss()
         table = int(res.states.memory_usage(index=False, deep=True).sum())
         print(json.dumps({{"base": base, "peak": peak, "table": table}}))
         """

@@ -213,14 +213,28 @@ def test_the_cases_run_both_of_the_scalar_engines_steps():
     assert {c: step(c) for c in plain} == dict.fromkeys(plain, "step")
 
 
+@pytest.mark.parametrize("most", [None, 1])  # 16 instants a block; one (as at 10⁵ agents)
 @pytest.mark.parametrize(
     "case", ["example1-delay-loss-drop", "switching-ge-overrides-max-age", "diverges-delay-loss"]
 )
-def test_short_blocks_give_the_same_results(monkeypatch, case):
-    """The scalar engine's network worked out 16 instants at a time (many more block edges,
-    messages arriving in a later block than they were sent in): still the agents engine's."""
+def test_short_blocks_give_the_same_results(monkeypatch, case, most):
+    """The scalar engine's network worked out 16 instants at a time, or one (many more block
+    edges, messages arriving in a later block than they were sent in): still the agents
+    engine's."""
     monkeypatch.setattr(schedule_fronts.ScheduledNetwork, "BLOCK_MESSAGES", 1)
+    if most is not None:
+        monkeypatch.setattr(schedule_fronts.ScheduledNetwork, "BLOCK_MESSAGES_MAX", most)
+        blocks = []
+        block = schedule_fronts.ScheduledNetwork._block
+
+        def spy(self):
+            block(self)
+            blocks.append(self.k1 - self.k0)
+
+        monkeypatch.setattr(schedule_fronts.ScheduledNetwork, "_block", spy)
     assert_same_results(make_scenario(**CASES[case]))
+    if most is not None:
+        assert blocks and set(blocks) == {1}
 
 
 def test_wide_arrival_spread_takes_the_one_by_one_path(monkeypatch):

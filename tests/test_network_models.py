@@ -285,3 +285,31 @@ def test_a_trace_in_a_link_override_is_checked_under_its_own_path(tmp_path):
         {"src": 0, "dst": 1, "delay": {"model": "trace", "path": str(tmp_path / "x.csv")}}
     ]
     assert [p for p, _ in errors_of(data)] == ["network.links.0.delay.path"]
+
+
+def test_the_link_index_numbers_links_as_their_sorted_pairs():
+    """The links' numbering, looked up one pair or many at once, against a dict of the sorted
+    pairs; pairs that are not links (or not agents) are −1, None, KeyError, not in."""
+    from fwat_des.engine.cohorts.banks import LinkIndex
+
+    n = 7
+    rng = np.random.default_rng(3)
+    pairs = sorted({(int(i), int(j)) for i, j in rng.integers(0, n, size=(30, 2)) if i != j})
+    index = LinkIndex(np.array(pairs, dtype=np.int64), n)
+    want = {p: k for k, p in enumerate(pairs)}
+    every = [(i, j) for i in range(-1, n + 1) for j in range(-1, n + 1)]
+    got = index.ids([i for i, _ in every], [j for _, j in every])
+    assert got.tolist() == [want.get(p, -1) for p in every]
+    for p in every:
+        assert index.get(p) == want.get(p) and (p in index) == (p in want)
+        if p not in want:
+            with pytest.raises(KeyError):
+                index[p]
+    edges = [(0, 1), (2, 3), (6, 5)]
+    assert index.both_ways(edges) == [
+        want[p] for i, j in edges for p in ((i, j), (j, i)) if p in want
+    ]
+    assert len(index) == len(pairs)
+    with pytest.raises(ValueError, match="sorted"):
+        LinkIndex(np.array(pairs[::-1], dtype=np.int64), n)
+    assert LinkIndex(np.zeros((0, 2), dtype=np.int64), n).ids([0], [1]).tolist() == [-1]

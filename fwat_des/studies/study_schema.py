@@ -207,7 +207,7 @@ COLUMN_DOCS: dict[str, str] = {
     "messages_in_flight": "Messages still travelling at the end of the run.",
     "lambda2_min": "λ̄2: the smallest λ2 over the schedule's non-empty graphs.",
     "eta_bound": "1/λ̄2²: the bound on η above which fwat reaches consensus at tf (ideal network).",
-    "wall_time_s": "Wall-clock seconds the run took: its set-up, the run and its tables and metrics.",
+    "wall_time_s": "Wall-clock seconds the run took: its set-up, the run, its tables and metrics.",
     "divergence_rate": "(figures and tables) the share of runs that diverged, failed runs "
     "left out.",
     "failure_rate": "(figures and tables) the share of runs that failed, crashed or timed out.",

@@ -79,6 +79,54 @@ def _link_models(kind: str, cls: Any, spec: Any, seed: int, pairs: np.ndarray) -
 BANK_VALUES = 2**23
 
 
+class LinkIndex:
+    """The numbers of the directed links ``(i, j)`` among ``n`` agents: link k is the k-th
+    smallest key ``i·n + j``. Looked up by pair (``index[(i, j)]``, ``get``, ``in``) or many
+    pairs at once (:meth:`ids`); 8 bytes a link (a dict of tuples was about 170 at 10⁵
+    agents)."""
+
+    __slots__ = ("keys", "n")
+
+    def __init__(self, pairs: np.ndarray, n: int):
+        self.n = max(int(n), 1)
+        self.keys = pairs[:, 0] * self.n + pairs[:, 1]
+        if len(self.keys) > 1 and not (np.diff(self.keys) > 0).all():
+            raise ValueError("the links must be given sorted by (i, j), each once")
+
+    def __len__(self) -> int:
+        return len(self.keys)
+
+    def ids(self, src: Any, dst: Any) -> np.ndarray:
+        """The number of each link ``(src[k], dst[k])``, −1 where it is not a link."""
+        src, dst = np.asarray(src, dtype=np.int64), np.asarray(dst, dtype=np.int64)
+        if not len(self.keys):
+            return np.full(src.shape, -1, dtype=np.int64)
+        q = src * self.n + dst
+        pos = np.minimum(np.searchsorted(self.keys, q), len(self.keys) - 1)
+        found = (self.keys[pos] == q) & (src >= 0) & (dst >= 0) & (dst < self.n)
+        return np.where(found, pos, -1)
+
+    def both_ways(self, edges: Any) -> list[int]:
+        """The links ``(i, j)`` then ``(j, i)`` of each edge, those that are links."""
+        e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+        ids = self.ids(np.column_stack([e[:, 0], e[:, 1]]), np.column_stack([e[:, 1], e[:, 0]]))
+        ids = ids.ravel()
+        return ids[ids >= 0].tolist()
+
+    def get(self, pair: tuple[int, int], default: Any = None) -> Any:
+        k = int(self.ids([pair[0]], [pair[1]])[0])
+        return default if k < 0 else k
+
+    def __getitem__(self, pair: tuple[int, int]) -> int:
+        k = self.get(pair)
+        if k is None:
+            raise KeyError(pair)
+        return k
+
+    def __contains__(self, pair: object) -> bool:
+        return isinstance(pair, tuple) and self.get(pair) is not None
+
+
 def bank_block(rows: int, draws_needed: int) -> int:
     """Values per row: up to 256, fewer for very many rows or short runs (speed only)."""
     return max(2, min(256, BANK_VALUES // max(rows, 1), draws_needed))
@@ -88,11 +136,12 @@ class LinkBanks:
     """Every directed link of the schedule's graphs, numbered, with its delay and loss models
     (banks of its streams' draws, :class:`fwat_des.model.streams.StreamBank`) and its outages."""
 
-    def __init__(self, sc: Scenario, pairs: list[tuple[int, int]], samples_per_agent: int):
+    def __init__(self, sc: Scenario, pairs: Any, samples_per_agent: int):
+        """``pairs``: the directed links ``(i, j)``, sorted (:func:`.schedule.directed_pairs`)."""
         self.n_links = L = len(pairs)
-        arr = np.array(pairs, dtype=np.int64).reshape(L, 2)
+        arr = np.asarray(pairs, dtype=np.int64).reshape(L, 2)
         self.src, self.dst = arr[:, 0].copy(), arr[:, 1].copy()
-        self.index = {p: k for k, p in enumerate(pairs)}
+        self.index = LinkIndex(arr, sc.agents.n)
         net = sc.network
         # outages: (start, end, links or None for all)
         self.outages = [

@@ -148,7 +148,7 @@ class VectorMessageLog:
 class VectorNetwork(LinkBanks):
     """:class:`LinkBanks`, with every link's state in arrays and its messages in chunks."""
 
-    def __init__(self, sc: Scenario, pairs: list[tuple[int, int]], samples_per_agent: int):
+    def __init__(self, sc: Scenario, pairs: np.ndarray, samples_per_agent: int):
         super().__init__(sc, pairs, samples_per_agent)
         L = self.n_links
         net = sc.network
@@ -251,7 +251,7 @@ class VectorNetwork(LinkBanks):
     def remove_edges(self, edges: list[tuple[int, int]], t_ns: int) -> None:
         """The undirected edges ``edges`` disappear at ``t_ns``."""
         self.deliver(t_ns, inclusive=False)
-        links = [self.index[p] for i, j in edges for p in ((i, j), (j, i)) if p in self.index]
+        links = self.index.both_ways(edges)
         if not links:
             return
         gone = np.array(links, dtype=np.int64)

@@ -33,6 +33,7 @@ The semantics are :mod:`fwat_des.engine.network`'s, message by message (read its
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -59,9 +60,13 @@ class Schedule:
     """
 
     #: messages worked out at a time, about: a block has BLOCK_MIN to BLOCK_MAX instants
-    #: (fewer at a topology switch and at the end). Speed only; small blocks stay in cache
+    #: (fewer at a topology switch and at the end), and fewer than BLOCK_MIN where that many
+    #: would be more than BLOCK_MESSAGES_MAX messages (down to one instant: 6·10⁵ messages at
+    #: 10⁵ agents of degree 6, where 16 instants held 1 GB of block arrays at once). Speed and
+    #: memory only; small blocks stay in cache
     BLOCK_MESSAGES = 2**14
     BLOCK_MIN, BLOCK_MAX = 16, 1024
+    BLOCK_MESSAGES_MAX = 2**18
 
     def __init__(self, sc, topology, t0_ns: int, h_ns: int, end_ns: int, *, sends: bool):
         self.topology = topology
@@ -121,8 +126,7 @@ class Schedule:
     def remove_edges(self, edges: list[tuple[int, int]], t_ns: int) -> None:
         """The undirected edges ``edges`` disappear at ``t_ns`` (between two blocks)."""
         self._settle()
-        ids = self.link_id
-        gone = [ids[p] for i, j in edges for p in ((i, j), (j, i)) if p in ids]
+        gone = self.link_id.both_ways(edges)
         if not gone:
             return
         gone_a = np.array(gone, dtype=np.int64)
@@ -179,8 +183,9 @@ class Schedule:
         seg_k = topo.segment_index(t_first)
         stop = topo.segments[seg_k].stop_ns
         links = self._send_order(topo.neighbours_of_segment(seg_k)) if self.sends else NO_IDS
-        size = self.BLOCK_MESSAGES // max(len(links), 1)
-        size = max(self.BLOCK_MIN, min(self.BLOCK_MAX, size))
+        per = max(len(links), 1)
+        least = max(1, min(self.BLOCK_MIN, self.BLOCK_MESSAGES_MAX // per))
+        size = max(least, min(self.BLOCK_MAX, self.BLOCK_MESSAGES // per))
         k1 = max(min(self.instants, k0 + size, -((t0 - stop) // h)), k0 + 1)
         self.k0, self.k1 = k0, k1
         B = k1 - k0
@@ -213,9 +218,7 @@ class Schedule:
         """The links of one graph's neighbour lists in send order (sender, then neighbour)."""
         links = self._sends.get(id(adj))
         if links is None:
-            ids = self.link_id
-            links = np.array([ids[(i, j)] for i, nbrs in enumerate(adj) for j in nbrs], np.int64)
-            self._sends[id(adj)] = links
+            links = self._sends[id(adj)] = self.link_id.ids(*neighbour_pairs(adj))
         return links
 
     def _send(self, links: np.ndarray, k0: int, t: np.ndarray) -> np.ndarray:
@@ -290,18 +293,27 @@ class Schedule:
             self.log.settle(ids if self.log.record else None, new, len(ids))
 
 
-def directed_pairs(topology) -> list[tuple[int, int]]:
-    """Every directed link of the graphs the schedule uses, sorted: the links' numbering.
-    (Sorted and made unique in numpy, as the keys ``i·n + j``: a set of 6·10⁵ tuples and its
-    sort took 3 s at 10⁵ agents.)"""
+def directed_pairs(topology) -> np.ndarray:
+    """Every directed link of the graphs the schedule uses, sorted, as rows ``(i, j)`` of an
+    int64 array: the links' numbering. (Sorted and made unique in numpy, as the keys
+    ``i·n + j``: a set of 6·10⁵ tuples and its sort took 3 s at 10⁵ agents.)"""
     n = max(topology.n, 1)
     edges = [np.array(list(topology.graphs[g]), dtype=np.int64) for g in topology.used_graphs]
     edges = [e.reshape(-1, 2) for e in edges if e.size]
     if not edges:
-        return []
+        return np.zeros((0, 2), dtype=np.int64)
     e = np.concatenate(edges)
     keys = np.unique(np.concatenate([e[:, 0] * n + e[:, 1], e[:, 1] * n + e[:, 0]]))
-    return list(zip((keys // n).tolist(), (keys % n).tolist(), strict=True))
+    return np.column_stack([keys // n, keys % n])
+
+
+def neighbour_pairs(adj: list[list[int]]) -> tuple[np.ndarray, np.ndarray]:
+    """The links ``(i, j)`` of neighbour lists, in their order (sender, then neighbour), as
+    the arrays of their senders and receivers."""
+    deg = np.fromiter(map(len, adj), dtype=np.int64, count=len(adj))
+    src = np.repeat(np.arange(len(adj), dtype=np.int64), deg)
+    dst = np.fromiter(itertools.chain.from_iterable(adj), dtype=np.int64, count=int(deg.sum()))
+    return src, dst
 
 
 def verdicts_of(arrived):

@@ -38,7 +38,7 @@ from ...model.streams import StreamBank
 from .banks import bank_block
 from .base import Joining
 from .network_vec import VectorNetwork
-from .schedule import directed_pairs
+from .schedule import directed_pairs, neighbour_pairs
 from .schedule_fronts import ScheduledVectorNetwork
 
 if TYPE_CHECKING:
@@ -59,12 +59,14 @@ class _Neighbourhood:
         self.nb = np.repeat(np.arange(n, dtype=np.int64)[:, None], k, axis=1)
         self.out_link = np.full((n, k), -1, dtype=np.int64)
         self.in_link = np.full((n, k), -1, dtype=np.int64)
-        index = net.index
-        for i, row in enumerate(adj):
-            for c, j in enumerate(row):
-                self.nb[i, c] = j
-                self.out_link[i, c] = index[(i, j)]
-                self.in_link[i, c] = index[(j, i)]
+        # each agent's neighbours in its row, in their order (column c: its c-th neighbour)
+        src, dst = neighbour_pairs(adj)
+        col = np.arange(len(src), dtype=np.int64) - np.repeat(
+            np.cumsum(self.deg) - self.deg, self.deg
+        )
+        self.nb[src, col] = dst
+        self.out_link[src, col] = net.index.ids(src, dst)
+        self.in_link[src, col] = net.index.ids(dst, src)
         self.ok = np.arange(k)[None, :] < self.deg[:, None]
         self._all = np.arange(n, dtype=np.int64)
         self._full = _Members(self, None)
