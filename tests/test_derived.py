@@ -95,4 +95,6 @@ def test_directed_pairs_are_every_used_graphs_links_sorted():
     }
     sc = fd.load_scenario(EXAMPLE, {"topology": topology}, warn=False)
     want = sorted({(0, 1), (1, 0), (1, 2), (2, 1), (0, 3), (3, 0), (2, 3), (3, 2)})
-    assert directed_pairs(derived.topology_of(sc)) == want
+    pairs = directed_pairs(derived.topology_of(sc))
+    assert pairs.dtype == np.int64 and pairs.shape == (len(want), 2)
+    assert [tuple(p) for p in pairs.tolist()] == want

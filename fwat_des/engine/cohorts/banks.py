@@ -75,8 +75,11 @@ def _link_models(kind: str, cls: Any, spec: Any, seed: int, pairs: np.ndarray) -
     ]
 
 
-#: values buffered in one bank, over all its rows (≈ 64 MB of doubles)
-BANK_VALUES = 2**23
+#: values buffered in one bank, over all its rows (≈ 16 MB of doubles): at 10⁵ agents of
+#: degree 6, 3 a link (13 held 1.2 KB an agent in two banks, and as much again while refilled).
+#: Banks that many rows long step their streams in numpy, at a cost per value whatever the
+#: block, so that a short block costs no speed
+BANK_VALUES = 2**21
 
 
 class LinkIndex:
