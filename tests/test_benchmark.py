@@ -26,9 +26,9 @@ def _run(tmp_path, *args):
 
 
 def test_quick_benchmark_rows_print_a_table(tmp_path):
-    stdout, data = _run(tmp_path, "--only", "P4,P8")
+    stdout, data = _run(tmp_path, "--only", "P4,P6',P8")  # P6' asks for row P6′
     ids = [r["id"] for r in data["rows"]]
-    assert ids == ["P4", "P4-ref", "P8"]
+    assert ids == ["P4", "P4-ref", "P6′", "P8"]
     for r in data["rows"]:
         assert {"measure", "figure", "target", "pass"} <= set(r)
         assert r["id"] in stdout and r["target"] in stdout
@@ -38,7 +38,7 @@ def test_quick_benchmark_rows_print_a_table(tmp_path):
 def test_quick_benchmark_every_row(tmp_path):
     _stdout, data = _run(tmp_path)
     ids = {r["id"] for r in data["rows"]}
-    assert {"P1", "P2", "P2-mem", "P3", "P4", "P5", "P6", "P7", "P8", "R1", "R1-imp"} <= ids
+    assert {"P1", "P2", "P2-mem", "P3′", "P4", "P5", "P6′", "P7", "P8", "R1", "R1-imp"} <= ids
     assert {"S1", "S2", "S4", "S5"} <= ids  # the scale rows (benchmarks/bench_scale.py)
 
 
