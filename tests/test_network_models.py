@@ -310,6 +310,12 @@ def test_the_link_index_numbers_links_as_their_sorted_pairs():
         want[p] for i, j in edges for p in ((i, j), (j, i)) if p in want
     ]
     assert len(index) == len(pairs)
+    assert index.require([p[0] for p in pairs], [p[1] for p in pairs]).tolist() == list(
+        range(len(pairs))
+    )
+    missing = next(p for p in every if p not in want)
+    with pytest.raises(KeyError, match=str(missing).replace("(", r"\(").replace(")", r"\)")):
+        index.require([pairs[0][0], missing[0]], [pairs[0][1], missing[1]])
     with pytest.raises(ValueError, match="sorted"):
         LinkIndex(np.array(pairs[::-1], dtype=np.int64), n)
     assert LinkIndex(np.zeros((0, 2), dtype=np.int64), n).ids([0], [1]).tolist() == [-1]

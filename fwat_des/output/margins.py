@@ -64,9 +64,9 @@ def margins(ax: Any, renderer: Any, px_per_pt: float, top_pad: float) -> tuple[f
             return 0.0, 0.0
         return max(b.width for b in boxes) / px_per_pt, max(b.height for b in boxes) / px_per_pt
 
-    def tick_room(axis: Any, which: str) -> float:
-        """Points from the axes' edge to the far side of the tick labels that are drawn."""
-        w, h = size(drawn_labels(axis))
+    def tick_room(axis: Any, which: str, labels: list[Any]) -> float:
+        """Points from the axes' edge to the far side of ``axis``'s drawn tick ``labels``."""
+        w, h = size(labels)
         if not w:
             return 0.0
         ticks = axis.get_major_ticks()
@@ -79,8 +79,9 @@ def margins(ax: Any, renderer: Any, px_per_pt: float, top_pad: float) -> tuple[f
         extent = w if which == "y" else h  # the y label is turned 90°
         return extent + axis.labelpad if extent else 0.0
 
-    left = EDGE_PAD + tick_room(ax.yaxis, "y") + label_room(ax.yaxis, "y")
-    bottom = EDGE_PAD + tick_room(ax.xaxis, "x") + label_room(ax.xaxis, "x")
+    x_labels = drawn_labels(ax.xaxis)
+    left = EDGE_PAD + tick_room(ax.yaxis, "y", drawn_labels(ax.yaxis)) + label_room(ax.yaxis, "y")
+    bottom = EDGE_PAD + tick_room(ax.xaxis, "x", x_labels) + label_room(ax.xaxis, "x")
 
     # the three titles (centre, left, right): matplotlib has a getter for their strings only
     titles = [ax.title, getattr(ax, "_left_title", ax.title), getattr(ax, "_right_title", ax.title)]
@@ -88,8 +89,9 @@ def margins(ax: Any, renderer: Any, px_per_pt: float, top_pad: float) -> tuple[f
     offset_h = size([ax.yaxis.get_offset_text()])[1]
     top = EDGE_PAD + max(top_pad + title_h if title_h else top_pad, offset_h + 3.0)
 
-    # the right edge: an outside legend, else half the last x tick label (centred on it)
-    right = EDGE_PAD + 0.5 * size(drawn_labels(ax.xaxis))[0]
+    # the right edge: an outside legend, else half an x tick label (the last is centred on
+    # it; the widest is taken)
+    right = EDGE_PAD + 0.5 * size(x_labels)[0]
     legend = ax.get_legend()
     if legend is not None and legend.get_visible() and outside(legend):
         axes_w = ax.get_position().width * ax.figure.get_figwidth() * 72.0

@@ -109,6 +109,15 @@ class LinkIndex:
         found = (self.keys[pos] == q) & (src >= 0) & (dst >= 0) & (dst < self.n)
         return np.where(found, pos, -1)
 
+    def require(self, src: Any, dst: Any) -> np.ndarray:
+        """:meth:`ids` of pairs that must all be links (KeyError naming the first that is not)."""
+        ids = self.ids(src, dst)
+        missing = np.flatnonzero(ids < 0)
+        if len(missing):
+            k = int(missing[0])
+            raise KeyError((int(np.ravel(src)[k]), int(np.ravel(dst)[k])))
+        return ids
+
     def both_ways(self, edges: Any) -> list[int]:
         """The links ``(i, j)`` then ``(j, i)`` of each edge, those that are links."""
         e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)

@@ -218,7 +218,7 @@ class Schedule:
         """The links of one graph's neighbour lists in send order (sender, then neighbour)."""
         links = self._sends.get(id(adj))
         if links is None:
-            links = self._sends[id(adj)] = self.link_id.ids(*neighbour_pairs(adj))
+            links = self._sends[id(adj)] = self.link_id.require(*neighbour_pairs(adj))
         return links
 
     def _send(self, links: np.ndarray, k0: int, t: np.ndarray) -> np.ndarray:

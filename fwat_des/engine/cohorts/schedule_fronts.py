@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from .schedule import NO_IDS, Schedule
+from .schedule import NO_IDS, Schedule, neighbour_pairs
 
 
 class ScheduledNetwork(Schedule):
@@ -80,9 +80,10 @@ class ScheduledNetwork(Schedule):
         if self.applied < upto:
             self._apply(upto)
         ins = self._ins.get(id(adj))
-        if ins is None:
-            ids = self.link_id
-            ins = self._ins[id(adj)] = [[ids[(j, i)] for j in nbrs] for i, nbrs in enumerate(adj)]
+        if ins is None:  # per receiver i, the links (j, i) from its neighbours, in their order
+            src, dst = neighbour_pairs(adj)
+            back = iter(self.link_id.require(dst, src).tolist())
+            ins = self._ins[id(adj)] = [[next(back) for _ in nbrs] for nbrs in adj]
         return self.held, ins
 
     def _instant(self, k: int) -> None:

@@ -65,8 +65,8 @@ class _Neighbourhood:
             np.cumsum(self.deg) - self.deg, self.deg
         )
         self.nb[src, col] = dst
-        self.out_link[src, col] = net.index.ids(src, dst)
-        self.in_link[src, col] = net.index.ids(dst, src)
+        self.out_link[src, col] = net.index.require(src, dst)
+        self.in_link[src, col] = net.index.require(dst, src)
         self.ok = np.arange(k)[None, :] < self.deg[:, None]
         self._all = np.arange(n, dtype=np.int64)
         self._full = _Members(self, None)
