@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import pytest
 import tomli_w
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from fwat_des.model.laws import LAWS
@@ -873,6 +873,9 @@ _PATHS = [
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.sampled_from(_PATHS), _json)
+# a period so short that the tables outgrow memory: the size messages stay one short line too
+@example("sampling.period", 2.384185791015625e-07)
+@example("sampling.period", 1e-300)
 def test_fuzzed_values_never_crash(path, value):
     data = mutate(BASE, [(path, value)])
     try:

@@ -46,7 +46,9 @@ def memory_bytes() -> int:
 
 
 def _gib(b: float) -> str:
-    return f"{b / 2**30:.1f} GiB"
+    """``b`` bytes in GiB, three significant figures at most (a message stays one line)."""
+    gib = b / 2**30
+    return f"{gib:.1f} GiB" if gib < 100 else f"{gib:.3g} GiB"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -240,9 +242,8 @@ def memory_errors(sc: Scenario) -> list[tuple[str, str]]:
             (
                 "log.messages",
                 f"the messages table would hold {messages:.3g} rows ({_gib(message_bytes)}), "
-                f"more than this machine can keep besides the states table ({_gib(left)} for "
-                "both); set log.messages = false (the counts stay in the metrics) or shorten "
-                "time.end",
+                f"too many beside the states table ({_gib(left)} for both); set "
+                "log.messages = false (counts stay in the metrics) or shorten time.end",
             )
         )
     return errors
