@@ -3,6 +3,7 @@
     python benchmarks/bench_engine.py            # full size (about 20 minutes)
     python benchmarks/bench_engine.py --quick    # a fast look (about 4 minutes)
     python benchmarks/bench_engine.py --only S1,S2  # some rows
+    python benchmarks/bench_engine.py --only P9,P10,P11,P12,P13,P14  # the other configurations
     python benchmarks/bench_engine.py --json out.json
 
 Each timing is a median over repeats, and the SimPy floor (one ``env.timeout`` per
@@ -34,27 +35,9 @@ ROOT = Path(__file__).resolve().parents[1]
 def p1_scenario(n: int, samples: int, *, messages: bool, h: float = 1e-3) -> fd.Scenario:
     """n agents, random 6-regular graph, delay U[0, 2 ms], Bernoulli loss 0.1, fwat with
     gain_cap, log every 10, ``samples`` samples per agent (tf = 10 s, beyond the horizon)."""
-    return fd.load_scenario(
-        {
-            "seed": 1,
-            # tf well beyond the horizon: the law in its benign regime (a short tf makes the
-            # first samples overshoot and the run end `diverged` within a few samples)
-            "time": {"t0": 0.0, "tf": 10.0, "end": (samples - 1) * h},
-            "agents": {"n": n, "x0": {"uniform": [0.0, 1.0]}},
-            "protocol": {"law": "fwat", "eta": 1.0, "guard": {"gain_cap": 15.0}},
-            "sampling": {"period": h},
-            "topology": {
-                "graphs": {"g": {"generator": "random_regular", "d": 6, "seed": 1}},
-                "schedule": [[0.0, "g"]],
-            },
-            "network": {
-                "delay": {"model": "uniform", "low": 0.0, "high": 0.002},
-                "loss": {"model": "bernoulli", "p": 0.1},
-            },
-            "log": {"every": 10, "messages": messages},
-        },
-        warn=False,
-    )
+    from bench_configs import single
+
+    return single(n, samples, h, **{"log.messages": messages})
 
 
 def floor_seconds(n: int, samples: int, h_ns: int = 1_000_000) -> float:
@@ -318,6 +301,12 @@ def main(argv=None) -> int:
         "P8": lambda: bench_p8(3 if q else 5),
         "R1": lambda: bench_r1(3 if q else 7),
     }
+    from bench_configs import TARGETS, bench_configs  # P9–P14: the other configurations
+
+    for key in TARGETS:
+        plan[key] = lambda key=key: bench_configs(
+            100 if q else 300, 1 if q else 3, {key}, row, paired, floor_seconds
+        )
     from bench_scale import plan as scale_plan  # S1, S2, S4, S5: set-up, memory, check, sweeps
 
     plan |= scale_plan(q)

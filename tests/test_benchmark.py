@@ -40,6 +40,31 @@ def test_quick_benchmark_every_row(tmp_path):
     ids = {r["id"] for r in data["rows"]}
     assert {"P1", "P2", "P2-mem", "P3′", "P4", "P5", "P6′", "P7", "P8", "R1", "R1-imp"} <= ids
     assert {"S1", "S2", "S4", "S5"} <= ids  # the scale rows (benchmarks/bench_scale.py)
+    assert {"P9", "P10", "P11", "P12", "P13", "P14"} <= ids  # (benchmarks/bench_configs.py)
+
+
+def test_the_configuration_rows_run_the_engines_they_name(monkeypatch):
+    """Each row of benchmarks/bench_configs.py is a valid scenario of its configuration, and
+    ``auto`` (or P13's agents engine) runs it on the engine the row's text names."""
+    monkeypatch.syspath_prepend(str(BENCH.parent))
+    from bench_configs import TARGETS, configurations
+
+    from fwat_des.model.engines import choose_engine
+    from fwat_des.model.laws import make_law
+
+    rows = configurations(samples=5)
+    assert {key for key, *_ in rows} == set(TARGETS)
+    engines = {
+        what: choose_engine(sc, make_law(sc.protocol, sc.time.tf), engine)
+        for _key, what, sc, engine in rows
+    }
+    assert engines["double, fwat-double, synchronous"] == "vector"
+    assert engines["unicycle formation, fwat-double on the hands"] == "vector"
+    assert engines["the agents engine on P1"] == "agents"
+    assert engines["single, fwat, offsets = random"] == "agents"
+    assert engines["P1, finite-time law"] == "scalar"
+    for _key, _what, sc, _engine in rows:
+        assert sc.agents.n == 1000 and sc.log.messages is False
 
 
 @pytest.mark.slow

@@ -522,7 +522,7 @@ def test_check_says_which_engine_runs(capsys):
     assert capsys.readouterr().out.splitlines()[-1].startswith("engine: vector")
     assert cli.main(["check", "scenarios/paper_formation.toml"]) == 0
     assert capsys.readouterr().out.splitlines()[-1] == (
-        "engine: agents (the scalar and vector engines run single integrators)"
+        "engine: agents (below 16 synchronous agents)"
     )
     finite = ["--set", "protocol.law=finite-time", "--set", "protocol.k=1.0"]
     finite += ["--set", "protocol.alpha=0.5"]

@@ -174,15 +174,15 @@ def test_nan_in_a_neighbours_message_ends_the_run_as_diverged(make, monkeypatch,
             return (_Corrupting(pay, cur) if t_ns >= at else pay), cur
 
         monkeypatch.setattr(schedule_fronts.ScheduledNetwork, "sending", corrupt_sending)
-    else:  # the vector engine's broadcast(links, seq, t, s, x, e); synchronous: scheduled
+    else:  # the vector engine's broadcast(links, seq, t, (x, e^s)); synchronous: scheduled
         vcls = schedule_fronts.ScheduledVectorNetwork
         orig_v = vcls.broadcast
 
-        def corrupt(self, links, seq, t_ns, s, x, e):
-            if t_ns >= at:
-                bad = self.src[links] == 0
-                s, e = np.where(bad, np.nan, s), np.where(bad, np.inf, e)  # e^NaN as exp() says
-            return orig_v(self, links, seq, t_ns, s, x, e)
+        def corrupt(self, links, seq, t_ns, pay):
+            x, e = pay
+            if t_ns >= at:  # s = NaN: its message carries e^NaN, inf as exp() says
+                e = np.where(self.src[links] == 0, np.inf, e)
+            return orig_v(self, links, seq, t_ns, (x, e))
 
         monkeypatch.setattr(vcls, "broadcast", corrupt)
     sc = make(

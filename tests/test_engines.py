@@ -285,9 +285,9 @@ LAWS = [
 ]
 
 
-@st.composite
-def scenarios(draw) -> dict[str, Any]:
-    n = draw(st.integers(1, 12))
+def draw_sections(draw, n: int) -> dict[str, Any]:
+    """A random scenario's sampling, sensing, topology (switching, empty intervals), network
+    (per-link overrides included) and log sections, for ``n`` agents; 0.12 s long."""
     names = draw(st.lists(st.sampled_from(sorted(GRAPHS)), min_size=1, max_size=3))
     times = sorted(draw(st.sets(st.integers(1, 9), max_size=len(names) - 1)))
     schedule = [[0.0, names[0]]] + [[t / 100, g] for t, g in zip(times, names[1:], strict=False)]
@@ -297,15 +297,12 @@ def scenarios(draw) -> dict[str, Any]:
         src, dst = draw(st.integers(0, n - 1)), draw(st.integers(0, n - 1))
         if src != dst and (src, dst) not in [(lk["src"], lk["dst"]) for lk in links]:
             links.append({"src": src, "dst": dst, "loss": draw(st.sampled_from(LOSSES))})
-    offsets = draw(st.sampled_from(["zero", "zero", "random"]))
     return {
         "seed": draw(st.integers(0, 2**32)),
         "time": {"t0": 0.0, "tf": 0.1, "end": 0.12},
-        "agents": {"n": n, "x0": {"uniform": [0.0, draw(st.sampled_from([1.0, 5.0]))]}},
-        "protocol": copy.deepcopy(draw(st.sampled_from(LAWS))),
         "sampling": {
             "period": draw(st.sampled_from([1e-3, 2.5e-3])),
-            "offsets": offsets,
+            "offsets": draw(st.sampled_from(["zero", "zero", "random"])),
             "jitter": draw(st.sampled_from([0.0, 2e-4])),
         },
         "sensing": {
@@ -325,6 +322,15 @@ def scenarios(draw) -> dict[str, Any]:
             "links": links,
         },
         "log": {"every": draw(st.sampled_from([1, 7])), "messages": draw(st.booleans())},
+    }
+
+
+@st.composite
+def scenarios(draw) -> dict[str, Any]:
+    n = draw(st.integers(1, 12))
+    return draw_sections(draw, n) | {
+        "agents": {"n": n, "x0": {"uniform": [0.0, draw(st.sampled_from([1.0, 5.0]))]}},
+        "protocol": copy.deepcopy(draw(st.sampled_from(LAWS))),
     }
 
 

@@ -106,8 +106,8 @@ def build_parser() -> argparse.ArgumentParser:
         choices=ENGINES,
         default="auto",
         help="which engine lives the samples (same results): per agent; per instant in plain "
-        "Python (single integrators); or per instant in numpy (single integrators with a law "
-        "that has a vectorised form); default auto, which `fwat-des check` names",
+        "Python (single integrators); or per instant in numpy (any dynamics, with a law that "
+        "has a vectorised form); default auto, which `fwat-des check` names",
     )
     run.set_defaults(func=cmd_run)
 

@@ -27,7 +27,8 @@ Three engines live the same life of a sample and give the same numbers, bit for 
   integrators with any first-order law;
 * ``"vector"`` — the same cohorts, computed together in numpy
   (:mod:`fwat_des.engine.cohorts.vector`): single integrators with the fwat, pal, pt-linear and
-  linear laws.
+  linear laws; double integrators and unicycle hands with fwat-double
+  (:mod:`fwat_des.engine.cohorts.vector2`).
 
 In a synchronous run both cohort engines get their network worked out ahead, a block of instants at
 a time (:mod:`fwat_des.engine.cohorts.schedule`: what the network does never depends on the states);
@@ -36,8 +37,8 @@ with offsets or jitter the scalar engine takes :mod:`fwat_des.engine.network` an
 
 ``engine="auto"`` (the default) follows :func:`fwat_des.model.engines.choose_engine`: for
 synchronous sampling (no offsets, no jitter), the vector engine from ``VECTOR_MIN_AGENTS``
-agents on and the scalar engine below (or for the other first-order laws); the agents engine
-otherwise.
+agents on (for the laws it runs) and the scalar engine below (or for the other first-order
+laws); the agents engine otherwise.
 """
 
 from __future__ import annotations
@@ -60,6 +61,7 @@ from ..model.dynamics import (
     SingleIntegratorArrays,
     make_dynamics,
 )
+from ..model.dynamics_arrays import DoubleIntegratorArrays
 from ..model.engines import choose_engine, synchronous
 from ..model.laws import Law, make_law
 from ..output.metrics import compute_metrics, finite_or_none
@@ -72,13 +74,14 @@ from .cohorts import vector as cohort
 from .cohorts.base import CohortAgent
 from .cohorts.network_vec import VectorNetwork
 from .cohorts.schedule_fronts import ScheduledNetwork, ScheduledVectorNetwork
+from .cohorts.vector2 import SecondOrderCohorts
 from .network import Network
 
 #: any engine's network: what the run (``remove_edges``, ``finish``) and its result (``log``,
 #: ``counts``) use of it
 AnyNetwork = Network | ScheduledNetwork | VectorNetwork | ScheduledVectorNetwork
 #: any engine's dynamics (subclasses included): columns, ``snapshot``, initial values
-AnyDynamics = SingleIntegrator | SingleIntegratorArrays | DoubleIntegrator
+AnyDynamics = SingleIntegrator | SingleIntegratorArrays | DoubleIntegrator | DoubleIntegratorArrays
 
 TOPOLOGY, SAMPLE, PHASE2, LOG, END = 0, 1, 2, 3, 4
 
@@ -127,7 +130,9 @@ class Simulation:
         self.dynamics: AnyDynamics
         self.agents: list[SampledAgent] | list[CohortAgent]
         if self.engine in ("scalar", "vector"):
-            cohorts = scalar.ScalarCohorts if self.engine == "scalar" else cohort.Cohorts
+            cohorts: type[scalar.ScalarCohorts | cohort.Cohorts] = scalar.ScalarCohorts
+            if self.engine == "vector":
+                cohorts = cohort.Cohorts if self.law.order == 1 else SecondOrderCohorts
             self.cohorts: scalar.ScalarCohorts | cohort.Cohorts = cohorts(self)
             self.network = self.cohorts.network
             self.dynamics = self.cohorts.dynamics(initial_states_of(sc), self.t0_ns)
@@ -261,27 +266,33 @@ class Simulation:
         if self.progress is not None:
             self.progress(to_s(t))
 
+    def sound_row(self, t: int, snap: dict[str, np.ndarray]) -> bool:
+        """Whether the log row ``snap`` at ``t`` is sound: positions within ``log.blowup``,
+        every other column finite. If not, the run diverges at ``t``, naming the columns."""
+        positions, blowup = self.dynamics.position_columns, self.blowup
+        # a cheap test per column first (NaN fails ≤); on failure, which columns and why
+        fine = all(
+            np.abs(v).max() <= blowup if c in positions else np.isfinite(v).all()
+            for c, v in snap.items()
+        )
+        if fine:
+            return True
+        bad = [c for c, v in snap.items() if not np.all(np.isfinite(v))]
+        bad = bad or [c for c in positions if np.max(np.abs(snap[c])) > blowup]
+        self.diverge(t, f"non-finite or blown-up {', '.join(bad)} at a log row")
+        return False
+
     def log_process(self) -> Generator[Event, Any, None]:
         """The log rows at their instants (priority LOG), each checked first; the end of
         the run after the last. (Rows in :attr:`rows_by_step` are written by the step.)"""
         env = self.env
         dyn = self.dynamics
-        positions, blowup = dyn.position_columns, self.blowup
         for row, t in enumerate(self.log_times):
             if t in self.rows_by_step:
                 continue
             yield _At(env, t - env.now, LOG)
             snap = dyn.snapshot(t)
-            # a cheap test per column first (NaN fails ≤): positions within blowup, the rest
-            # finite; on failure, which columns are bad and why
-            fine = all(
-                np.abs(v).max() <= blowup if c in positions else np.isfinite(v).all()
-                for c, v in snap.items()
-            )
-            bad = [] if fine else [c for c, v in snap.items() if not np.all(np.isfinite(v))]
-            bad = bad or [c for c in positions if not fine and np.max(np.abs(snap[c])) > blowup]
-            if bad:
-                self.diverge(t, f"non-finite or blown-up {', '.join(bad)} at a log row")
+            if not self.sound_row(t, snap):
                 return
             self.log_row(row, t, snap)
         if env.now < self.log_times[-1]:  # (the last rows were the step's)

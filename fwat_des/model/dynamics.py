@@ -175,6 +175,10 @@ class Unicycle(DoubleIntegrator):
     samples by the classical 4th-order Runge–Kutta method with substeps of at most 0.01 rad of
     turning (|θ̇|·dt ≤ 0.01, local error ≲ 1e-12 rad per substep). The body then follows
     exactly: p = h − ℓ(cos θ, sin θ), v = cos θ·ḣx + sin θ·ḣy.
+
+    A hand so fast that the bound asks for more than :attr:`MAX_SUBSTEPS` substeps between two
+    instants (over 100 rad of turning) gives the heading NaN instead of integrating for ever:
+    the run ends as diverged at its next log row (non-finite ``theta``).
     """
 
     dims = 2
@@ -183,6 +187,7 @@ class Unicycle(DoubleIntegrator):
     input_columns = ("ux", "uy")
     extra_columns = ("ex", "ey")
     MAX_TURN_PER_SUBSTEP = 0.01
+    MAX_SUBSTEPS = 10_000
 
     def __init__(self, initial, t0_ns, offsets, hand_length: float):
         self.ell = hand_length
@@ -207,7 +212,10 @@ class Unicycle(DoubleIntegrator):
         (ax, ay), (bx, by) = self.v[i], self.u[i]
         ell = self.ell
         bound = (math.hypot(ax, ay) + math.hypot(bx, by) * tau) / ell
-        steps = max(1, math.ceil(bound * tau / self.MAX_TURN_PER_SUBSTEP))
+        turn = bound * tau / self.MAX_TURN_PER_SUBSTEP
+        if not turn <= self.MAX_SUBSTEPS:  # (NaN too)
+            return math.nan
+        steps = max(1, math.ceil(turn))
         dt = tau / steps
 
         def rate(th: float, s: float) -> float:
@@ -231,22 +239,26 @@ class Unicycle(DoubleIntegrator):
         hand = np.array([self.position(i, t_ns) for i in range(n)])
         hv = np.array([self.velocity(i, t_ns) for i in range(n)])
         th = np.array([self.heading(i, t_ns) for i in range(n)])
-        c, s = np.cos(th), np.sin(th)
-        u = np.array(self.u)
-        e = np.array(self.e)
-        return {
-            "px": hand[:, 0] - ell * c,
-            "py": hand[:, 1] - ell * s,
-            "theta": th,
-            "hx": hand[:, 0],
-            "hy": hand[:, 1],
-            "speed": c * hv[:, 0] + s * hv[:, 1],
-            "omega": (-s * hv[:, 0] + c * hv[:, 1]) / ell,
-            "ux": u[:, 0],
-            "uy": u[:, 1],
-            "ex": e[:, 0],
-            "ey": e[:, 1],
-        }
+        return unicycle_row(ell, hand, hv, th, np.array(self.u), np.array(self.e))
+
+
+def unicycle_row(ell: float, hand, hv, th, u, e) -> dict[str, np.ndarray]:
+    """A unicycle log row from the hands' positions and velocities, the headings, the inputs
+    and the tracking errors (agents × 2 arrays, headings a vector): the body follows exactly."""
+    c, s = np.cos(th), np.sin(th)
+    return {
+        "px": hand[:, 0] - ell * c,
+        "py": hand[:, 1] - ell * s,
+        "theta": th,
+        "hx": hand[:, 0],
+        "hy": hand[:, 1],
+        "speed": c * hv[:, 0] + s * hv[:, 1],
+        "omega": (-s * hv[:, 0] + c * hv[:, 1]) / ell,
+        "ux": u[:, 0],
+        "uy": u[:, 1],
+        "ex": e[:, 0],
+        "ey": e[:, 1],
+    }
 
 
 #: ``agents.dynamics`` → its model (its classes name the state, input and extra columns of the

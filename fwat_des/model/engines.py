@@ -3,9 +3,10 @@
 Three engines live the same life of a sample and give the same numbers, bit for bit
 (:mod:`fwat_des.engine`): ``"agents"`` runs any dynamics and any law; ``"scalar"`` single
 integrators with a first-order law; ``"vector"`` single integrators with a law that has a
-vectorised form (``inputs``). ``"auto"`` takes, for synchronous sampling (no offsets, no
-jitter), the vector engine from :data:`VECTOR_MIN_AGENTS` agents on and the scalar engine
-below (or for the other first-order laws); the agents engine otherwise.
+vectorised form (``inputs``), and double integrators and unicycle hands with a second-order law
+that has one (``inputs2``). ``"auto"`` takes, for synchronous sampling (no offsets, no jitter),
+the vector engine from :data:`VECTOR_MIN_AGENTS` agents on and the scalar engine below (or for
+the other first-order laws); the agents engine otherwise.
 
 Plain functions of a scenario and its law (duck-typed): the load-time size estimate, the
 command line and the engine all read the same rule.
@@ -27,9 +28,17 @@ def synchronous(sc: Any) -> bool:
 
 
 def vector_runs(law: Any, sc: Any) -> bool:
-    """Whether the vector engine runs this scenario: single integrators, a law with its own
-    ``inputs`` (not one inherited from a class whose ``input`` it changed)."""
-    return scalar_runs(law, sc) and bool(law.has_inputs)
+    """Whether the vector engine runs this scenario: single integrators with a law that has its
+    own ``inputs`` (not one inherited from a class whose ``input`` it changed), or double
+    integrators or unicycles with a second-order law that has its own ``inputs2``."""
+    if not law.has_inputs:
+        return False
+    return scalar_runs(law, sc) or (second_order(sc) and law.order == 2)
+
+
+def second_order(sc: Any) -> bool:
+    """Double integrators or unicycle hands: the dynamics of a second-order law."""
+    return sc.agents.dynamics in ("double", "unicycle")
 
 
 def scalar_runs(law: Any, sc: Any) -> bool:
@@ -55,11 +64,14 @@ def choose_engine(sc: Any, law: Any, engine: str) -> str:
             lacks = "sensing.self = 'as_sent' runs on the agents engine"
         elif sc.agents.dynamics == "single" and law.order == 1:
             lacks = f"law '{sc.protocol.law}' has no vectorised form (its own inputs())"
+        elif second_order(sc) and law.order == 2:
+            lacks = f"law '{sc.protocol.law}' has no vectorised form (its own inputs2())"
         else:
             lacks = f"this scenario has {sc.agents.dynamics} agents and law {sc.protocol.law}"
         raise ValueError(
             f"the vector engine runs single integrators with a law that has a vectorised form "
-            f"({vector_laws_text()}); {lacks}"
+            f"({vector_laws_text()}), and double integrators and unicycles with "
+            f"{vector_laws_text(2)}; {lacks}"
         )
     if engine == "scalar" and not scalar_runs(law, sc):
         raise ValueError(
@@ -95,6 +107,13 @@ def why_engine(sc: Any, law: Any) -> str:
         return f"engine: scalar (each instant's samples in one Python pass; {why})"
     if not _own_current(sc):
         return "engine: agents (sensing.self = 'as_sent': each agent keeps its own past states)"
-    if sc.agents.dynamics == "single":
+    if sc.agents.dynamics == "single" or (vector_runs(law, sc) and not synchronous(sc)):
         return "engine: agents (unsynchronised clocks: each agent samples on its own)"
+    if vector_runs(law, sc):
+        return f"engine: agents (below {VECTOR_MIN_AGENTS} synchronous agents)"
+    if second_order(sc) and law.order == 2:
+        return (
+            f"engine: agents (law '{sc.protocol.law}' has no vectorised form: the vector engine "
+            f"runs {sc.agents.dynamics} agents with {vector_laws_text(2)})"
+        )
     return "engine: agents (the scalar and vector engines run single integrators)"

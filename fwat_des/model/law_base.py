@@ -71,10 +71,11 @@ class Law:
     (many agents at one instant, the scalar engine), ``inputs(t_ns, s, es, count, ok, esj)`` (the
     vector engine: ``s`` the agents' sums, ``es`` = e^s when ``uses_exp``, ``count`` how many
     relative measurements each made, ``ok``/``esj`` (agents × neighbour slots) which neighbours'
-    messages are usable and their e^{s_j}) and ``matrix(t_ns, x, L) -> u`` (the law for all agents
-    in matrix form, what :func:`fwat_des.reference.sampled` runs for a law it does not know). A
-    form inherited from a class older than the one that defines ``input`` does not count: a
-    subclass that changes ``input`` and not ``inputs`` has no vectorised form.
+    messages are usable and their e^{s_j}), for ``order = 2`` ``inputs2`` (the vector engine, one
+    coordinate: :class:`SecondOrderVectorLaw`) and ``matrix(t_ns, x, L) -> u`` (the law for all
+    agents in matrix form, what :func:`fwat_des.reference.sampled` runs for a law it does not
+    know). A form inherited from a class older than the one that defines ``input`` (``input2``)
+    does not count: a subclass that changes ``input`` and not ``inputs`` has no vectorised form.
     """
 
     name: ClassVar[str]
@@ -85,15 +86,16 @@ class Law:
     sends: ClassVar[bool] = False
     uses_exp: ClassVar[bool] = False
     prescribed_time: ClassVar[bool] = True  # u = 0 for t ≥ tf
-    #: whether ``inputs`` / ``matrix`` are the law's own (set for each subclass)
+    #: whether the vectorised form (``inputs``; ``inputs2`` for ``order = 2``) and ``matrix``
+    #: are the law's own (set for each subclass)
     has_inputs: ClassVar[bool] = False
     has_matrix: ClassVar[bool] = False
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
         cls.parameters = tuple(cls.Params.model_fields)
-        primary = "input2" if cls.order == 2 else "input"
-        cls.has_inputs = _own_form(cls, "inputs", primary)
+        primary, vectorised = ("input2", "inputs2") if cls.order == 2 else ("input", "inputs")
+        cls.has_inputs = _own_form(cls, vectorised, primary)
         cls.has_matrix = _own_form(cls, "matrix", primary)
         if not _own_form(cls, "input_many", primary):
             cls.input_many = Law.input_many  # type: ignore[method-assign]
@@ -173,6 +175,26 @@ class VectorLaw(Protocol):
         ok: np.ndarray,
         esj: np.ndarray,
     ) -> np.ndarray: ...
+
+
+class SecondOrderVectorLaw(Protocol):
+    """What the vector engine needs of a law of ``order = 2``
+    (:mod:`fwat_des.engine.cohorts.vector2`): ``inputs2``, :meth:`SecondOrderLaw.input2` for
+    many agents at one instant and one coordinate — ``s``, ``r``, ``v`` the agents' sums and
+    velocities, ``es`` = e^s, ``ok`` (agents × neighbour slots) which neighbours' messages are
+    usable, ``esj``/``rj`` their e^{s_j} and r_j — returning the inputs and tracking errors."""
+
+    def inputs2(
+        self,
+        t_ns: int,
+        s: np.ndarray,
+        r: np.ndarray,
+        v: np.ndarray,
+        es: np.ndarray,
+        ok: np.ndarray,
+        esj: np.ndarray,
+        rj: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]: ...
 
 
 class SecondOrderLaw(Protocol):

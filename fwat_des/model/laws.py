@@ -225,13 +225,30 @@ class FwATDouble(Law):
             esj = exp(sj)
             s1 += es - esj
             s2 += es * r - esj * rj
+        return self._finish(t_ns, s1, s2, v, exp)
+
+    def inputs2(self, t_ns, s, r, v, es, ok, esj, rj):
+        if t_ns >= self.tf_ns:
+            return np.zeros(len(s)), v.copy()
+        s1 = np.zeros(len(s))
+        s2 = np.zeros(len(s))
+        every = bool(ok.all())
+        for k in range(ok.shape[1]):  # neighbour by neighbour, as input2() adds them
+            a, b = s1 + (es - esj[:, k]), s2 + (es * r - esj[:, k] * rj[:, k])
+            s1, s2 = (a, b) if every else (np.where(ok[:, k], a, s1), np.where(ok[:, k], b, s2))
+        return self._finish(t_ns, s1, s2, v, exps)
+
+    def _finish(self, t_ns, s1, s2, v, exp_of):
+        """The input and tracking error from the sums s1 = Σ (e^{s_i} − e^{s_j}) and
+        s2 = Σ (e^{s_i} r_i − e^{s_j} r_j), for t < tf: one agent's (floats, ``exp``) or many
+        agents' (arrays, ``exps``), the same operations in the same order."""
         H = self.horizon(t_ns)
         g = self.params.eta / H
         e = v - g * s1
         u = g * s2 + (g / H) * s1
         if t_ns < self.t1_ns:
             H1 = max((self.t1_ns - t_ns) / NS_PER_S, self._floor1)
-            u -= (self.eta2 / H1) * (1.0 - exp(-e))
+            u = u - (self.eta2 / H1) * (1.0 - exp_of(-e))
         return u, e
 
 
@@ -287,14 +304,19 @@ for _cls in (FwAT, Pal, PrescribedTimeLinear, Linear, FiniteTime, FixedTime, FwA
     LAWS.ship(_cls.name, _cls)
 
 
-def vector_laws() -> tuple[str, ...]:
-    """The laws with their own ``inputs``, which the vector engine runs."""
-    return tuple(name for name, cls in LAWS.items() if cls.has_inputs)
+def vector_laws(order: int = 1) -> tuple[str, ...]:
+    """The laws of ``order`` with their own vectorised form (``inputs``, ``inputs2``), which
+    the vector engine runs."""
+    return tuple(
+        name for name, cls in LAWS.items() if cls.has_inputs and getattr(cls, "order", 1) == order
+    )
 
 
-def vector_laws_text() -> str:
+def vector_laws_text(order: int = 1) -> str:
     """``"fwat, pal, pt-linear or linear"``, for messages."""
-    names = vector_laws()
+    names = vector_laws(order)
+    if len(names) < 2:
+        return names[0] if names else "no law"
     return f"{', '.join(names[:-1])} or {names[-1]}"
 
 

@@ -52,12 +52,13 @@ def _scenario(cls: Any, params: dict[str, Any], n: int, **changes: Any) -> dict[
 
 def _engines(cls: Any) -> list[str]:
     """The engines that claim the law: the agents engine always; the scalar engine for a
-    first-order law; the vector engine for one with its own ``inputs``."""
+    first-order law; the vector engine for one with its own ``inputs`` (``inputs2`` for a
+    second-order law)."""
     out = ["agents"]
     if cls.order == 1:
         out.append("scalar")
-        if cls.has_inputs:
-            out.append("vector")
+    if cls.has_inputs:
+        out.append("vector")
     return out
 
 
@@ -84,8 +85,8 @@ def check_law(cls: Any, **params: Any) -> None:
       registered for the check if it was not, and unregistered after;
     * **parameters**: ``params`` load as its ``[protocol]`` keys;
     * **engines agree**: it runs on every engine it claims (agents; scalar for a first-order
-      law; vector with its own ``inputs``), on a ring of 20 agents with random delays, and
-      the engines' states and messages tables are identical;
+      law; vector with its own ``inputs`` or ``inputs2``), on a ring of 20 agents with random
+      delays, and the engines' states and messages tables are identical;
     * **zero at consensus**: the input is 0 when every relative state is 0;
     * **zero from tf**: a prescribed-time law's input is 0 at tf and after;
     * **finite**: inputs are finite for relative states in [−5, 5] before tf;

@@ -42,11 +42,13 @@ class CohortAgent:
             return
         # synchronous (Joining): every agent samples at every instant. The first agent to ask
         # for an instant's sample event makes it; the last (n − 1) forgets it, steps them all
-        # and writes the instant's log row, if there is one (the step has checked every state
-        # and input it committed; a run that diverged stops before its row)
+        # and writes the instant's log row, if there is one, checked as the log process checks
+        # its rows (the step has checked every state and input it committed, but not a
+        # unicycle's heading; a run that diverged stops before its row)
         last = i == len(cohorts.everyone) - 1
         step, everyone = cohorts.step, cohorts.everyone
         rows, log_row, snapshot = sim.rows_by_step, sim.log_row, sim.dynamics.snapshot
+        sound = sim.sound_row
         new_sample = sim.sample_event
         for t in sample_times(sim, i):
             ev = samples.get(t)
@@ -58,7 +60,9 @@ class CohortAgent:
                 step(t, everyone)
                 row = rows.get(t)
                 if row is not None and sim.diverged_at is None:
-                    log_row(row, t, snapshot(t))
+                    snap = snapshot(t)
+                    if sound(t, snap):
+                        log_row(row, t, snap)
 
 
 class Joining:

@@ -12,7 +12,8 @@ first); what differs is only how it is stored:
    values :class:`fwat_des.engine.network.Link` would draw
    (:class:`fwat_des.model.streams.StreamBank`); a message sent in an outage is lost whatever its
    draw. The messages not lost form one *chunk*: their arrival instants, links, log ids and payloads
-   (``s``, the sender's state ``x``, and ``e^s`` for the fwat law), sent at one instant.
+   (the engine's columns: the sender's state ``x`` and ``e^s`` for a single integrator), sent at
+   one instant.
 2. **arrival** (:meth:`VectorNetwork.deliver`), eagerly, before each phase of every instant and
    at switches: every message due is taken out of its chunk. Per link, in arrival order, a
    message newer (by send time) than all delivered before becomes the held one, an older one is
@@ -49,7 +50,7 @@ OFFSET_LIMIT = 2**62
 
 class _Chunk:
     """Messages sent at one instant and not lost, still in flight, one row each: ``ints``
-    (arrival instant, link, log id) and ``floats`` (the payload ``s``, ``x``, ``e^s``)."""
+    (arrival instant, link, log id) and ``floats`` (the payload's columns)."""
 
     __slots__ = ("sent", "ints", "floats", "first")
 
@@ -148,7 +149,7 @@ class VectorMessageLog:
 class VectorNetwork(LinkBanks):
     """:class:`LinkBanks`, with every link's state in arrays and its messages in chunks."""
 
-    def __init__(self, sc: Scenario, pairs: np.ndarray, samples_per_agent: int):
+    def __init__(self, sc: Scenario, pairs: np.ndarray, samples_per_agent: int, width: int = 2):
         super().__init__(sc, pairs, samples_per_agent)
         L = self.n_links
         net = sc.network
@@ -157,16 +158,17 @@ class VectorNetwork(LinkBanks):
         # at most every link sends at every sample (exactly so for a fixed graph)
         self.log = VectorMessageLog(sc.log.messages, L * samples_per_agent)
         # per link: whether the receiver holds a message, the send time of the newest message
-        # ever delivered (the held one's, while one is held), and the held payload s, x, e^s
+        # ever delivered (the held one's, while one is held), and the held payload: ``width``
+        # numbers (the engine's columns, e.g. x and e^s)
         self.held = np.zeros(L, dtype=bool)
         self.newest_sent = np.full(L, _NEVER, dtype=np.int64)
-        self.held_s, self.held_x, self.held_e = np.zeros(L), np.zeros(L), np.zeros(L)
+        self.held_pay = [np.zeros(L) for _ in range(width)]
         self.chunks: list[_Chunk] = []
 
     # the life of a message --------------------------------------------------------------
-    def broadcast(self, links, seq, t_ns: int, s, x, e) -> None:
-        """Messages on ``links`` (in send order) sent at ``t_ns``, carrying ``s``, ``x``, ``e``
-        and the senders' ``seq`` numbers (one entry per link)."""
+    def broadcast(self, links, seq, t_ns: int, pay) -> None:
+        """Messages on ``links`` (in send order) sent at ``t_ns``, carrying the payload columns
+        ``pay`` and the senders' ``seq`` numbers (one entry per link in each)."""
         delays, lost = self.fates(links, np.array([t_ns], dtype=np.int64))
         arrives, lost = t_ns + delays[0], lost[0]
         log = self.log
@@ -178,7 +180,7 @@ class VectorNetwork(LinkBanks):
         else:
             ids = np.zeros(len(links), dtype=np.int64)  # unused
         ints = np.column_stack([arrives, links, ids])
-        floats = np.column_stack([s, x, e])
+        floats = np.column_stack(pay)
         if n_lost:
             if n_lost == len(links):
                 return
@@ -237,9 +239,8 @@ class VectorNetwork(LinkBanks):
     def _hold(self, links, sent, pay) -> None:
         self.held[links] = True
         self.newest_sent[links] = sent
-        self.held_s[links] = pay[:, 0]
-        self.held_x[links] = pay[:, 1]
-        self.held_e[links] = pay[:, 2]
+        for c, held in enumerate(self.held_pay):
+            held[links] = pay[:, c]
 
     def usable(self, links: np.ndarray, t_ns: int) -> np.ndarray:
         """Whether the receiver holds a message on each of ``links`` young enough to use."""

@@ -125,37 +125,37 @@ class ScheduledNetwork(Schedule):
 
 class ScheduledVectorNetwork(Schedule):
     """The vector engine's front end (:mod:`fwat_des.engine.cohorts.vector`):
-    :class:`fwat_des.engine.cohorts.network_vec. VectorNetwork`'s calls and arrays (``index``,
-    ``held_x``, ``held_e``, :meth:`usable`), with
-    the block's payloads in arrays, one row per message."""
+    :class:`fwat_des.engine.cohorts.network_vec.VectorNetwork`'s calls and arrays (``index``,
+    ``held_pay``, :meth:`usable`), with the block's payloads in arrays, one row per message."""
 
-    def __init__(self, sc, topology, t0_ns, h_ns, end_ns, *, sends: bool):
+    def __init__(self, sc, topology, t0_ns, h_ns, end_ns, *, sends: bool, width: int = 2):
         super().__init__(sc, topology, t0_ns, h_ns, end_ns, sends=sends)
         self.index = self.link_id
         self.src = self.banks.src
         L = self.n_links
         self.held = np.zeros(L, dtype=bool)
         self.held_sent = np.zeros(L, dtype=np.int64)
-        self.held_x, self.held_e = np.zeros(L), np.zeros(L)
-        # the block's payloads (x, e^s), one row per message: first those in flight at its
-        # start (``_carried``, their ids in order), then its own, in send order
-        self._px, self._pe = np.zeros(0), np.zeros(0)
+        # per link, the held payload: ``width`` numbers (the engine's columns, e.g. x and e^s)
+        self.held_pay = [np.zeros(L) for _ in range(width)]
+        # the block's payloads, one row per message: first those in flight at its start
+        # (``_carried``, their ids in order), then its own, in send order
+        self._pay = [np.zeros(0) for _ in range(width)]
         self._carried = NO_IDS
         self._first = 0  # the block's first message id
         self._rows = NO_IDS  # the hold changes' payload rows
         self._width = 0
 
-    def broadcast(self, links, seq, t_ns: int, s, x, e) -> None:
+    def broadcast(self, links, seq, t_ns: int, pay) -> None:
         """Messages on ``links`` (the instant's, in send order) sent at ``t_ns``, carrying the
-        senders' ``x`` and ``e`` (one entry per link): kept for their reads."""
+        payload columns ``pay`` (one entry per link in each): kept for their reads."""
         if t_ns != self.cur_t:
             self._at(t_ns)
         A = self._width
         if len(links) != A:
             raise RuntimeError(f"{len(links)} messages sent at {t_ns} ns, the block has {A}")
         r = len(self._carried) + (self.rp0 // 2) * A
-        self._px[r : r + A] = x
-        self._pe[r : r + A] = e
+        for col, values in zip(self._pay, pay, strict=True):
+            col[r : r + A] = values
 
     def deliver(self, t_ns: int, *, inclusive: bool = True) -> None:
         """The hold changes due by the read at ``t_ns`` (phase 2; phase 1 if not inclusive)."""
@@ -182,9 +182,10 @@ class ScheduledVectorNetwork(Schedule):
         )
         self._width = A = 0 if self.block_lost is None else self.block_lost.shape[1]
         size = C + (self.k1 - self.k0) * A
-        px, pe = np.empty(size), np.empty(size)
-        px[:C], pe[:C] = self._px[rows], self._pe[rows]
-        self._px, self._pe, self._carried, self._first = px, pe, carried, first
+        pay = [np.empty(size) for _ in self._pay]
+        for new, old in zip(pay, self._pay, strict=True):
+            new[:C] = old[rows]
+        self._pay, self._carried, self._first = pay, carried, first
         ids = self.upd_id
         self._rows = np.where(ids >= first, C + ids - first, np.searchsorted(carried, ids))
 
@@ -196,8 +197,8 @@ class ScheduledVectorNetwork(Schedule):
         self.held[links] = True
         if self.max_age_ns != math.inf:  # (the held messages' ages are never asked)
             self.held_sent[links] = self.upd_sent[lo:upto]
-        self.held_x[links] = self._px[rows]
-        self.held_e[links] = self._pe[rows]
+        for held, pay in zip(self.held_pay, self._pay, strict=True):
+            held[links] = pay[rows]
         self.applied = upto
 
     def _forget(self, links: list[int]) -> None:

@@ -108,16 +108,17 @@ class Cohorts(Joining):
         # partial cohort's (offsets, jitter) instant by instant
         # (fwat_des.engine.cohorts.network_vec)
         self.network: ScheduledVectorNetwork | VectorNetwork
+        width = self.payload_width()
         if sim.synchronous:
             self.network = ScheduledVectorNetwork(
-                sc, topo, sim.t0_ns, h, sim.end_ns, sends=self.sends
+                sc, topo, sim.t0_ns, h, sim.end_ns, sends=self.sends, width=width
             )
         else:
-            self.network = VectorNetwork(sc, directed_pairs(topo), samples)
+            self.network = VectorNetwork(sc, directed_pairs(topo), samples, width=width)
         self.noise = sc.sensing.noise
         self.noise_bank = None
         if self.noise > 0:
-            dmax = max(topo.max_degree(), 1)
+            dmax = max(topo.max_degree(), 1) * self.draws_per_neighbour()
             block = max(bank_block(n, samples * dmax), dmax)
             ids = np.arange(n).reshape(n, 1)
             self.noise_bank = StreamBank(
@@ -128,6 +129,14 @@ class Cohorts(Joining):
         self._hoods: dict[int, _Neighbourhood] = {}
         self._everyone = np.arange(n, dtype=np.int64)
         self.init_joining(n)
+
+    def payload_width(self) -> int:
+        """A message's payload columns: the sender's state x and e^s."""
+        return 2
+
+    def draws_per_neighbour(self) -> int:
+        """Sensing-noise draws per sensed neighbour and sample: one."""
+        return 1
 
     def dynamics(self, initial, t0_ns: int) -> SingleIntegratorArrays:
         self.dyn = SingleIntegratorArrays(initial, t0_ns)
@@ -160,7 +169,7 @@ class Cohorts(Joining):
         if self.by_messages:
             net.deliver(t, inclusive=False)
             ok = g.ok & net.usable(g.in_link, t) if k else g.ok
-            rel = net.held_x[g.in_link] - xi[:, None] if k else np.zeros((m, 0))
+            rel = net.held_pay[0][g.in_link] - xi[:, None] if k else np.zeros((m, 0))
             count = ok.sum(axis=1)
         else:
             ok = g.ok
@@ -184,13 +193,13 @@ class Cohorts(Joining):
         if self.sends and len(g.send_row):
             r = g.send_row
             e = es[r] if es is not None else np.zeros(len(r))
-            net.broadcast(g.send_link, self.seq[M][r], t, s[r], xi[r], e)
+            net.broadcast(g.send_link, self.seq[M][r], t, (xi[r], e))
         self.seq[M] += 1
         # phase 2: read what is held, compute, hold ---------------------------------------
         if law.sends and k:
             net.deliver(t, inclusive=True)
             rok = g.ok & net.usable(g.in_link, t)
-            esj = net.held_e[g.in_link]
+            esj = net.held_pay[1][g.in_link]
         else:
             rok, esj = np.zeros((m, 0), dtype=bool), np.zeros((m, 0))
         u = law.inputs(t, s, es, count, rok, esj)
