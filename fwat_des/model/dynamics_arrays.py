@@ -20,15 +20,15 @@ from .clock import NS_PER_S
 from .dynamics import DoubleIntegrator, Unicycle, unicycle_row
 
 
-def _each(fn, values: np.ndarray) -> np.ndarray:
-    """``fn`` (a :mod:`math` function) of each value, as a float array."""
-    return np.fromiter(map(fn, values.tolist()), float, len(values))
+def _each(fn, *args: np.ndarray) -> np.ndarray:
+    """``fn`` (a :mod:`math` function) of each value (of each tuple of values), as an array."""
+    return np.fromiter(map(fn, *(a.tolist() for a in args)), float, len(args[0]))
 
 
 class DoubleIntegratorArrays:
     """Every agent's anchor (``t``), position ``x``, velocity ``v``, held input ``u`` and
-    reported tracking error ``e`` as arrays (agents × coordinates); ``values(t)`` and
-    ``velocities(t)`` are every agent's consensus variable x − x* and velocity at ``t``."""
+    reported tracking error ``e`` as arrays (agents × coordinates), and its ``offsets`` x*;
+    ``positions(t)`` and ``velocities(t)`` are every agent's (or some ``rows``') at ``t``."""
 
     def __init__(self, model: DoubleIntegrator):
         self.dims = model.dims
@@ -63,16 +63,14 @@ class DoubleIntegratorArrays:
         tau = self._tau(t_ns, rows)
         return self.x[rows] + self.v[rows] * tau + self.u[rows] * tau * tau / 2
 
-    def values(self, t_ns: int) -> np.ndarray:
-        return self.positions(t_ns) - self.offsets
-
     def velocities(self, t_ns: int, rows: np.ndarray | slice = slice(None)) -> np.ndarray:
         return self.v[rows] + self.u[rows] * self._tau(t_ns, rows)
 
-    def commit_many(self, agents: np.ndarray, t_ns: int, u: np.ndarray, e: np.ndarray) -> None:
-        """Agents ``agents`` re-anchor at ``t_ns`` and hold ``u`` (reporting ``e``)."""
+    def commit_many(self, agents: np.ndarray, t_ns: int, pos, vel, u, e) -> None:
+        """Agents ``agents`` are at ``pos`` with velocity ``vel`` at ``t_ns`` (from
+        :meth:`positions`, :meth:`velocities`), re-anchor there and hold ``u`` (reporting
+        ``e``)."""
         self._advance(agents, t_ns)
-        pos, vel = self.positions(t_ns, agents), self.velocities(t_ns, agents)
         self.x[agents] = pos
         self.v[agents] = vel
         self.t[agents] = t_ns
@@ -113,9 +111,7 @@ class UnicycleArrays(DoubleIntegratorArrays):
         a, b = self.v[rows][moving], self.u[rows][moving]
         ax, ay, bx, by = a[:, 0], a[:, 1], b[:, 0], b[:, 1]
         ell = self.ell
-        speed = np.fromiter(map(math.hypot, ax.tolist(), ay.tolist()), float, len(tau))
-        accel = np.fromiter(map(math.hypot, bx.tolist(), by.tolist()), float, len(tau))
-        bound = (speed + accel * tau) / ell
+        bound = (_each(math.hypot, ax, ay) + _each(math.hypot, bx, by) * tau) / ell
         turn = bound * tau / self.max_turn
         wild = ~(turn <= self.max_substeps)  # (NaN too): the heading is NaN
         steps = np.where(wild, 0, np.maximum(1, np.ceil(np.where(wild, 0, turn))))

@@ -91,6 +91,16 @@ class _Members:
         self.send_link = rows(hood.out_link)[self.send_row, send_col]
 
 
+def in_order_sums(rel: np.ndarray) -> np.ndarray:
+    """Each row's terms (agents × neighbour slots) added one by one, in neighbour order, to
+    0.0, as ``agent.py`` adds them. A pad or skipped term must be 0.0: x + 0.0 == x for every
+    partial sum (none is −0.0: the first addition to 0.0 gives +0.0 or a non-zero)."""
+    total = np.zeros(len(rel))
+    for c in range(rel.shape[1]):
+        total += rel[:, c]
+    return total
+
+
 class Cohorts(Joining):
     """The vector engine's shared state and the step of one instant."""
 
@@ -129,6 +139,16 @@ class Cohorts(Joining):
         self._hoods: dict[int, _Neighbourhood] = {}
         self._everyone = np.arange(n, dtype=np.int64)
         self.init_joining(n)
+
+    def guarded(self, t_ns: int, u: np.ndarray) -> np.ndarray:
+        """The guards after the law (:meth:`Simulation.guarded`, element-wise):
+        ``freeze_before``, then ``input_limit``."""
+        sim = self.sim
+        if t_ns >= sim.freeze_ns:
+            return np.zeros_like(u)
+        if sim.input_limit is not None:
+            return np.clip(u, -sim.input_limit, sim.input_limit)
+        return u
 
     def payload_width(self) -> int:
         """A message's payload columns: the sender's state x and e^s."""
@@ -183,11 +203,7 @@ class Cohorts(Joining):
             rel = rel + self.noise * np.take_along_axis(draws, col, axis=1)
         if not (exact_pads and np.isfinite(rel).all()):
             rel = np.where(ok, rel, 0.0)
-        # a pad's term is exactly 0.0 now, and x + 0.0 == x: the sums are agent.py's, which
-        # adds the terms one by one, in neighbour order, to 0.0
-        s = np.zeros(m)
-        for c in range(k):
-            s += rel[:, c]
+        s = in_order_sums(rel)
         es = exps(s) if law.uses_exp else None
         # phase 1: send ----------------------------------------------------------------
         if self.sends and len(g.send_row):
@@ -202,11 +218,7 @@ class Cohorts(Joining):
             esj = net.held_pay[1][g.in_link]
         else:
             rok, esj = np.zeros((m, 0), dtype=bool), np.zeros((m, 0))
-        u = law.inputs(t, s, es, count, rok, esj)
-        if t >= sim.freeze_ns:
-            u = np.zeros(m)
-        elif sim.input_limit is not None:
-            u = np.clip(u, -sim.input_limit, sim.input_limit)
+        u = self.guarded(t, law.inputs(t, s, es, count, rok, esj))
         good = np.isfinite(u) & np.isfinite(xi) & (np.abs(xi) <= sim.blowup)
         if not good.all():
             b = int(np.argmin(good))

@@ -25,10 +25,10 @@ from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
-from ...model.dynamics import make_dynamics
+from ...model.dynamics import DoubleIntegrator, Unicycle, make_dynamics
 from ...model.dynamics_arrays import DoubleIntegratorArrays
 from ...model.laws import exps
-from .vector import Cohorts
+from .vector import Cohorts, in_order_sums
 
 if TYPE_CHECKING:
     from ...model.law_base import SecondOrderVectorLaw
@@ -41,10 +41,14 @@ class SecondOrderCohorts(Cohorts):
     2c + 1), then, with sensing by messages, the sender's x − x* and v (columns 2·dims + c and
     3·dims + c)."""
 
+    @property
+    def dims(self) -> int:
+        """Coordinates per agent: 1 for double integrators, 2 for unicycle hands."""
+        unicycle = self.sim.scenario.agents.dynamics == "unicycle"
+        return Unicycle.dims if unicycle else DoubleIntegrator.dims
+
     def payload_width(self) -> int:
-        sc = self.sim.scenario
-        self.dims = 2 if sc.agents.dynamics == "unicycle" else 1
-        return (4 if sc.sensing.mode == "messages" else 2) * self.dims
+        return (4 if self.by_messages else 2) * self.dims
 
     def draws_per_neighbour(self) -> int:
         return 2 * self.dims  # per coordinate, the position's and the velocity's
@@ -61,7 +65,8 @@ class SecondOrderCohorts(Cohorts):
         hood = self.hood(t)
         g = hood.of(M)
         m, k = len(M), hood.dmax
-        X, V = dyn.values(t), dyn.velocities(t)
+        P, V = dyn.positions(t), dyn.velocities(t)
+        X = P - dyn.offsets  # the consensus variable x − x*
         xi, vi = X[M], V[M]
         # phase 1: sense -----------------------------------------------------------------
         if self.by_messages:
@@ -93,10 +98,7 @@ class SecondOrderCohorts(Cohorts):
                     rel = rel + self.noise * np.take_along_axis(draws, at, axis=1)
                 if not (exact_pads and np.isfinite(rel).all()):
                     rel = np.where(ok, rel, 0.0)
-                total = np.zeros(m)
-                for j in range(k):  # neighbour by neighbour, as the agent adds them
-                    total += rel[:, j]
-                sums[:, c] = total
+                sums[:, c] = in_order_sums(rel)
         es = [exps(s[:, c]) for c in range(d)]
         # phase 1: send --------------------------------------------------------------------
         if self.sends and len(g.send_row):
@@ -119,11 +121,8 @@ class SecondOrderCohorts(Cohorts):
             esj = net.held_pay[2 * c][g.in_link] if k else np.zeros((m, 0))
             rj = net.held_pay[2 * c + 1][g.in_link] if k else np.zeros((m, 0))
             u[:, c], e[:, c] = law.inputs2(t, s[:, c], r[:, c], vi[:, c], es[c], rok, esj, rj)
-        if t >= sim.freeze_ns:
-            u = np.zeros((m, d))
-        elif sim.input_limit is not None:
-            u = np.clip(u, -sim.input_limit, sim.input_limit)
-        pos = dyn.positions(t, M)
+        u = self.guarded(t, u)
+        pos = P[M]
         fine = np.isfinite(u).all(axis=1) & np.isfinite(pos).all(axis=1)
         fine &= np.isfinite(vi).all(axis=1)
         good = fine & (np.abs(pos).max(axis=1) <= sim.blowup)
@@ -135,6 +134,6 @@ class SecondOrderCohorts(Cohorts):
             held_u = tuple(dyn.u[i].tolist())
             since = int(dyn.t[i])
             sim.diverge_agent(t, i, state, tuple(u[b].tolist()), held_u, since, state_ok=state_ok)
-            M, u, e = M[good], u[good], e[good]
+            M, u, e, pos, vi = M[good], u[good], e[good], pos[good], vi[good]
         self.max_abs[M] = np.maximum(self.max_abs[M], np.abs(u).max(axis=1))
-        dyn.commit_many(M, t, u, e)
+        dyn.commit_many(M, t, pos, vi, u, e)
