@@ -1,4 +1,4 @@
-"""The command line (SPEC §5): run, check, plot, exit codes, and what a run directory holds."""
+"""The command line: run, check, plot, exit codes, and what a run directory holds."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Determinism (SPEC §2 Randomness): the same seed gives identical tables in separate processes
+"""Determinism: the same seed gives identical tables in separate processes
 whatever PYTHONHASHSEED is, and unrelated additions (a link override on a link that never
 carries a message, an extra isolated agent) leave every other agent's tables unchanged."""
 

@@ -49,7 +49,7 @@ def test_input_limit_keeps_the_overflow_finite(make):
 
 def test_end_of_horizon_instability_and_gain_cap(make):
     """50 agents, 6-regular: c = η·λmax² ≈ 103, so the last ~51 ms before tf amplify round-off
-    by ~1e29 (SPEC §1.4): the run diverges inside that window. gain_cap = 15 makes every step
+    by ~1e29: the run diverges inside that window. gain_cap = 15 makes every step
     stable (cap·h·λmax² ≤ 2) and the run ends in consensus."""
     base = {"agents.n": 50, "protocol.eta": 1.0, "log.every": 100, "time.tf": 1.0}
     sc = make(base, topology=REGULAR)
@@ -79,10 +79,10 @@ def test_blowup_threshold(make):
 
 
 def test_formation_from_the_papers_start_overflows_as_check_predicts():
-    """SPEC §1.4: from p0 ~ U[0, 3]² the initial tracking error is large (e0 = −23 for seed 0)
-    and the sampled law at h = 1 ms overflows within 10 ms; `check` flags the first sample. The
-    faithful start ([0, 1.5]²) is not flagged, and an actuator limit keeps the paper's start
-    finite."""
+    """The formation of the paper: from p0 ~ U[0, 3]² the initial tracking error is large
+    (e0 = −23 for seed 0) and the sampled law at h = 1 ms overflows within 10 ms; `check`
+    flags the first sample. The faithful start ([0, 1.5]²) is not flagged, and an actuator
+    limit keeps the paper's start finite."""
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[1] / "scenarios"

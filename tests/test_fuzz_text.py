@@ -1,4 +1,4 @@
-"""Fuzzing scenario *text* through the loader and the command line (SPEC §3, §5).
+"""Fuzzing scenario *text* through the loader and the command line .
 
 Two valid scenario files — the shipped ``paper_example1.toml`` and a tiny one touching most
 sections — are mutated as text (a line deleted, duplicated or swapped with another, a token
@@ -100,7 +100,7 @@ settle_tol = 1e-3
 """
 SEEDS = {"example1": EXAMPLE1, "tiny": TINY}
 
-#: What ``fwat-des run`` writes whatever the scenario (SPEC §5; figures are off here).
+#: What ``fwat-des run`` writes whatever the scenario (figures are off here).
 RUN_FILES = (
     "states.parquet",
     "messages.parquet",

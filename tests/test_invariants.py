@@ -253,7 +253,7 @@ def _burst(make, max_age: float, engine: str):
 
 @pytest.mark.parametrize("engine", ["agents", "scalar", "vector"])
 def test_a_loss_burst_longer_than_max_age_removes_the_neighbours_term(make, engine):
-    """SPEC §2: a neighbour heard longer ago than max_age contributes no term. During a
+    """A neighbour heard longer ago than max_age contributes no term. During a
     burst with p = 1 on 0 → 1, agent 1 keeps using 0's last message for max_age = 0.1 s, then
     holds u = 0 (fwat: no term left) until the first message after the burst arrives; agent 0
     still hears agent 1 and keeps moving. With max_age = inf agent 1 keeps moving too."""

@@ -36,7 +36,7 @@ def per_agent_inputs(law, t, x, adj):
 
 
 def matrix_form(name, t, x, L, B):
-    """SPEC §1.1 in matrix form, written independently of fwat_des.model.laws."""
+    """The law in matrix form, written independently of fwat_des.model.laws."""
     p = PARAMS[name]
     g = (p.get("eta") or p.get("kappa") or 0) / (TF - t)
 

@@ -1,11 +1,11 @@
-"""The engine's central correctness test (SPEC §2): with synchronous sampling, zero delay, no
+"""The engine's central correctness test: with synchronous sampling, zero delay, no
 loss and exact sensing, the DES — per-agent sums, messages, SimPy processes — reproduces the
 centralised lock-step sampled-data system in matrix form (``fwat_des.reference.sampled``),
 which shares no law code with it, on every logged row.
 
 The tolerance is 1e-12 relative to the state's scale. Where η·λmax² is large, the last samples
-before tf amplify the round-off difference between the two formulations by ∏|1 − c/m| (SPEC
-§1.4; 3e8 for c = 32); there the comparison uses ``gain_cap`` (said per case below).
+before tf amplify the round-off difference between the two formulations by ∏|1 − c/m| (3e8
+for c = 32); there the comparison uses ``gain_cap`` (said per case below).
 """
 
 from __future__ import annotations

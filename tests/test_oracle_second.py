@@ -4,8 +4,8 @@ bodies driven through their hands) equals the centralised matrix form of the pap
 (control_2nd) in ``reference.sampled`` on every logged row, to 1e-10.
 
 c = η·λmax² = 32 on the ring of 4 amplifies round-off ~3e8 over the last ~16 samples before tf
-(SPEC §1.4), so the whole-horizon cases use a stable gain_cap (cap·h·λmax² ≤ 2), and the
-uncapped paper examples are compared up to that window.
+(Example 2 of the paper), so the whole-horizon cases use a stable gain_cap
+(cap·h·λmax² ≤ 2), and the uncapped paper examples are compared up to that window.
 """
 
 from __future__ import annotations

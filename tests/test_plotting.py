@@ -204,6 +204,25 @@ def test_second_order_figures_are_written(tmp_path):
             assert Image.open(gif).n_frames > 10
 
 
+def test_the_animations_frames_are_those_of_a_full_draw(tmp_path):
+    """Each frame is the background drawn once with the moving artists drawn over it: the
+    same pixels as drawing the whole figure for that frame."""
+    from pathlib import Path
+
+    import fwat_des as fd
+
+    root = Path(__file__).resolve().parents[1] / "scenarios"
+    short = {"time.end": 1.0, "sampling.period": 1e-2, "log.every": 1}
+    sc = fd.load_scenario(root / "paper_formation.toml", short, warn=False)
+    res = fd.simulate(sc)
+    fast = formation_figures.animation_frames(res.states, scenario=sc, frames=8)
+    full = formation_figures.animation_frames(res.states, scenario=sc, frames=8, blit=False)
+    assert len(fast) == len(full) == 8
+    for a, b in zip(fast, full, strict=True):
+        assert a.tobytes() == b.tobytes()
+    assert len({im.tobytes() for im in fast}) == 8  # (the robots do move)
+
+
 def test_formation_error_is_zero_on_the_target_shape():
     offsets = [[0.0, 0.0], [1.0, 0.0], [1.0, -1.0], [0.0, -1.0]]
     shift = np.array([2.0, 3.0])

@@ -3,7 +3,7 @@ per-agent lock-step, guards, divergence and the h → 0 convergence order.
 
 Every expected value is derived here, independently of the module under test: Laplacians are
 built by hand, modal solutions from ``numpy.linalg.eigh``, the per-agent lock-step from the
-SPEC §1.1 sums over neighbours.
+the law's sums over neighbours.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ LAW_PARAMS = {
 
 
 def make(overrides: dict[str, Any] | None = None, **sections: Any):
-    """Example 1 (SPEC §1.4) with whole sections replaced and dotted paths set."""
+    """Example 1 of the paper with whole sections replaced and dotted paths set."""
     d = copy.deepcopy(BASE)
     d.update(copy.deepcopy(sections))
     return load_scenario(apply_overrides(d, overrides or {}), warn=False)
@@ -394,7 +394,7 @@ def test_sparse_operators_for_large_n():
 
 
 def per_agent_lock_step(sc, law: str, p: dict[str, float]):
-    """SPEC §1.1 per agent, sums over neighbours, graph = Example 1 cycle at t_k."""
+    """The law per agent, sums over neighbours, graph = Example 1 cycle at t_k."""
     n, h = sc.agents.n, sc.sampling.period
     N = round(sc.time.tf / h)
     per_graph = round(0.5 / h)

@@ -1,9 +1,9 @@
 """Oracles for fwat_des.reference_second (fwat-double: double integrators, unicycle hands).
 
 Every expected value is derived here, independently of the module under test: the
-per-agent lock-step from SPEC §1.2's sums over neighbours (pure Python floats), the tracking
+per-agent lock-step from the law's sums over neighbours (pure Python floats), the tracking
 error from its closed form, the continuous solution from a direct integration of the full
-2n-dimensional system ``ẋ = v, v̇ = u(t, x, v)``, hands from SPEC §1.3's formulas.
+2n-dimensional system ``ẋ = v, v̇ = u(t, x, v)``, hands from the unicycle's formulas.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ PATH = [[0, 1], [1, 2], [2, 3]]
 SQUARE = [[0.0, 0.0], [1.0, 0.0], [1.0, -1.0], [0.0, -1.0]]
 HEADINGS = [0.0, math.pi / 2, math.pi / 3, math.pi / 6]
 
-# Example 2 (SPEC §1.4): ring of 4, η = η2 = 2, t1 = 3, tf = 6
+# Example 2 of the paper: ring of 4, η = η2 = 2, t1 = 3, tf = 6
 EXAMPLE2: dict[str, Any] = {
     "seed": 1,
     "time": {"t0": 0.0, "tf": 6.0, "end": 6.5},
@@ -44,7 +44,7 @@ EXAMPLE2: dict[str, Any] = {
     "topology": {"graphs": {"ring": {"edges": RING}}, "cycle": {"period": 1.0, "order": ["ring"]}},
 }
 
-# the formation (SPEC §1.3, §1.4): 4 unicycles on the ring, η = η2 = 2, t1 = 4, tf = 8
+# the formation of the paper: 4 unicycles on the ring, η = η2 = 2, t1 = 4, tf = 8
 FORMATION: dict[str, Any] = {
     "seed": 1,
     "time": {"t0": 0.0, "tf": 8.0},
@@ -61,7 +61,7 @@ FORMATION: dict[str, Any] = {
     "topology": {"graphs": {"ring": {"edges": RING}}, "cycle": {"period": 8.0, "order": ["ring"]}},
 }
 
-#: p0 ~ U[0, 3]² with this seed: min initial tracking error ≈ −16.2 (SPEC §1.4: "e ≈ −15")
+#: p0 ~ U[0, 3]² with this seed: min initial tracking error ≈ −16.2 (the paper's Fig. 6: "e ≈ −15")
 LARGE_SEED = 6
 
 
@@ -93,7 +93,7 @@ def at(df, t: float, column: str) -> np.ndarray:
 
 
 def hands(sc) -> tuple[np.ndarray, np.ndarray]:
-    """SPEC §1.3: h = p + ℓ(cos θ, sin θ), ḣ = (cos θ v − ℓ sin θ ω, sin θ v + ℓ cos θ ω)."""
+    """The hand: h = p + ℓ(cos θ, sin θ), ḣ = (cos θ v − ℓ sin θ ω, sin θ v + ℓ cos θ ω)."""
     init = initial_states(sc)
     p, th, v, om = init["position"], init["heading"], init["speed"], init["omega"]
     ell = sc.agents.hand_length
@@ -105,7 +105,7 @@ def hands(sc) -> tuple[np.ndarray, np.ndarray]:
 
 
 def closed_form_z(z_a, t_a: float, t, t1: float, eta2: float):
-    """e(t) = ln(1 + (e^{e(ta)} − 1)((t1 − t)/(t1 − ta))^{η2}) (SPEC §1.2)."""
+    """e(t) = ln(1 + (e^{e(ta)} − 1)((t1 − t)/(t1 − ta))^{η2})."""
     r = ((t1 - np.asarray(t)) / (t1 - t_a))[:, None]
     return np.log1p(np.expm1(np.asarray(z_a))[None, :] * r**eta2)
 
@@ -169,7 +169,7 @@ SWITCHING = {
 
 
 def per_agent_lock_step(x0, v0, off, eta, eta2, cap, n_end: int):
-    """SPEC §1.2 per agent, sums over neighbours, one coordinate, h = 0.01, tf = 6, t1 = 3.
+    """The tracking law per agent, sums over neighbours, one coordinate, h = 0.01, tf = 6, t1 = 3.
 
     Sample k: graph ring/path alternating every 50 samples, none for 100 ≤ k < 150 and
     400 ≤ k < 425; H = (600 − k)h, H1 = (300 − k)h, capped at η/cap and η2/cap.

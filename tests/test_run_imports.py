@@ -1,6 +1,7 @@
 """The everyday command loads only what it needs: ``fwat-des run`` of Example 1 (explicit
-graphs, no terminal) never imports networkx, dask or tqdm, and matplotlib only when it draws
-(never pyplot). Checked in a fresh interpreter: sys.modules after the command returns."""
+graphs, no terminal) never imports networkx, dask, tqdm or matplotlib — its figures are
+drawn by the helper it starts (``fwat_des.output.drawer``), which imports matplotlib while
+the command runs. Checked in a fresh interpreter: sys.modules after the command returns."""
 
 from __future__ import annotations
 
@@ -47,8 +48,10 @@ def loaded_after_run(tmp_path, *extra: str) -> set[str]:
 def test_a_run_of_example_1_imports_only_what_it_needs(tmp_path, figures):
     loaded = loaded_after_run(tmp_path, *([] if figures else ["--no-figures"]))
     assert not {m for m in NEVER if m in loaded}
-    assert ("matplotlib" in loaded) is figures
+    assert "matplotlib" not in loaded  # with figures too: the helper drew them
     assert {"numpy", "pandas", "simpy", "pyarrow"} <= loaded  # it did run and write Parquet
+    drawn = {p.name for p in (tmp_path / "out").glob("*.png")}
+    assert drawn == ({"states.png", "disagreement.png"} if figures else set())
 
 
 def test_a_generated_graph_still_loads_networkx_when_it_needs_it():

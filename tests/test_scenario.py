@@ -1,4 +1,4 @@
-"""Scenario validation (SPEC §3): every bad input is a ScenarioError naming its dotted path.
+"""Scenario validation: every bad input is a ScenarioError naming its dotted path.
 
 The table below mutates one valid, paper-like base scenario (Example 1) in one place per
 case and asserts the exact path (and a fragment of the message) that must be reported.
@@ -631,7 +631,7 @@ BAD: list[tuple[str, list[tuple[str, Any]], str, str]] = [
     ),
     ("unicycle-with-x0", UNICYCLE + [("agents.x0", [0.0] * 4)], "agents.x0", "not used"),
     ("sensing-mode", [("sensing.mode", "radio")], "sensing.mode", "must be one of"),
-    # outages (an extension of the SPEC: loss bursts with p = 1)
+    # outages (loss bursts with p = 1)
     ("outage-reversed", [("network.outages", [[1.0, 0.5]])], "network.outages.0", "must be <"),
     ("outage-empty", [("network.outages", [[1.0, 1.0]])], "network.outages.0", "must be <"),
     ("outage-one-bound", [("network.outages", [[1.0]])], "network.outages.0", "at least 2"),

@@ -1,5 +1,5 @@
 """Double integrators under fwat-double: the tracking phase, the average after t1, and empty
-intervals, against the closed forms of SPEC §1.2."""
+intervals, against the closed forms of the tracking phase."""
 
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ DOUBLE = {
 
 
 def closed_form_e(e0: np.ndarray, t: float, *, t0=0.0, t1=3.0, eta2=2.0) -> np.ndarray:
-    """ė = −η2/(t1 − t)(1 − e^{−e}) solved exactly (SPEC §1.2)."""
+    """ė = −η2/(t1 − t)(1 − e^{−e}) solved exactly."""
     return np.log1p(np.expm1(e0) * ((t1 - t) / (t1 - t0)) ** eta2)
 
 

@@ -1,4 +1,4 @@
-"""Bad study files (SPEC §6): each problem is a ScenarioError naming its path, before anything runs.
+"""Bad study files: each problem is a ScenarioError naming its path, before anything runs.
 
 The table below writes one bad study file per case (TOML text, next to a small valid base
 scenario) and asserts *exactly* the paths reported — the left part of ``path: message`` — and a

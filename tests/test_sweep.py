@@ -1,4 +1,4 @@
-"""Sweeps (SPEC §6): determinism across executors, crash isolation, time limits, resume."""
+"""Sweeps: determinism across executors, crash isolation, time limits, resume."""
 
 from __future__ import annotations
 

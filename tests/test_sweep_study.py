@@ -1,4 +1,4 @@
-"""Study files (SPEC §6): validation before anything runs, derived axes and cases, the CLI
+"""Study files: validation before anything runs, derived axes and cases, the CLI
 verb, figures and the shipped studies."""
 
 from __future__ import annotations

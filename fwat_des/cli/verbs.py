@@ -39,6 +39,7 @@ from .common import (
 from .common import write_sweep_outputs as _write_sweep_outputs
 
 if TYPE_CHECKING:
+    from ..output.drawer import FigureHelper
     from ..scenario.load import Scenario
 
 __all__ = ["main"]
@@ -169,8 +170,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         _err("fwat-des: error: a VERB is required (run, check, sweep, schema, plot)")
         return EXIT_BAD_INPUT
 
+    from ..model.errors import ScenarioError
     from ..output.interrupts import exit_code, ignored_signals, signals_as_interrupts
-    from ..scenario.load import ScenarioError
 
     with signals_as_interrupts():  # SIGTERM is Ctrl-C: the verbs clean up after both
         try:
@@ -199,6 +200,18 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from ..output.drawer import FigureHelper
+
+    # the figures' helper imports matplotlib on the other core while this loads and runs
+    helper = None if args.no_figures else FigureHelper.start()
+    try:
+        return _run(args, helper)
+    finally:
+        if helper is not None:
+            helper.close()
+
+
+def _run(args: argparse.Namespace, helper: FigureHelper | None) -> int:
     from ..output.leftovers import clean_siblings
     from .outdir import run_out_problems
 
@@ -227,7 +240,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     with _progress_bar(sc) as progress:
         res = simulate(sc, progress=progress, engine=args.engine)
     prov = provenance(args.scenario, args.overrides)
-    written = write_run(out, res, prov, args.no_figures, formats=formats)
+    written = write_run(out, res, prov, args.no_figures, formats=formats, helper=helper)
     for line in summary_lines(res, out, written):
         _out(line)
     return EXIT_OK
@@ -387,34 +400,9 @@ def cmd_plot(args: argparse.Namespace) -> int:
     if not isinstance(tf, int | float) or isinstance(tf, bool):
         raise BadInput([(f"{toml_path}: time.tf", "required (a number)")])
 
-    import pandas as pd
+    from ..output.rundir import draw_run_directory
 
-    from ..output.plotting import write_figures
-    from ..output.rundir import figure_title
-
-    states = pd.read_parquet(directory / "states.parquet")
-    events = pd.read_parquet(directory / "events.parquet")
-    ref_path = directory / "reference.parquet"
-    reference = pd.read_parquet(ref_path) if ref_path.is_file() else None
-    protocol = data.get("protocol")
-    protocol = protocol if isinstance(protocol, dict) else {}
-    title = figure_title(data.get("name"), protocol.get("law"))
-    from ..scenario.load import ScenarioError, load_scenario
-
-    try:
-        scenario = load_scenario(data, warn=False)
-    except ScenarioError:
-        scenario = None  # figures that need offsets or t1 then do without them
-    paths = write_figures(
-        directory,
-        states,
-        events,
-        tf=float(tf),
-        title=title,
-        reference=reference,
-        scenario=scenario,
-        formats=formats,
-    )
+    paths = draw_run_directory(directory, formats)
     if paths:
         _out("wrote " + " ".join(str(p) for p in paths))
     else:

@@ -286,6 +286,12 @@ def load_plugins(specs: Any, base: str | Path | None = None) -> None:
 # another process
 
 
+def user_code() -> bool:
+    """Whether this process loaded a plug-in or holds an item registered by a user's code
+    (what another interpreter would not know of without :func:`state`)."""
+    return bool(_LOADED) or any(r.user_items() for r in REGISTRIES.values())
+
+
 def state(*, main_by_value: bool = False) -> dict[str, Any]:
     """What a worker needs to hold this process's registrations (picklable).
 

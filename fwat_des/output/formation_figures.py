@@ -146,6 +146,10 @@ def plot_displacement_error(
     return fig
 
 
+#: the animation's resolution (dots per inch) and figure size (inches)
+GIF_DPI, GIF_SIZE = 80, (4.4, 4.2)
+
+
 def write_animation(
     path: str | Path,
     states: pd.DataFrame,
@@ -155,17 +159,40 @@ def write_animation(
     fps: int = 12,
 ) -> Path:
     """An animated GIF of a formation run: robots (triangles along their headings), the hand
-    paths so far, the desired shape at the end, and the time (matplotlib animation, Pillow
-    writer). Artists are made once and updated per frame."""
+    paths so far, the desired shape at the end, and the time (frames from
+    :func:`animation_frames`, written by Pillow)."""
+    images = animation_frames(states, scenario=scenario, frames=frames)
+    # opaque frames as RGB, which Pillow turns into a GIF's palette better
+    images = [im.convert("RGB") if im.getextrema()[3][0] == 255 else im for im in images]
+    path = Path(path)
+    images[0].save(
+        path, format="GIF", save_all=True, append_images=images[1:], duration=1000 // fps, loop=0
+    )
+    return path
+
+
+def animation_frames(
+    states: pd.DataFrame,
+    *,
+    scenario: Scenario | None = None,
+    frames: int = 60,
+    blit: bool = True,
+) -> list[Any]:
+    """The animation's frames as RGBA images (PIL). The figure is drawn once without what
+    moves (axes, ticks, labels: most of the cost is their text), and each frame is that
+    background with the moving artists drawn over it, in the order a full draw draws them —
+    robots (patches), the desired shape, the paths (lines), the clock; they stay inside the
+    axes' padding, clear of the spines and ticks, so each frame has the pixels of a full draw
+    of it (``blit=False``: each frame drawn whole, for tests/test_plotting.py)."""
     import numpy as np
-    from matplotlib.animation import FuncAnimation, PillowWriter
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure as _Figure
     from matplotlib.patches import Polygon
+    from PIL import Image
 
-    fig = _Figure(figsize=(4.4, 4.2))  # a fixed layout: constrained layout per frame is slow
+    fig = _Figure(figsize=GIF_SIZE, dpi=GIF_DPI)  # a fixed layout, worked out once
     fig.subplots_adjust(left=0.16, right=0.96, bottom=0.12, top=0.92)
-    FigureCanvasAgg(fig)
+    canvas = FigureCanvasAgg(fig)
     ax = fig.add_subplot()
     wide = {
         c: states.pivot(index="t", columns="agent", values=c).sort_index()
@@ -174,6 +201,7 @@ def write_animation(
     times = wide["hx"].index.to_numpy()
     picks = np.unique(np.linspace(0, len(times) - 1, frames).round().astype(int))
     hx, hy = wide["hx"].to_numpy(), wide["hy"].to_numpy()
+    px, py, theta = (wide[c].to_numpy() for c in ("px", "py", "theta"))
     n = hx.shape[1]
     offsets = _offsets(scenario, n)
     target = offsets + (np.array([hx[-1].mean(), hy[-1].mean()]) - offsets.mean(axis=0))
@@ -186,7 +214,7 @@ def write_animation(
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ring = np.vstack([target, target[:1]])
-    ax.plot(ring[:, 0], ring[:, 1], color="0.6", lw=0.8, ls="--")
+    shape_line = ax.plot(ring[:, 0], ring[:, 1], color="0.6", lw=0.8, ls="--")[0]
     paths = [ax.plot([], [], color=f"C{k % 10}", lw=1.0)[0] for k in range(n)]
     robots = [
         Polygon(np.zeros((3, 2)), closed=True, fc=f"C{k % 10}", ec="black", lw=0.6)
@@ -196,18 +224,27 @@ def write_animation(
         ax.add_patch(robot)
     clock = ax.set_title("", fontsize=10, loc="left")
     shape = np.array([[1.0, 0.0], [-0.6, 0.55], [-0.6, -0.55]]) * 0.045 * extent
-
-    def draw(row: int) -> list:
+    moving = [*robots, shape_line, *paths, clock]  # (a full draw's order: by zorder)
+    assert [a.get_zorder() for a in moving] == sorted(a.get_zorder() for a in moving)
+    background = None
+    if blit:
+        for artist in moving:
+            artist.set_animated(True)
+        canvas.draw()
+        background = canvas.copy_from_bbox(fig.bbox)
+    images = []
+    for row in picks:
         for k in range(n):
             paths[k].set_data(hx[: row + 1, k], hy[: row + 1, k])
-            th = wide["theta"].to_numpy()[row, k]
-            c, s = np.cos(th), np.sin(th)
-            centre = [wide["px"].to_numpy()[row, k], wide["py"].to_numpy()[row, k]]
-            robots[k].set_xy(shape @ np.array([[c, s], [-s, c]]) + centre)
+            c, s = np.cos(theta[row, k]), np.sin(theta[row, k])
+            robots[k].set_xy(shape @ np.array([[c, s], [-s, c]]) + [px[row, k], py[row, k]])
         clock.set_text(f"t = {times[row]:5.2f} s")
-        return [*paths, *robots, clock]
-
-    anim = FuncAnimation(fig, draw, frames=list(picks), blit=False)
-    path = Path(path)
-    anim.save(str(path), writer=PillowWriter(fps=fps), dpi=80)
-    return path
+        if background is None:
+            canvas.draw()
+        else:
+            canvas.restore_region(background)
+            for artist in moving:
+                fig.draw_artist(artist)
+        size = canvas.get_width_height()
+        images.append(Image.frombuffer("RGBA", size, bytes(canvas.buffer_rgba()), "raw"))
+    return images

@@ -20,7 +20,7 @@ stem and a ``kind`` of :func:`plot_result` / ``Result.plot``.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -53,7 +53,12 @@ ANIMATION = "formation.gif"
 
 def dynamics_of(states: pd.DataFrame) -> str:
     """``"single"``, ``"double"`` or ``"unicycle"``, from the state columns present."""
-    cols = set(states.columns)
+    return dynamics_of_columns(states.columns)
+
+
+def dynamics_of_columns(columns: Iterable[str]) -> str:
+    """:func:`dynamics_of` a table with these columns."""
+    cols = set(columns)
     if {"px", "py"} <= cols or {"hx", "hy"} <= cols:
         return "unicycle"
     if {"x", "v"} <= cols:
@@ -89,10 +94,12 @@ def write_figures(
     dpi: int = DPI,
     animation: bool = True,
     formats: Sequence[str] = ("png",),
+    part: tuple[int, int] = (0, 1),
     **kwargs: Any,
 ) -> list[Path]:
     """Write every figure of the states' dynamics as ``directory/NAME.EXT``, one file per
-    format of ``formats`` (``"png"``, ``"pdf"``, ``"svg"``).
+    format of ``formats`` (``"png"``, ``"pdf"``, ``"svg"``). ``part = (k, m)``: only the
+    figures of process k of m drawing a run's figures between them (:func:`figure_share`).
 
     For single integrators: ``states.png`` and ``disagreement.png``; double integrators add
     ``velocity.png`` and ``tracking.png`` (the paper's Fig. 4); formations write
@@ -104,14 +111,34 @@ def write_figures(
     directory = Path(directory)
     paths = []
     dynamics = dynamics_of(states)
-    for name, fn in FIGURES.get(dynamics, {}).items():
-        fig = fn(states, events, tf=tf, **kwargs)
-        paths += save_figure(fig, directory / name, formats, dpi=dpi)
-    if dynamics == "unicycle" and animation and len(states):
-        path = directory / ANIMATION
-        write_animation(path, states, scenario=kwargs.get("scenario"))
-        paths.append(path)
+    names = figure_names(dynamics, animation=animation and len(states) > 0)
+    for name in figure_share(names, *part):
+        if name == ANIMATION:
+            path = directory / ANIMATION
+            write_animation(path, states, scenario=kwargs.get("scenario"))
+            paths.append(path)
+        else:
+            fig = FIGURES[dynamics][name](states, events, tf=tf, **kwargs)
+            paths += save_figure(fig, directory / name, formats, dpi=dpi)
     return paths
+
+
+def figure_names(dynamics: str, *, animation: bool = True) -> list[str]:
+    """The figures :func:`write_figures` draws for ``dynamics``, in order (the animation's
+    file name last, where there is one)."""
+    names = list(FIGURES.get(dynamics, {}))
+    return [*names, ANIMATION] if dynamics == "unicycle" and animation else names
+
+
+def figure_share(names: Sequence[str], k: int, m: int) -> list[str]:
+    """The figures of ``names`` that process ``k`` of ``m`` draws: the animation (by far the
+    slowest) alone in the last process, the other figures in turn among the rest."""
+    if m == 1:
+        return list(names)
+    rest = [name for name in names if name != ANIMATION]
+    if len(rest) < len(names):
+        return [ANIMATION] if k == m - 1 else rest[k :: m - 1]
+    return rest[k::m]
 
 
 def save_figure(fig: Figure, stem: Path, formats: Sequence[str], *, dpi: int = DPI) -> list[Path]:
@@ -138,6 +165,11 @@ def save_figure(fig: Figure, stem: Path, formats: Sequence[str], *, dpi: int = D
     return paths
 
 
+def figures_are_shipped() -> bool:
+    """Whether :data:`FIGURES` holds fwat_des's own figures only (no figure registered)."""
+    return {k: dict(v) for k, v in FIGURES.items()} == _SHIPPED
+
+
 FIGURES: dict[str, dict[str, FigureFunction]] = {
     "single": {"states": plot_states, "disagreement": plot_disagreement},
     "double": {
@@ -152,3 +184,4 @@ FIGURES: dict[str, dict[str, FigureFunction]] = {
         "tracking": plot_tracking,
     },
 }
+_SHIPPED = {k: dict(v) for k, v in FIGURES.items()}

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 from .manifest import METRICS_FILE, REFERENCE_FILE, SCENARIO_FILE, TABLES
 
 if TYPE_CHECKING:
+    from .drawer import FigureHelper
     from .results import Result
 
 #: the continuous-time overlay is computed for runs up to this many agents, at most at
@@ -70,8 +71,10 @@ def write_run(
     no_figures: bool,
     *,
     formats: Sequence[str] = ("png",),
+    helper: FigureHelper | None = None,
 ) -> list[str]:
     """Write every file into a temporary sibling of ``out``, then rename it into place.
+    ``helper``: the :class:`~fwat_des.output.drawer.FigureHelper` to draw the figures.
 
     The temporary directory is removed on any exception (KeyboardInterrupt included); while
     it is written, a lock inside it tells :func:`~fwat_des.output.leftovers.clean_siblings`
@@ -90,7 +93,9 @@ def write_run(
     try:
         with writer_lock(tmp) as lock:
             os.chmod(tmp, 0o777 & ~_umask())
-            names = write_run_files(tmp, res, provenance, figures=() if no_figures else formats)
+            names = write_run_files(
+                tmp, res, provenance, figures=() if no_figures else formats, helper=helper
+            )
             write_manifest(tmp, "run", names)
             lock.unlink()  # still held until the swap is done; never part of the output
             _replace_dir(tmp, out)
@@ -150,9 +155,11 @@ def write_run_files(
     provenance: Mapping[str, str],
     *,
     figures: Sequence[str] = ("png",),
+    helper: FigureHelper | None = None,
 ) -> list[str]:
     """The files of a run directory, written into ``directory``; returns their names.
-    ``figures``: the formats to draw the figures in (none: no figures)."""
+    ``figures``: the formats to draw the figures in (none: no figures), by ``helper`` where
+    it is given and the states table is not too large for it, else here."""
     import json
 
     from ..scenario.tomlwrite import applicable, dumps
@@ -178,7 +185,12 @@ def write_run_files(
     if reference is not None:
         reference.to_parquet(directory / REFERENCE_FILE, engine="pyarrow", index=False)
         names.append(REFERENCE_FILE)
-    if figures:
+    drawn = None
+    if figures and helper is not None and helper.suits(len(res.states)):
+        drawn = helper.draw(directory, figures)
+    if drawn is not None:
+        names += drawn
+    elif figures:
         from .plotting import write_figures
 
         paths = write_figures(
@@ -193,6 +205,45 @@ def write_run_files(
         )
         names += [p.name for p in paths]
     return names
+
+
+def draw_run_directory(
+    directory: Path, formats: Sequence[str], part: tuple[int, int] = (0, 1)
+) -> list[Path]:
+    """Draw the figures of the run directory ``directory`` from its files (``states`` and
+    ``events`` tables, ``scenario.toml``, the overlay if there is one) into it, as
+    :func:`write_run_files` draws them from a :class:`Result`; returns the paths written.
+    The files must exist and the scenario must name ``time.tf`` (``fwat-des plot`` checks).
+    ``part``: which of the figures (:func:`~fwat_des.output.plotting.write_figures`)."""
+    import tomllib
+
+    import pandas as pd
+
+    from ..scenario.load import ScenarioError, load_scenario
+    from .plotting import write_figures
+
+    data = tomllib.loads((directory / SCENARIO_FILE).read_text(encoding="utf-8"))
+    states = pd.read_parquet(directory / "states.parquet")
+    events = pd.read_parquet(directory / "events.parquet")
+    ref_path = directory / REFERENCE_FILE
+    reference = pd.read_parquet(ref_path) if ref_path.is_file() else None
+    protocol = data.get("protocol")
+    protocol = protocol if isinstance(protocol, dict) else {}
+    try:
+        scenario = load_scenario(data, warn=False)
+    except ScenarioError:
+        scenario = None  # figures that need offsets or t1 then do without them
+    return write_figures(
+        directory,
+        states,
+        events,
+        tf=float(data["time"]["tf"]),
+        title=figure_title(data.get("name"), protocol.get("law")),
+        reference=reference,
+        scenario=scenario,
+        formats=formats,
+        part=part,
+    )
 
 
 def figure_title(name: Any, law: Any) -> str | None:
