@@ -54,21 +54,34 @@ def test_a_run_of_example_1_imports_only_what_it_needs(tmp_path, figures):
     assert drawn == ({"states.png", "disagreement.png"} if figures else set())
 
 
-def test_a_generated_graph_still_loads_networkx_when_it_needs_it():
-    from fwat_des.model.graphs import build_graph
-
-    spec = fwat_des.load_scenario(
-        {
-            "time": {"tf": 1.0},
-            "agents": {"n": 8, "x0": {"uniform": [0.0, 1.0]}},
-            "protocol": {"law": "fwat", "eta": 3.0},
-            "sampling": {"period": 0.01},
-            "topology": {
-                "graphs": {"g": {"generator": "random_regular", "d": 3, "seed": 1}},
-                "schedule": [[0.0, "g"]],
-            },
-        },
-        warn=False,
-    ).topology.graphs["g"]
-    edges = build_graph("g", spec, 8, seed=0)
-    assert len(edges) == 8 * 3 // 2 and all(i < j for i, j in edges)
+@pytest.mark.parametrize(
+    ("graph", "networkx"),
+    [
+        ({"generator": "random_regular", "d": 3, "seed": 1}, False),  # paired by fwat_des
+        ({"generator": "erdos_renyi", "p": 0.4, "seed": 1}, False),  # drawn in numpy
+        ({"generator": "random_geometric", "radius": 0.5, "seed": 1}, True),
+    ],
+)
+def test_networkx_is_loaded_only_for_the_generators_it_runs(graph, networkx):
+    scenario = {
+        "time": {"tf": 1.0},
+        "agents": {"n": 8, "x0": {"uniform": [0.0, 1.0]}},
+        "protocol": {"law": "fwat", "eta": 3.0},
+        "sampling": {"period": 0.01},
+        "topology": {"graphs": {"g": graph}, "schedule": [[0.0, "g"]]},
+    }
+    code = (
+        "import sys, fwat_des\n"
+        "from fwat_des.model.graphs import build_graph\n"
+        f"sc = fwat_des.load_scenario({scenario!r}, warn=False)\n"
+        "edges = build_graph('g', sc.topology.graphs['g'], 8, seed=0)\n"
+        "print(len(edges), 'networkx' in sys.modules)\n"
+    )
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH")) if p)
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300
+    )
+    assert proc.returncode == 0, proc.stderr
+    count, loaded = proc.stdout.split()
+    assert int(count) > 0 and loaded == str(networkx)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import random
 import time
 import warnings
 
@@ -248,6 +249,26 @@ def test_random_regular_graphs_are_networkx_s_own_and_a_hopeless_one_is_refused(
 
     spec = type("Spec", (), {"generator": "random_regular", "d": 4, "seed": 3})()
     assert graphs._generate("g", spec, 40, 0) == edges_of(nx.random_regular_graph(4, 40, seed=3))
+    # fwat_des pairs the stubs itself, with networkx's algorithm and draws: every case here,
+    # among them ones that need several pairing passes and restarts (d near n), is the same
+    # edge set as networkx's
+    for n, d, seed in [
+        (2, 1, 0),
+        (6, 5, 1),
+        (10, 7, 2),
+        (12, 9, 5),
+        (20, 15, 3),
+        (21, 4, 7),
+        (300, 3, 11),
+        (10_000, 6, 2**31 - 2),
+    ]:
+        want = edges_of(nx.random_regular_graph(d, n, seed=seed))
+        assert graphs.regular_edges(d, n, random.Random(seed)) == want, (n, d, seed)
+    for seed in range(25):  # many restarts each
+        for n, d in ((8, 5), (9, 6), (14, 11)):
+            want = edges_of(nx.random_regular_graph(d, n, seed=seed))
+            assert graphs.regular_edges(d, n, random.Random(seed)) == want, (n, d, seed)
+    assert graphs.regular_edges(0, 5, random.Random(0)) == frozenset()
     monkeypatch.setattr(graphs, "REGULAR_TIME_LIMIT_S", 1.0)
     hopeless = type("Spec", (), {"generator": "random_regular", "d": 190, "seed": 1})()
     t = time.monotonic()

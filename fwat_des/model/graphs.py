@@ -61,11 +61,11 @@ def _generate(name: str, spec, n: int, seed: int) -> frozenset[Edge]:
         own = int(stream(seed, "graph", name_id(name)).integers(0, 2**31 - 1))
     if gen == "erdos_renyi":
         return gnp_edges(n, spec.p, own)
+    if gen == "random_regular":
+        return regular_edges(spec.d, n, _Deadline(own, name, spec.d, n))
     import networkx as nx  # here only: a run on explicit or closed-form graphs never loads it
 
-    if gen == "random_regular":
-        g = nx.random_regular_graph(spec.d, n, seed=_Deadline(own, name, spec.d, n))
-    elif gen == "random_geometric":
+    if gen == "random_geometric":
         g = nx.random_geometric_graph(n, spec.radius, seed=own)
     else:  # pragma: no cover - the schema admits no other
         raise ValueError(gen)
@@ -79,8 +79,8 @@ REGULAR_TIME_LIMIT_S = 60.0
 
 class _Deadline(random.Random):
     """``random.Random(seed)`` (networkx draws from it exactly as from the int seed) that
-    raises :class:`ScenarioError` once the draw has taken too long: networkx calls
-    ``shuffle`` once per pairing pass and per restart."""
+    raises :class:`ScenarioError` once the draw has taken too long: :func:`regular_edges`
+    calls ``shuffle`` once per pairing pass and per restart."""
 
     def __init__(self, seed: int, name: str, d: int, n: int):
         super().__init__(seed)
@@ -96,6 +96,57 @@ class _Deadline(random.Random):
             )
             raise ScenarioError([(f"topology.graphs.{path_key(name)}.d", message)])
         super().shuffle(x)
+
+
+def regular_edges(d: int, n: int, rng: random.Random) -> frozenset[Edge]:
+    """The edges of ``networkx.random_regular_graph(d, n, seed=rng)``: networkx's pairing
+    algorithm (Steger and Wormald's, as networkx writes it) with the same draws — one
+    ``rng.shuffle`` of the stubs per pass, the passes and restarts in the same order — so the
+    same edge set, without the Graph networkx builds from it (at n = 10⁵, d = 6: three
+    quarters of networkx's time and a few hundred MB; tests/test_spectra.py compares them).
+    ``n·d`` even and ``0 ≤ d < n`` (the scenario's checks)."""
+
+    def suitable(edges: set[Edge], potential: dict[int, int]) -> bool:
+        """Whether a pair of the stubs left could still be joined (else: restart), searched
+        as networkx searches: its swap of ``s1, s2`` changes ``s1`` for the rest of the
+        inner loop, which decides when the search stops."""
+        if not potential:
+            return True
+        for s1 in potential:
+            for s2 in potential:
+                if s1 == s2:
+                    break
+                if s1 > s2:
+                    s1, s2 = s2, s1  # noqa: PLW2901 (networkx's own, kept: see above)
+                if (s1, s2) not in edges:
+                    return True
+        return False
+
+    def attempt() -> set[Edge] | None:
+        edges: set[Edge] = set()
+        stubs = list(range(n)) * d
+        while stubs:
+            potential: dict[int, int] = {}  # stub → pairings it failed, first failure first
+            rng.shuffle(stubs)
+            pairs = iter(stubs)
+            for a, b in zip(pairs, pairs, strict=False):
+                edge = (a, b) if a < b else (b, a)
+                if a != b and edge not in edges:
+                    edges.add(edge)
+                else:  # (the smaller first, as networkx counts them)
+                    potential[edge[0]] = potential.get(edge[0], 0) + 1
+                    potential[edge[1]] = potential.get(edge[1], 0) + 1
+            if not suitable(edges, potential):
+                return None
+            stubs = [node for node, count in potential.items() for _ in range(count)]
+        return edges
+
+    if d == 0:
+        return frozenset()
+    edges = attempt()
+    while edges is None:
+        edges = attempt()
+    return frozenset(edges)
 
 
 def _path_edges(n: int):

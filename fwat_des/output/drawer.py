@@ -133,12 +133,13 @@ def _last_json_line(data: bytes) -> dict:
 
 
 def import_drawing() -> None:
-    """Import what drawing a run directory's figures needs: pandas and pyarrow's Parquet
-    reader, the scenario model and its checks, matplotlib, PIL's image plugins."""
+    """Import what drawing a run directory's figures needs — pandas, the scenario model and
+    its checks, matplotlib, PIL's image plugins — but pyarrow's Parquet reader: that may
+    start threads (pyarrow 14 starts the AWS SDK's event loop with its file systems), and
+    the twin is forked after this; :func:`warm_up` imports it in each process."""
     import matplotlib.backends.backend_agg  # noqa: F401
     import matplotlib.figure  # noqa: F401
     import pandas  # noqa: F401
-    import pyarrow.parquet  # noqa: F401  (pandas imports it at the first read)
     from PIL import Image
 
     from ..scenario import checks, load  # noqa: F401  (the figures read the scenario)
@@ -148,12 +149,13 @@ def import_drawing() -> None:
 
 
 def warm_up() -> None:
-    """Read a small Parquet table and draw a small figure with text (fonts loaded, caches
-    filled), so that the job itself only reads and draws."""
+    """Import pyarrow's Parquet reader, read a small table and draw a small figure with text
+    (fonts loaded, caches filled), so that the job itself only reads and draws."""
     import io
 
     import matplotlib.backends.backend_agg as agg
     import pandas as pd
+    import pyarrow.parquet  # noqa: F401  (pandas imports it at the first read)
     from matplotlib.figure import Figure
 
     buffer = io.BytesIO()
