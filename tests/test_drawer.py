@@ -200,3 +200,19 @@ def test_the_helper_draws_only_runs_it_knows_all_of(monkeypatch):
     assert plotting.figures_are_shipped()
     monkeypatch.setitem(plotting.FIGURES["single"], "mine", plotting.plot_states)
     assert not plotting.figures_are_shipped() and not drawer.FigureHelper.suits(10)
+
+
+def test_the_helper_starts_only_where_it_can_help(monkeypatch):
+    """Not with matplotlib imported here already (drawing here is then cheaper than waiting
+    for the helper's imports), nor on one core (the two processes would take turns)."""
+    import matplotlib.figure
+
+    monkeypatch.delitem(sys.modules, "matplotlib.figure")  # (as in a fresh command)
+    monkeypatch.setattr(drawer, "cores", lambda: 1)
+    assert drawer.FigureHelper.start() is None
+    monkeypatch.setattr(drawer, "cores", lambda: 2)
+    helper = drawer.FigureHelper.start()
+    assert helper is not None
+    helper.close()
+    monkeypatch.setitem(sys.modules, "matplotlib.figure", matplotlib.figure)
+    assert drawer.FigureHelper.start() is None

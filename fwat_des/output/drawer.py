@@ -14,7 +14,8 @@ helper replies with their names. The pixels are those the command would have dra
 (``tests/test_drawer.py``).
 
 The helper is only an accelerator: where it cannot start, fails, is not worth it (a
-process that has matplotlib imported already, a states table too large to read twice) or
+process that has matplotlib imported already, one core only, a states table too large to
+read twice) or
 would not know what the command knows (a plug-in loaded, a figure registered:
 :meth:`FigureHelper.suits`), the command draws in its own process, with the same code, and
 any error is then its own.
@@ -54,9 +55,12 @@ class FigureHelper:
 
     @classmethod
     def start(cls) -> FigureHelper | None:
-        """Start the helper, or None where it would not help (matplotlib already imported
-        here: drawing here costs less than waiting for the helper's imports)."""
-        return None if "matplotlib.figure" in sys.modules else cls.spawn()
+        """Start the helper, or None where it would not help: matplotlib already imported
+        here (drawing here costs less than waiting for the helper's imports), or one core
+        only (the helper's imports would take turns with the command's)."""
+        if "matplotlib.figure" in sys.modules or cores() < 2:
+            return None
+        return cls.spawn()
 
     @classmethod
     def spawn(cls) -> FigureHelper | None:
@@ -122,6 +126,14 @@ class FigureHelper:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def cores() -> int:
+    """The cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # (not Linux)
+        return os.cpu_count() or 1
 
 
 def _last_json_line(data: bytes) -> dict:
