@@ -366,3 +366,9 @@ def test_a_run_makes_no_cyclic_garbage_as_it_goes(make, engine):
         assert not gc.isenabled()  # a caller's disabled collector stays disabled
     finally:
         gc.enable()
+    # simulate pauses it for the set-up and the tables too, and gives it back on an error
+    fd.simulate(make({"time.end": 0.05}), engine=engine)
+    assert gc.isenabled()
+    with pytest.raises(ValueError):
+        fd.simulate(make({"time.end": 0.05}), engine="no such engine")
+    assert gc.isenabled()

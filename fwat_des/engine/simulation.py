@@ -43,7 +43,6 @@ laws); the agents engine otherwise.
 
 from __future__ import annotations
 
-import gc
 import math
 import time
 from collections.abc import Callable, Generator
@@ -55,6 +54,7 @@ import simpy
 from simpy.events import Event
 
 from ..model.clock import log_times_ns, to_ns, to_s
+from ..model.collector import paused_collector
 from ..model.dynamics import (
     DoubleIntegrator,
     SingleIntegrator,
@@ -312,13 +312,8 @@ class Simulation:
         # Python's cyclic collector would walk every live process, event and array at each
         # of its passes. A run makes no cyclic garbage as it goes (its own structure is
         # collected after it; tests/test_invariants.py), so the collector waits for the end.
-        collecting = gc.isenabled()
-        gc.disable()
-        try:
+        with paused_collector():
             env.run(until=self.done)
-        finally:
-            if collecting:
-                gc.enable()
         self.network.finish(self.stop_ns)
 
 
@@ -353,9 +348,10 @@ def simulate(
     """
     scenario = validated(scenario)
     wall = time.perf_counter()
-    sim = Simulation(scenario, progress, engine)
-    sim.run()
-    return build_result(sim, wall)
+    with paused_collector():  # (set-up, run and tables: model/collector.py)
+        sim = Simulation(scenario, progress, engine)
+        sim.run()
+        return build_result(sim, wall)
 
 
 def build_result(sim: Simulation, wall: float) -> Result:

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .clock import to_ns, to_s
+from .collector import paused_collector
 from .errors import ScenarioError, path_key
 from .spectra import Eigenvalue, Spectrum, is_connected, lambda2, lambda_max, spectrum
 from .streams import name_id, stream
@@ -37,7 +38,8 @@ def build_graph(name: str, spec, n: int, seed: int) -> frozenset[Edge]:
     if edges is None:
         if len(_GENERATED) >= 64:
             _GENERATED.clear()
-        edges = _GENERATED[key] = _generate(name, spec, n, seed)
+        with paused_collector():  # (millions of pairs and tuples, no cyclic garbage)
+            edges = _GENERATED[key] = _generate(name, spec, n, seed)
     return edges
 
 
