@@ -15,10 +15,9 @@ helper replies with their names. The pixels are those the command would have dra
 
 The helper is only an accelerator: where it cannot start, fails, is not worth it (a
 process that has matplotlib imported already, one core only, a states table too large to
-read twice) or
-would not know what the command knows (a plug-in loaded, a figure registered:
-:meth:`FigureHelper.suits`), the command draws in its own process, with the same code, and
-any error is then its own.
+read twice) or would not know what the command knows (a plug-in loaded, a figure
+registered: :meth:`FigureHelper.suits`), the command draws in its own process, with the
+same code, and any error is then its own.
 
 The protocol is one JSON line each way: ``{"directory": ..., "formats": [...]}`` on the
 helper's stdin (passed on to the twin), ``{"written": [names]}`` or ``{"error": text}`` on
@@ -195,22 +194,27 @@ def can_fork() -> bool:
 
 
 def draw_job(line: str, part: tuple[int, int]) -> dict:
-    """Draw this process's ``part`` of the job ``line``; the reply to send (with the order
-    of all the run's figures)."""
-    import pyarrow.parquet as pq
-
-    from .plotting import dynamics_of_columns, figure_names
+    """Draw this process's ``part`` of the job ``line``; the reply to send."""
     from .rundir import draw_run_directory
 
     try:
         job = json.loads(line)
-        directory = Path(job["directory"])
-        paths = draw_run_directory(directory, tuple(job["formats"]), part)
-        columns = pq.read_schema(directory / "states.parquet").names
-        order = figure_names(dynamics_of_columns(columns))
+        paths = draw_run_directory(Path(job["directory"]), tuple(job["formats"]), part)
     except Exception as exc:  # reported to the command, which then draws itself
         return {"error": f"{type(exc).__name__}: {exc}"}
-    return {"written": [p.name for p in paths], "order": order}
+    return {"written": [p.name for p in paths]}
+
+
+def merged(first: list[str], second: list[str], line: str) -> list[str]:
+    """The files of the job ``line`` drawn by helper and twin, in the order one process
+    writes them (the figures' order read off the states table's columns)."""
+    import pyarrow.parquet as pq
+
+    from .plotting import dynamics_of_columns, figure_names
+
+    job = json.loads(line)
+    columns = pq.read_schema(Path(job["directory"]) / "states.parquet").names
+    return in_order(first + second, figure_names(dynamics_of_columns(columns)), job["formats"])
 
 
 def in_order(files: Sequence[str], order: Sequence[str], formats: Sequence[str]) -> list[str]:
@@ -277,9 +281,7 @@ def serve() -> int:
         os.waitpid(pid, 0)
         if reply is not None and "written" in reply:
             if isinstance(second.get("written"), list):
-                files = reply["written"] + second["written"]
-                formats = json.loads(line)["formats"]
-                reply["written"] = in_order(files, reply["order"], formats)
+                reply["written"] = merged(reply["written"], second["written"], line)
             else:
                 reply = {"error": "the twin: " + str(second.get("error", "no reply"))}
     if reply is None:

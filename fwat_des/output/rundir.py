@@ -159,7 +159,8 @@ def write_run_files(
 ) -> list[str]:
     """The files of a run directory, written into ``directory``; returns their names.
     ``figures``: the formats to draw the figures in (none: no figures), by ``helper`` where
-    it is given and the states table is not too large for it, else here."""
+    it is given and suits the run (:meth:`~fwat_des.output.drawer.FigureHelper.suits`),
+    else here."""
     import json
 
     from ..scenario.tomlwrite import applicable, dumps
