@@ -124,13 +124,19 @@ def test_seed_words_are_numpys_seed_sequence_state(seed):
         np.testing.assert_array_equal(one[i], ref.generate_state(4, np.uint64))
 
 
+@pytest.mark.parametrize("chunk", [None, 5])
 @pytest.mark.parametrize("seed", [0, 1, 2**32 - 1, 2**40 + 3, 2**64 - 1, 12345678901234567890123])
-def test_pcg64_rows_are_numpys_pcg64(seed):
+def test_pcg64_rows_are_numpys_pcg64(seed, chunk, monkeypatch):
     """The bank's own PCG64 stepping gives Generator(PCG64(SeedSequence(...))).random()'s
     doubles bit for bit, for seeds of one to three words and ids up to 2³² − 1, drawn in
-    pieces of any length and for any subset of streams."""
+    pieces of any length and for any subset of streams; rows stepped all at once or a few
+    at a time (``chunk``: pcg.CHUNK, 2¹⁶ rows, made 5)."""
+    from fwat_des.model import pcg as pcg_module
     from fwat_des.model.pcg import PCG64Rows
     from fwat_des.model.streams import streams
+
+    if chunk is not None:
+        monkeypatch.setattr(pcg_module, "CHUNK", chunk)
 
     rng = np.random.default_rng(seed % 2**32)
     ids = np.concatenate([rng.integers(0, 2**32, size=(40, 2)), [[0, 0], [2**32 - 1, 1]]])

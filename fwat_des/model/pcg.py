@@ -29,6 +29,8 @@ _M32, _S32 = _U(0xFFFFFFFF), _U(32)
 _MULT_HI, _MULT_LO = _U(2549297995355413924), _U(4865540595714422341)
 _ML0, _ML1 = _MULT_LO & _M32, _MULT_LO >> _S32
 _TO_DOUBLE = 1.0 / 9007199254740992.0  # 2⁻⁵³
+#: rows stepped at a time (memory only: the values do not depend on it)
+CHUNK = 2**16
 
 
 def _mulhi(a: np.ndarray, b: np.uint64) -> np.ndarray:
@@ -69,15 +71,20 @@ class PCG64Rows:
 
     def doubles(self, rows: np.ndarray, k: int) -> np.ndarray:
         """The next ``k`` standard uniform doubles of each stream in ``rows`` (distinct),
-        shape (k, len(rows)): ``Generator.random(k)`` of each, as columns."""
-        hi, lo = self.hi[rows], self.lo[rows]
-        inc_hi, inc_lo = self.inc_hi[rows], self.inc_lo[rows]
+        shape (k, len(rows)): ``Generator.random(k)`` of each, as columns.
+
+        Stepped :data:`CHUNK` rows at a time: a step's two dozen temporaries, one value a
+        row each, would otherwise be 1 KB an agent at 10⁵ agents (6·10⁵ links a bank)."""
         out = np.empty((k, len(rows)))
-        for j in range(k):
-            hi, lo = _step(hi, lo, inc_hi, inc_lo)
-            x = hi ^ lo
-            r = hi >> _U(58)
-            word = (x >> r) | (x << ((_U(64) - r) & _U(63)))
-            np.multiply(word >> _U(11), _TO_DOUBLE, out=out[j], casting="unsafe")
-        self.hi[rows], self.lo[rows] = hi, lo
+        for a in range(0, len(rows), CHUNK):
+            part = rows[a : a + CHUNK]
+            hi, lo = self.hi[part], self.lo[part]
+            inc_hi, inc_lo = self.inc_hi[part], self.inc_lo[part]
+            for j in range(k):
+                hi, lo = _step(hi, lo, inc_hi, inc_lo)
+                x = hi ^ lo
+                r = hi >> _U(58)
+                word = (x >> r) | (x << ((_U(64) - r) & _U(63)))
+                np.multiply(word >> _U(11), _TO_DOUBLE, out=out[j, a : a + CHUNK], casting="unsafe")
+            self.hi[part], self.lo[part] = hi, lo
         return out

@@ -193,13 +193,15 @@ class StreamBank:
 
     def __init__(self, seed: int, kind: str, ids, raw, block: int = 256, scale=None, uniform=False):
         ids = np.asarray(ids, dtype=np.int64).reshape(len(ids), -1)
-        self._words = seed_words(seed, kind, ids)
-        self._rngs: list[np.random.Generator | None] = [None] * len(ids)
+        words = seed_words(seed, kind, ids)
         self._raw = raw  # raw(rng, out): fill ``out`` with the stream's next draws
         # uniform: raw is Generator.random, so that many rows can be drawn at once with no
-        # Generator objects (:data:`PCG_ROWS_FROM`)
+        # Generator objects (:data:`PCG_ROWS_FROM`); the rows' seed words are then their
+        # streams' first states, and neither words nor generators are kept (64 bytes a row)
         stepped = uniform and len(ids) >= PCG_ROWS_FROM
-        self._pcg = PCG64Rows(self._words) if stepped else None
+        self._pcg = PCG64Rows(words) if stepped else None
+        self._words = None if stepped else words
+        self._rngs: list[np.random.Generator | None] = [] if stepped else [None] * len(ids)
         self._scale = scale  # element-wise map of raw draws to values, or None
         self.block = block
         # values × rows: rows drawn from together (links sending at one instant) sit side by
@@ -220,6 +222,7 @@ class StreamBank:
                 for k, r in enumerate(same.tolist()):
                     rng = rngs[r]
                     if rng is None:  # the row's generator: stream(seed, kind, *ids[r]), cheaply
+                        assert self._words is not None, "a row's generator: not stepped"
                         rng = rngs[r] = _generator(self._words[r])
                     self._raw(rng, fresh[k])
                 drawn = fresh.T

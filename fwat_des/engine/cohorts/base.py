@@ -32,9 +32,11 @@ class CohortAgent:
     def run(self) -> Generator[Event, Any, None]:
         sim, i = self.sim, self.i
         cohorts = sim.cohorts
-        sample, samples = sim.sample, sim.samples
+        # (every agent's locals are the same objects: Joining.agent_calls)
+        sample, samples, join, step, everyone, rows, log_row, snapshot, sound, new_sample = (
+            cohorts.agent_calls()
+        )
         if not sim.synchronous:
-            join = cohorts.join
             for t in sample_times(sim, i):
                 ev = samples.get(t)  # sim.sample(t), inline
                 yield ev if ev is not None else sample(t)
@@ -45,11 +47,7 @@ class CohortAgent:
         # and writes the instant's log row, if there is one, checked as the log process checks
         # its rows (the step has checked every state and input it committed, but not a
         # unicycle's heading; a run that diverged stops before its row)
-        last = i == len(cohorts.everyone) - 1
-        step, everyone = cohorts.step, cohorts.everyone
-        rows, log_row, snapshot = sim.rows_by_step, sim.log_row, sim.dynamics.snapshot
-        sound = sim.sound_row
-        new_sample = sim.sample_event
+        last = i == len(everyone) - 1
         for t in sample_times(sim, i):
             ev = samples.get(t)
             if ev is None:
@@ -81,6 +79,20 @@ class Joining:
     def init_joining(self, n: int) -> None:
         self.everyone = list(range(n))
         self._members: dict[int, list[int]] = {}
+        self._calls: tuple | None = None
+
+    def agent_calls(self) -> tuple:
+        """What every :meth:`CohortAgent.run` keeps in its locals, bound methods included, made
+        once for all agents: made by each, they would be 64 bytes apiece an agent (0.4 KB of
+        an agent's 10⁵-agent footprint)."""
+        if self._calls is None:
+            sim = self.sim
+            self._calls = (
+                *(sim.sample, sim.samples, self.join, self.step, self.everyone),
+                *(sim.rows_by_step, sim.log_row, sim.dynamics.snapshot, sim.sound_row),
+                sim.sample_event,
+            )
+        return self._calls
 
     def step(self, t_ns: int, members: list[int]) -> None:
         raise NotImplementedError
