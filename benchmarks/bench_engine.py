@@ -5,6 +5,7 @@
     python benchmarks/bench_engine.py --only S1,S2  # some rows
     python benchmarks/bench_engine.py --only P9,P10,P11,P12,P13,P14  # the other configurations
     python benchmarks/bench_engine.py --json out.json
+    python benchmarks/bench_engine.py --only S3 --huge  # 10⁶ agents (about 17 minutes, 6 GB)
 
 Each timing is a median over repeats, and the SimPy floor (one ``env.timeout`` per
 agent-sample, the cost of a per-agent SimPy design doing nothing) is measured alternately with
@@ -285,6 +286,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="small sizes, fewer repeats")
     ap.add_argument("--json", type=Path, help="also write the table as JSON here")
     ap.add_argument("--only", help="comma-separated row ids, e.g. P1,P4")
+    ap.add_argument("--huge", action="store_true", help="also S3: 10⁶ agents (≈ 17 min, 6 GB)")
     args = ap.parse_args(argv)
     q = args.quick
     plan = {
@@ -307,9 +309,9 @@ def main(argv=None) -> int:
         plan[key] = lambda key=key: bench_configs(
             100 if q else 300, 1 if q else 3, {key}, row, paired, floor_seconds
         )
-    from bench_scale import plan as scale_plan  # S1, S2, S4, S5: set-up, memory, check, sweeps
+    from bench_scale import plan as scale_plan  # S1–S5: set-up, memory, check, sweeps
 
-    plan |= scale_plan(q)
+    plan |= scale_plan(q, args.huge)
     # P3′ and P6′ may be asked for as P3' and P6' (or P3, P6)
     asked = [k.replace("'", "′") for k in args.only.split(",")] if args.only else list(plan)
     only = set(asked) | {k + "′" for k in asked}

@@ -1,8 +1,9 @@
 """Scale rows of the engine benchmark (S1, S2, S4, S5): set-up, memory and ``check`` at 10⁵
-agents, and a sweep's overhead over its runs. Run through ``bench_engine.py`` (``--only
-S1,S2``) or alone::
+agents, and a sweep's overhead over its runs; S3, 10⁶ agents, only with ``--huge`` (about 17
+minutes and 6 GB: not in CI, not in the default run). Run through ``bench_engine.py``
+(``--only S1,S2``, ``--huge``) or alone::
 
-    python benchmarks/bench_scale.py [--quick] [--only S1,S5]
+    python benchmarks/bench_scale.py [--quick] [--only S1,S5] [--huge]
 
 Each ratio is measured in one run, its parts side by side (this machine is shared): the SimPy
 floor at the same n is timed in the same process as the set-up it is compared with. Memory
@@ -28,16 +29,33 @@ from bench_engine import floor_seconds, p1_scenario, row  # noqa: E402
 
 import fwat_des as fd  # noqa: E402
 
+#: what every measuring interpreter starts with: the run's API, the P1 scenario, and its own
+#: peak RSS (VmHWM: ru_maxrss of a child can carry the parent's peak over its exec on Linux —
+#: after S1, 1 GB that the child never had)
+CHILD_PREAMBLE = """
+import json, sys, time
+sys.path.insert(0, "benchmarks")
+import fwat_des as fd
+from bench_engine import floor_seconds, p1_scenario
+
+def peak_rss():
+    status = open("/proc/self/status").read()
+    return int(status.split("VmHWM:")[1].split()[0]) * 1024
+"""
+
 
 def _child(code: str) -> dict:
-    """Run ``code`` in a fresh interpreter; it prints one JSON object last."""
+    """Run :data:`CHILD_PREAMBLE` and ``code`` in a fresh interpreter; it prints one JSON
+    object last."""
     proc = subprocess.run(
-        [sys.executable, "-c", textwrap.dedent(code)],
+        [sys.executable, "-c", CHILD_PREAMBLE + textwrap.dedent(code)],
         capture_output=True,
         text=True,
-        check=True,
+        check=False,
         cwd=ROOT,
     )
+    if proc.returncode:
+        raise RuntimeError(f"the measuring interpreter failed ({proc.returncode}):\n{proc.stderr}")
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
@@ -66,19 +84,8 @@ def bench_s1(n: int) -> list[dict]:
 def bench_s2(n: int, samples: int) -> list[dict]:
     """Peak RSS per agent (log every 100, messages off), less the states table and the
     interpreter with its imports."""
-    # VmHWM: the child's own peak RSS (ru_maxrss of a child can carry the parent's peak over
-    # its exec on Linux: after S1, 1 GB that the child never had)
     got = _child(
         f"""
-        import json, sys
-        sys.path.insert(0, "benchmarks")
-        import fwat_des as fd
-        from bench_engine import p1_scenario
-
-        def peak_rss():
-            status = open("/proc/self/status").read()
-            return int(status.split("VmHWM:")[1].split()[0]) * 1024
-
         sc = p1_scenario(10, 2, messages=False)
         fd.simulate(sc)  # every import a run makes, before the baseline
         base = peak_rss()
@@ -98,6 +105,58 @@ def bench_s2(n: int, samples: int) -> list[dict]:
             f"{per / 1024:.1f} KB (peak {got['peak'] / 2**20:.0f} MB)",
             "≤ 4 KB",
             per <= 4096,
+        )
+    ]
+
+
+#: S3's bound on the run's peak resident memory
+S3_PEAK_BYTES = 12 * 2**30
+
+
+def bench_s3(n: int, samples: int) -> list[dict]:
+    """n agents, ``samples`` samples, the P1 configuration, in a fresh interpreter: whether it
+    runs to the end within :data:`S3_PEAK_BYTES` of peak RSS (the child's own VmHWM), with its
+    set-up (``load_scenario``, which without warnings leaves the topology to its first use,
+    and everything before the first sample) and its cost per
+    agent-sample (the whole ``simulate``: set-up, run and tables), beside the SimPy floor's at
+    the same n (10 samples, measured after the run in the same process)."""
+    got = _child(
+        f"""
+        from fwat_des.engine.simulation import Simulation, build_result
+        from fwat_des.model.collector import paused_collector
+
+        fd.simulate(p1_scenario(10, 2, messages=False))  # every import a run makes
+        t = time.perf_counter()
+        sc = p1_scenario({n}, {samples}, messages=False)
+        load = time.perf_counter() - t
+        # simulate(sc), its steps timed: the engine's set-up, the run, the tables
+        t = time.perf_counter()
+        with paused_collector():
+            sim = Simulation(sc, None, "auto")
+            engine = time.perf_counter() - t
+            sim.run()
+            res = build_result(sim, t)
+        whole = time.perf_counter() - t
+        status, rows = res.metrics["status"], len(res.states)
+        peak = peak_rss()
+        del sim, res
+        floor = floor_seconds({n}, 10) / (10 * {n})
+        print(json.dumps({{"load": load, "engine": engine, "whole": whole, "peak": peak,
+                           "status": status, "rows": rows, "floor": floor}}))
+        """
+    )
+    per = got["whole"] / (n * samples)
+    ok = got["status"] == "ok" and got["peak"] <= S3_PEAK_BYTES
+    return [
+        row(
+            "S3",
+            f"n = {n}, {samples} samples (P1 configuration): runs to the end, peak RSS",
+            f"{got['status']}, peak {got['peak'] / 2**30:.1f} GB; set-up {got['load']:.1f} s "
+            f"load_scenario + {got['engine']:.1f} s before the first sample (the topology "
+            f"derived, the engine built); {1e6 * per:.2f} µs per agent-sample "
+            f"(whole simulate, {got['whole']:.0f} s; floor {1e6 * got['floor']:.2f} µs)",
+            "ends ok, ≤ 12 GB",
+            ok,
         )
     ]
 
@@ -162,24 +221,28 @@ def bench_s5(runs: int) -> list[dict]:
     ]
 
 
-def plan(quick: bool) -> dict:
-    """The rows, by id, as ``bench_engine.py`` runs them."""
+def plan(quick: bool, huge: bool = False) -> dict:
+    """The rows, by id, as ``bench_engine.py`` runs them (S3 only if ``huge``)."""
     n = 10_000 if quick else 100_000
-    return {
+    rows = {
         "S1": lambda: bench_s1(n),
         "S2": lambda: bench_s2(n, 20 if quick else 100),
         "S4": lambda: bench_s4(n),
         "S5": lambda: bench_s5(20 if quick else 200),
     }
+    if huge:
+        rows["S3"] = lambda: bench_s3(1_000_000, 100)
+    return rows
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="n = 10⁴ instead of 10⁵")
     ap.add_argument("--only", help="comma-separated row ids, e.g. S1,S5")
+    ap.add_argument("--huge", action="store_true", help="also S3: 10⁶ agents (≈ 17 min, 6 GB)")
     args = ap.parse_args(argv)
     rows = []
-    for key, fn in plan(args.quick).items():
+    for key, fn in plan(args.quick, args.huge).items():
         if not args.only or key in args.only.split(","):
             rows.extend(fn())
     for r in rows:

@@ -259,6 +259,8 @@ BAD: list[tuple[str, list[tuple[str, Any]], str, str]] = [
     ("eta-zero", [("protocol.eta", 0.0)], "protocol.eta", "must be > 0"),
     ("n-zero", [("agents.n", 0)], "agents.n", "must be ≥ 1"),
     ("n-absurd", [("agents.n", 10**30)], "agents.n", "must be ≤"),
+    # (10⁶ agents run in one machine's memory: benchmarks/bench_scale.py's S3)
+    ("n-over-cap", [("agents.n", 10**6 + 1)], "agents.n", "must be ≤ 1000000"),
     ("seed-negative", [("seed", -1)], "seed", "must be ≥ 0"),
     ("every-zero", [("log.every", 0)], "log.every", "must be ≥ 1"),
     ("noise-negative", [("sensing.noise", -0.1)], "sensing.noise", "must be ≥ 0"),

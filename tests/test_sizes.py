@@ -107,6 +107,41 @@ def test_random_link_models_cost_more_per_edge():
     )
 
 
+def test_links_stepped_together_cost_their_own_bytes_per_model():
+    """From PCG_ROWS_FROM directed links on, a uniform model's streams are stepped together
+    (their own, smaller figure); a model that draws otherwise keeps a stream per link."""
+    from fwat_des.model.streams import PCG_ROWS_FROM
+
+    bern = load_scenario(
+        scenario_dict({"network.loss": {"model": "bernoulli", "p": 0.1}}), warn=False
+    )
+    ideal = sizes.edge_bytes(load_scenario(scenario_dict(), warn=False), PCG_ROWS_FROM)
+    assert (
+        sizes.edge_bytes(bern, PCG_ROWS_FROM - 1)
+        == ideal + sizes.EDGE_BYTES_PER_RANDOM_MODEL["scalar"]
+    )
+    assert (
+        sizes.edge_bytes(bern, PCG_ROWS_FROM)
+        == ideal + sizes.EDGE_BYTES_PER_STEPPED_MODEL["scalar"]
+    )
+    expo = load_scenario(
+        scenario_dict({"network.delay": {"model": "exponential", "mean": 0.001}}), warn=False
+    )
+    assert (
+        sizes.edge_bytes(expo, PCG_ROWS_FROM) == ideal + sizes.EDGE_BYTES_PER_RANDOM_MODEL["scalar"]
+    )
+
+
+def test_agents_that_do_not_fit_beside_their_graphs_are_refused(memory):
+    """A path of 10⁶ agents has few edges but its agents' own bytes: refused at agents.n
+    when they do not fit in the memory share."""
+    data = one_graph({"generator": "path"}, 10**6)
+    sc_bytes = 10**6 * sizes.AGENT_BYTES["vector"]
+    memory(int(2 * 0.9 * sc_bytes))  # half the memory: 90 % of what the agents need
+    ((where, message),) = errors_of(data)
+    assert where == "agents.n" and "use fewer agents" in message
+
+
 def test_expected_edges_are_the_generated_counts():
     """Exact for the deterministic generators and regular graphs; for Erdős–Rényi the count
     is binomial(n(n−1)/2, p): within 5σ."""

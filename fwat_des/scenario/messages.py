@@ -36,19 +36,24 @@ def unknown_key(key: Any, known: Any) -> str:
     return f"unknown key; did you mean {close[0]!r}?" if close else "unknown key"
 
 
+def _bound(value: Any) -> str:
+    """A bound as a user wrote it: an integer in full (``1000000``, not ``1e+06``)."""
+    return str(value) if isinstance(value, int) else f"{value:g}"
+
+
 def message(err: Mapping[str, Any]) -> str:
     kind = err["type"]
     ctx = err.get("ctx") or {}
     if kind in _MESSAGES:
         return _MESSAGES[kind]
     if kind == "greater_than":
-        return f"must be > {ctx['gt']:g}"
+        return f"must be > {_bound(ctx['gt'])}"
     if kind == "greater_than_equal":
-        return f"must be ≥ {ctx['ge']:g}"
+        return f"must be ≥ {_bound(ctx['ge'])}"
     if kind == "less_than":
-        return f"must be < {ctx['lt']:g}"
+        return f"must be < {_bound(ctx['lt'])}"
     if kind == "less_than_equal":
-        return f"must be ≤ {ctx['le']:g}"
+        return f"must be ≤ {_bound(ctx['le'])}"
     if kind == "literal_error":
         return f"must be one of {ctx['expected']}"
     if kind in ("too_short", "too_long"):

@@ -29,9 +29,11 @@ from ..model.params import (  # noqa: F401  (the scenario's number types are the
     Probability,
 )
 
-#: Largest number of agents accepted (dense spectra and per-agent processes beyond that are
-#: not what this simulator is for; it also keeps absurd values from overflowing).
-MAX_AGENTS = 100_000
+#: Largest number of agents accepted: a 6-regular network of 10⁶ agents runs in 5.7 GB
+#: (``python benchmarks/bench_scale.py --only S3 --huge``); beyond it, per-agent processes are
+#: not what this simulator is for, and the cap keeps absurd values from overflowing. Whether
+#: a run fits this machine's memory is checked at load (:mod:`fwat_des.scenario.sizes`).
+MAX_AGENTS = 1_000_000
 
 Pair = Annotated[tuple[StrictFloat, ...], Field(min_length=2, max_length=2)]
 InstantPair = Annotated[tuple[Instant, ...], Field(min_length=2, max_length=2)]

@@ -1,13 +1,15 @@
 """Memory a scenario will take, estimated before any of it is spent.
 
-Three things grow with a scenario's keys until they exhaust the machine: its graphs (edges
-held by the topology and by the engine's links), its states table (agents × log rows) and its
-messages table (one row per message sent). :func:`memory_errors` estimates each from the
-scenario alone — no graph is drawn — and refuses, as ``(path, message)``, a scenario whose
-total would not fit in :data:`MEMORY_SHARE` of this machine's memory, naming the key to change.
+Four things grow with a scenario's keys until they exhaust the machine: its graphs (edges
+held by the topology and by the engine's links), its agents (their processes and states), its
+states table (agents × log rows) and its messages table (one row per message sent).
+:func:`memory_errors` estimates each from the scenario alone — no graph is drawn — and
+refuses, as ``(path, message)``, a scenario whose total would not fit in
+:data:`MEMORY_SHARE` of this machine's memory, naming the key to change.
 
-The bytes per edge and per message row were measured (peak resident memory of a run, less
-that of the same run with a handful of edges or no message log; see the constants).
+The bytes per edge, per agent and per message row were measured (peak resident memory of a
+run, less that of the same run with a handful of edges or agents, or no message log; see the
+constants).
 """
 
 from __future__ import annotations
@@ -19,17 +21,29 @@ from typing import Any
 from ..model.clock import to_ns
 from .schema import EdgesGraph, Scenario
 
-#: a run may take at most this share of the machine's memory (graphs, states and messages)
+#: a run may take at most this share of the machine's memory (graphs, agents, states and
+#: messages)
 MEMORY_SHARE = 0.5
 
 #: bytes an undirected edge costs while a run holds it, by engine, with an ideal network:
 #: the topology's edge set and neighbour lists, the engine's per-link state (peak resident
-#: memory of a run on a complete graph of 1000 agents, less that of a run without edges:
-#: vector 1709, scalar 1852, agents 5870; rounded up)
-EDGE_BYTES = {"vector": 1800, "scalar": 2000, "agents": 6500}
+#: memory of a run on a complete graph of 1000 agents, less that of a run on a path: vector
+#: 775, scalar 814; less that of a run without edges: agents 5870; rounded up)
+EDGE_BYTES = {"vector": 900, "scalar": 900, "agents": 6500}
 #: and per random link model (a delay that draws, a loss that draws): each directed link
 #: keeps its own generator and buffer (measured: vector 1620, agents 2200 a model)
 EDGE_BYTES_PER_RANDOM_MODEL = {"vector": 1700, "scalar": 1700, "agents": 2300}
+#: the cohort engines' per model from :data:`~fwat_des.model.streams.PCG_ROWS_FROM` directed
+#: links on, for the models whose draws are uniform (uniform delay, Bernoulli and
+#: Gilbert–Elliott loss): the links' streams are stepped together, four words of state and a
+#: few buffered draws a link (measured on a complete graph of 1000 agents, delay U[0, 2 ms]
+#: and Bernoulli loss against an ideal network: vector 309, scalar 243 a model, messages in
+#: flight included)
+EDGE_BYTES_PER_STEPPED_MODEL = {"vector": 400, "scalar": 400}
+#: bytes an agent costs besides its edges: its SimPy process, its states in the engine, a
+#: share of an instant's message block (measured on paths of 50 000 agents against 1000, delay
+#: U[0, 2 ms] and Bernoulli loss, less their edges: vector 1460, agents about 2000)
+AGENT_BYTES = {"vector": 2000, "scalar": 2000, "agents": 2500}
 #: bytes a message costs at the peak of a run that logs it and writes its table: the log row
 #: and the table built from it, with the conversion's temporaries (measured on 5e6 messages:
 #: vector 69, agents 110). The cohort engines' 33-byte columns grow by doubling past 2²⁵
@@ -111,21 +125,32 @@ def _engine(sc: Scenario) -> str:
     return choose_engine(sc, make_law(sc.protocol, sc.time.tf), "auto")
 
 
-def _random_models(sc: Scenario) -> int:
-    """How many of (delay, loss) draw from a per-link stream on some link."""
-    from ..model.links import DELAYS, LOSSES
+def _random_models(sc: Scenario) -> list[bool]:
+    """Of (delay, loss), those that draw from a per-link stream on some link: for each,
+    whether all its drawing models draw uniforms (a bank that can step its streams)."""
+    from ..model.links import DELAYS, LOSSES, BernoulliLoss, GilbertElliottLoss, UniformDelay
 
     net = sc.network
     delays = [net.delay] + [lk.delay for lk in net.links if lk.delay is not None]
     losses = [net.loss] + [lk.loss for lk in net.links if lk.loss is not None]
     models = [DELAYS[d.model] for d in delays], [LOSSES[lo.model] for lo in losses]
-    return sum(any(getattr(m, "uses_rng", True) for m in kind) for kind in models)
+    uniform = (UniformDelay, BernoulliLoss, GilbertElliottLoss)
+    drawing = [[m for m in kind if getattr(m, "uses_rng", True)] for kind in models]
+    return [all(m in uniform for m in kind) for kind in drawing if kind]
 
 
-def edge_bytes(sc: Scenario) -> int:
-    """Bytes one undirected edge costs in a run of ``sc`` (see :data:`EDGE_BYTES`)."""
+def edge_bytes(sc: Scenario, links: float = 0) -> int:
+    """Bytes one undirected edge costs in a run of ``sc`` over ``links`` directed links in
+    all (see :data:`EDGE_BYTES`, :data:`EDGE_BYTES_PER_STEPPED_MODEL`)."""
+    from ..model.streams import PCG_ROWS_FROM
+
     engine = _engine(sc)
-    return EDGE_BYTES[engine] + EDGE_BYTES_PER_RANDOM_MODEL[engine] * _random_models(sc)
+    stepped = EDGE_BYTES_PER_STEPPED_MODEL.get(engine) if links >= PCG_ROWS_FROM else None
+    per_model = [
+        stepped if stepped is not None and uniform else EDGE_BYTES_PER_RANDOM_MODEL[engine]
+        for uniform in _random_models(sc)
+    ]
+    return EDGE_BYTES[engine] + sum(per_model)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -189,11 +214,12 @@ def memory_errors(sc: Scenario) -> list[tuple[str, str]]:
 
     limit = MEMORY_SHARE * memory_bytes()
     n = sc.agents.n
-    per_edge = edge_bytes(sc)
+    counts = {name: expected_edges(spec, n) for name, spec in sc.topology.graphs.items()}
+    per_edge = edge_bytes(sc, 2 * sum(counts.values()))
     errors: list[tuple[str, str]] = []
     graphs = 0.0
     for name, spec in sc.topology.graphs.items():
-        edges = expected_edges(spec, n)
+        edges = counts[name]
         need = edges * per_edge
         graphs += need
         if need > limit:
@@ -218,7 +244,17 @@ def memory_errors(sc: Scenario) -> list[tuple[str, str]]:
                 f"more than this machine can keep ({_gib(limit)}); use fewer or sparser graphs",
             )
         ]
-    left = limit - graphs
+    agents = n * AGENT_BYTES[_engine(sc)]
+    if graphs + agents > limit:
+        return [
+            (
+                "agents.n",
+                f"{n} agents would take {_gib(agents)} ({AGENT_BYTES[_engine(sc)]} bytes an "
+                f"agent) beside their graphs' {_gib(graphs)}, more than this machine can keep "
+                f"({_gib(limit)}); use fewer agents",
+            )
+        ]
+    left = limit - graphs - agents
     states = _states_bytes(sc)
     messages = expected_messages(sc) if sc.log.messages else 0.0
     message_bytes = messages * MESSAGE_BYTES[_engine(sc)]
