@@ -33,6 +33,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from ..model.machine import cores
+
 #: a states table of more rows than this is drawn in the command's own process (the helper
 #: would read it a second time, doubling the memory it takes)
 MAX_HELPER_ROWS = 2_000_000
@@ -125,14 +127,6 @@ class FigureHelper:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-def cores() -> int:
-    """The cores this process may run on."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):  # (not Linux)
-        return os.cpu_count() or 1
 
 
 def _last_json_line(data: bytes) -> dict:

@@ -139,12 +139,13 @@ def _random_models(sc: Scenario) -> list[bool]:
     return [all(m in uniform for m in kind) for kind in drawing if kind]
 
 
-def edge_bytes(sc: Scenario, links: float = 0) -> int:
+def edge_bytes(sc: Scenario, links: float = 0, engine: str | None = None) -> int:
     """Bytes one undirected edge costs in a run of ``sc`` over ``links`` directed links in
-    all (see :data:`EDGE_BYTES`, :data:`EDGE_BYTES_PER_STEPPED_MODEL`)."""
+    all (see :data:`EDGE_BYTES`, :data:`EDGE_BYTES_PER_STEPPED_MODEL`) on ``engine`` (by
+    default the one ``run`` takes)."""
     from ..model.streams import PCG_ROWS_FROM
 
-    engine = _engine(sc)
+    engine = engine or _engine(sc)
     stepped = EDGE_BYTES_PER_STEPPED_MODEL.get(engine) if links >= PCG_ROWS_FROM else None
     per_model = [
         stepped if stepped is not None and uniform else EDGE_BYTES_PER_RANDOM_MODEL[engine]
@@ -214,8 +215,9 @@ def memory_errors(sc: Scenario) -> list[tuple[str, str]]:
 
     limit = MEMORY_SHARE * memory_bytes()
     n = sc.agents.n
+    engine = _engine(sc)
     counts = {name: expected_edges(spec, n) for name, spec in sc.topology.graphs.items()}
-    per_edge = edge_bytes(sc, 2 * sum(counts.values()))
+    per_edge = edge_bytes(sc, 2 * sum(counts.values()), engine)
     errors: list[tuple[str, str]] = []
     graphs = 0.0
     for name, spec in sc.topology.graphs.items():
@@ -244,12 +246,12 @@ def memory_errors(sc: Scenario) -> list[tuple[str, str]]:
                 f"more than this machine can keep ({_gib(limit)}); use fewer or sparser graphs",
             )
         ]
-    agents = n * AGENT_BYTES[_engine(sc)]
+    agents = n * AGENT_BYTES[engine]
     if graphs + agents > limit:
         return [
             (
                 "agents.n",
-                f"{n} agents would take {_gib(agents)} ({AGENT_BYTES[_engine(sc)]} bytes an "
+                f"{n} agents would take {_gib(agents)} ({AGENT_BYTES[engine]} bytes an "
                 f"agent) beside their graphs' {_gib(graphs)}, more than this machine can keep "
                 f"({_gib(limit)}); use fewer agents",
             )
@@ -257,7 +259,7 @@ def memory_errors(sc: Scenario) -> list[tuple[str, str]]:
     left = limit - graphs - agents
     states = _states_bytes(sc)
     messages = expected_messages(sc) if sc.log.messages else 0.0
-    message_bytes = messages * MESSAGE_BYTES[_engine(sc)]
+    message_bytes = messages * MESSAGE_BYTES[engine]
     # messages that fit in half of what is left are kept aside from the states table's room;
     # more, and they are the part to change (log.messages = false frees all of it)
     too_many_messages = message_bytes > left / 2 and states + message_bytes > left

@@ -44,6 +44,7 @@ from contextlib import suppress
 from pathlib import Path
 from typing import Any
 
+from ..model.machine import cores
 from ..output.interrupts import deferred_signals
 from .study import Run
 
@@ -154,10 +155,8 @@ def _pool_context() -> Any:
 
 
 def default_workers() -> int:
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not Linux
-        return max(1, os.cpu_count() or 1)
+    """One worker per core this process may run on."""
+    return cores()
 
 
 class Pool:
