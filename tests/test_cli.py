@@ -535,7 +535,18 @@ def test_check_says_which_engine_runs(capsys):
         cli.main(["check", "scenarios/paper_example1.toml", "--set", "sampling.jitter=1e-5"]) == 0
     )
     assert capsys.readouterr().out.splitlines()[-1] == (
-        "engine: agents (unsynchronised clocks: each agent samples on its own)"
+        "engine: agents (unsynchronised clocks, below 64 agents: each agent samples on its own)"
+    )
+    many = [*ring[:-1], "agents.n=64", "--set", "sampling.jitter=1e-5"]
+    assert cli.main(["check", "scenarios/paper_example1.toml", *many]) == 0
+    assert capsys.readouterr().out.splitlines()[-1] == (
+        "engine: vector (unsynchronised clocks: a window of samples at a time, in numpy passes "
+        "by dependency level; the default here)"
+    )
+    assert cli.main(["check", "scenarios/paper_example1.toml", *many, *finite]) == 0
+    assert capsys.readouterr().out.splitlines()[-1] == (
+        "engine: agents (unsynchronised clocks: each agent samples on its own; law "
+        "'finite-time' has no vectorised form)"
     )
 
 

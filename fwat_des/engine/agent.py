@@ -27,6 +27,8 @@ import math
 from collections.abc import Generator, Iterator
 from typing import TYPE_CHECKING, Any, cast
 
+import numpy as np
+
 from ..model.clock import NS_PER_S, to_ns
 from ..model.dynamics import DoubleIntegrator, SingleIntegrator
 from ..model.streams import BufferedDraws, stream
@@ -53,8 +55,8 @@ def sample_times(sim: Simulation, i: int) -> Iterator[int]:
     base = sim.t0_ns + o
     if sc.sampling.jitter == 0:
         return iter(range(base, sim.end_ns + 1, h))
-    draws = BufferedDraws(stream(sc.seed, "jitter", i), lambda r, size: r.uniform(-1, 1, size))
-    return _jittered(base, h, to_ns(sc.sampling.jitter), draws, sim.t0_ns, sim.end_ns)
+    rng = stream(sc.seed, "jitter", i)
+    return _jittered(base, h, to_ns(sc.sampling.jitter), rng, sim.t0_ns, sim.end_ns)
 
 
 def noise_draws(sc, i: int) -> BufferedDraws:
@@ -62,17 +64,28 @@ def noise_draws(sc, i: int) -> BufferedDraws:
     return BufferedDraws(stream(sc.seed, "noise", i), lambda r, size: r.standard_normal(size))
 
 
-def _jittered(base: int, h: int, jitter_ns: int, draws: BufferedDraws, t0: int, end: int):
-    """``base + k·h`` each moved by its jitter draw, kept in ``[t0, end]`` and increasing."""
-    prev = t0 - 1
-    k = 0
+#: jitter draws taken from an agent's stream at a time (the values do not depend on it)
+JITTER_BLOCK = 256
+
+
+def _jittered(base: int, h: int, jitter_ns: int, rng, t0: int, end: int) -> Iterator[int]:
+    """``t_k = max(base + k·h + round(d_k · jitter), t0, t_{k−1} + 1)`` with d_k uniform in
+    [−1, 1) from the agent's stream: kept in ``[t0, end]`` and increasing. Worked out a block
+    of draws at a time: with ``z_k = t_k − k``, ``z_k = max(b_k − k, z_{k−1})`` where
+    ``b_k = max(base + k·h + round(d_k · jitter), t0)`` and ``z_{−1} = t0`` (the instant before
+    t0 is t0 − 1), so each block is a running maximum. (``np.rint`` rounds half to even, as
+    ``round`` does.)"""
+    k0, carry = 0, t0
     while True:
-        t = max(base + k * h + round(draws.next() * jitter_ns), t0, prev + 1)
-        if t > end:
-            return
-        yield t
-        prev = t
-        k += 1
+        k = np.arange(k0, k0 + JITTER_BLOCK, dtype=np.int64)
+        d = rng.uniform(-1, 1, JITTER_BLOCK)
+        b = np.maximum(base + k * h + np.rint(d * jitter_ns).astype(np.int64), t0)
+        z = np.maximum.accumulate(np.maximum(b - k, carry))
+        for t in (z + k).tolist():
+            if t > end:
+                return
+            yield t
+        k0, carry = k0 + JITTER_BLOCK, int(z[-1])
 
 
 class SampledAgent:

@@ -32,13 +32,16 @@ Three engines live the same life of a sample and give the same numbers, bit for 
 
 In a synchronous run both cohort engines get their network worked out ahead, a block of instants at
 a time (:mod:`fwat_des.engine.cohorts.schedule`: what the network does never depends on the states);
-with offsets or jitter the scalar engine takes :mod:`fwat_des.engine.network` and the vector engine
-:mod:`fwat_des.engine.cohorts.network_vec`, message by message and instant by instant.
+with offsets or jitter the scalar engine takes :mod:`fwat_des.engine.network`, and the vector
+engine works out a window of samples at a time, in dependency levels
+(:mod:`fwat_des.engine.cohorts.vector_async`, for a law with ``inputs_at``; otherwise
+:mod:`fwat_des.engine.cohorts.network_vec`, instant by instant).
 
 ``engine="auto"`` (the default) follows :func:`fwat_des.model.engines.choose_engine`: for
 synchronous sampling (no offsets, no jitter), the vector engine from ``VECTOR_MIN_AGENTS``
 agents on (for the laws it runs) and the scalar engine below (or for the other first-order
-laws); the agents engine otherwise.
+laws); with offsets or jitter, the vector engine's windows from ``WINDOW_MIN_AGENTS`` agents on
+(single integrators, a law with ``inputs_at``); the agents engine otherwise.
 """
 
 from __future__ import annotations
@@ -62,7 +65,7 @@ from ..model.dynamics import (
     make_dynamics,
 )
 from ..model.dynamics_arrays import DoubleIntegratorArrays
-from ..model.engines import choose_engine, synchronous
+from ..model.engines import choose_engine, synchronous, windowed
 from ..model.laws import Law, make_law
 from ..output.metrics import compute_metrics, finite_or_none
 from ..output.results import EVENT_COLUMNS, Result
@@ -72,14 +75,16 @@ from .agent import Agent, SampledAgent, SecondOrderAgent
 from .cohorts import scalar
 from .cohorts import vector as cohort
 from .cohorts.base import CohortAgent
+from .cohorts.network_async import WindowNetwork
 from .cohorts.network_vec import VectorNetwork
 from .cohorts.schedule_fronts import ScheduledNetwork, ScheduledVectorNetwork
 from .cohorts.vector2 import SecondOrderCohorts
+from .cohorts.vector_async import WindowCohorts
 from .network import Network
 
 #: any engine's network: what the run (``remove_edges``, ``finish``) and its result (``log``,
 #: ``counts``) use of it
-AnyNetwork = Network | ScheduledNetwork | VectorNetwork | ScheduledVectorNetwork
+AnyNetwork = Network | ScheduledNetwork | VectorNetwork | ScheduledVectorNetwork | WindowNetwork
 #: any engine's dynamics (subclasses included): columns, ``snapshot``, initial values
 AnyDynamics = SingleIntegrator | SingleIntegratorArrays | DoubleIntegrator | DoubleIntegratorArrays
 
@@ -133,6 +138,8 @@ class Simulation:
             cohorts: type[scalar.ScalarCohorts | cohort.Cohorts] = scalar.ScalarCohorts
             if self.engine == "vector":
                 cohorts = cohort.Cohorts if self.law.order == 1 else SecondOrderCohorts
+                if windowed(sc, self.law):
+                    cohorts = WindowCohorts
             self.cohorts: scalar.ScalarCohorts | cohort.Cohorts = cohorts(self)
             self.network = self.cohorts.network
             self.dynamics = self.cohorts.dynamics(initial_states_of(sc), self.t0_ns)
@@ -307,6 +314,9 @@ class Simulation:
         env = self.env
         for agent in self.agents:
             env.process(agent.run())
+        cohorts = getattr(self, "cohorts", None)
+        if isinstance(cohorts, WindowCohorts):
+            env.process(cohorts.windows())
         env.process(self.topology_process())
         env.process(self.log_process())
         # Python's cyclic collector would walk every live process, event and array at each

@@ -6,7 +6,9 @@ integrators with a first-order law; ``"vector"`` single integrators with a law t
 vectorised form (``inputs``), and double integrators and unicycle hands with a second-order law
 that has one (``inputs2``). ``"auto"`` takes, for synchronous sampling (no offsets, no jitter),
 the vector engine from :data:`VECTOR_MIN_AGENTS` agents on and the scalar engine below (or for
-the other first-order laws); the agents engine otherwise.
+the other first-order laws); with offsets or jitter, the vector engine's windows
+(:func:`windowed`: single integrators, a law with ``inputs_at``) from :data:`WINDOW_MIN_AGENTS`
+agents on; the agents engine otherwise.
 
 Plain functions of a scenario and its law (duck-typed): the load-time size estimate, the
 command line and the engine all read the same rule.
@@ -20,6 +22,9 @@ from typing import Any
 ENGINES = ("auto", "agents", "scalar", "vector")
 #: below this many agents the per-agent engine is faster than numpy's per-call overhead
 VECTOR_MIN_AGENTS = 16
+#: the same with unsynchronised clocks (the vector engine's windows: a few dozen numpy calls
+#: per dependency level, a level being a few agents in a small network)
+WINDOW_MIN_AGENTS = 64
 
 
 def synchronous(sc: Any) -> bool:
@@ -34,6 +39,14 @@ def vector_runs(law: Any, sc: Any) -> bool:
     if not law.has_inputs:
         return False
     return scalar_runs(law, sc) or (second_order(sc) and law.order == 2)
+
+
+def windowed(sc: Any, law: Any) -> bool:
+    """Whether the vector engine runs ``sc`` a window of samples at a time
+    (:mod:`fwat_des.engine.cohorts.vector_async`): unsynchronised clocks, single integrators, a
+    law with its own ``inputs_at`` (one instant per agent). Otherwise, with offsets or jitter, it
+    runs an instant at a time."""
+    return not synchronous(sc) and scalar_runs(law, sc) and bool(law.has_inputs_at)
 
 
 def second_order(sc: Any) -> bool:
@@ -86,6 +99,8 @@ def choose_engine(sc: Any, law: Any, engine: str) -> str:
         sync = synchronous(sc)
         if fits and sync and sc.agents.n >= VECTOR_MIN_AGENTS:
             return "vector"
+        if windowed(sc, law) and sc.agents.n >= WINDOW_MIN_AGENTS:
+            return "vector"
         return "scalar" if sync and scalar_runs(law, sc) else "agents"
     return engine
 
@@ -95,6 +110,11 @@ def why_engine(sc: Any, law: Any) -> str:
     from .laws import vector_laws_text
 
     engine = choose_engine(sc, law, "auto")
+    if engine == "vector" and not synchronous(sc):
+        return (
+            "engine: vector (unsynchronised clocks: a window of samples at a time, in numpy "
+            "passes by dependency level; the default here)"
+        )
     if engine == "vector":
         return "engine: vector (each instant's samples in one numpy pass; the default here)"
     if engine == "scalar":
@@ -107,6 +127,19 @@ def why_engine(sc: Any, law: Any) -> str:
         return f"engine: scalar (each instant's samples in one Python pass; {why})"
     if not _own_current(sc):
         return "engine: agents (sensing.self = 'as_sent': each agent keeps its own past states)"
+    if windowed(sc, law):
+        return (
+            f"engine: agents (unsynchronised clocks, below {WINDOW_MIN_AGENTS} agents: "
+            "each agent samples on its own)"
+        )
+    if sc.agents.dynamics == "single" and not synchronous(sc) and scalar_runs(law, sc):
+        why = (
+            f"law '{sc.protocol.law}' has no form for agents at different instants (its own "
+            "inputs_at)"
+            if law.has_inputs
+            else f"law '{sc.protocol.law}' has no vectorised form"
+        )
+        return f"engine: agents (unsynchronised clocks: each agent samples on its own; {why})"
     if sc.agents.dynamics == "single" or (vector_runs(law, sc) and not synchronous(sc)):
         return "engine: agents (unsynchronised clocks: each agent samples on its own)"
     if vector_runs(law, sc):

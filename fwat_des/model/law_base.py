@@ -71,7 +71,9 @@ class Law:
     (many agents at one instant, the scalar engine), ``inputs(t_ns, s, es, count, ok, esj)`` (the
     vector engine: ``s`` the agents' sums, ``es`` = e^s when ``uses_exp``, ``count`` how many
     relative measurements each made, ``ok``/``esj`` (agents × neighbour slots) which neighbours'
-    messages are usable and their e^{s_j}), for ``order = 2`` ``inputs2`` (the vector engine, one
+    messages are usable and their e^{s_j}), ``inputs_at`` (the same with ``t_ns`` an array, one
+    instant per agent: the vector engine with unsynchronised clocks, which takes the agents engine
+    for a law without it), for ``order = 2`` ``inputs2`` (the vector engine, one
     coordinate: :class:`SecondOrderVectorLaw`) and ``matrix(t_ns, x, L) -> u`` (the law for all
     agents in matrix form, what :func:`fwat_des.reference.sampled` runs for a law it does not
     know). A form inherited from a class older than the one that defines ``input`` (``input2``)
@@ -90,6 +92,8 @@ class Law:
     #: are the law's own (set for each subclass)
     has_inputs: ClassVar[bool] = False
     has_matrix: ClassVar[bool] = False
+    #: whether the law has its own ``inputs_at`` (agents at different instants at once)
+    has_inputs_at: ClassVar[bool] = False
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
@@ -97,6 +101,7 @@ class Law:
         primary, vectorised = ("input2", "inputs2") if cls.order == 2 else ("input", "inputs")
         cls.has_inputs = _own_form(cls, vectorised, primary)
         cls.has_matrix = _own_form(cls, "matrix", primary)
+        cls.has_inputs_at = cls.order == 1 and _own_form(cls, "inputs_at", primary)
         if not _own_form(cls, "input_many", primary):
             cls.input_many = Law.input_many  # type: ignore[method-assign]
 
@@ -128,6 +133,11 @@ class Law:
     def gain(self, t_ns: int) -> float:
         """g(t) = min(c / (tf − t), gain_cap); only called for t < tf."""
         return min(self._c / ((self.tf_ns - t_ns) / NS_PER_S), self.cap)
+
+    def gains(self, t_ns: np.ndarray) -> np.ndarray:
+        """:meth:`gain` at each of the instants ``t_ns`` (the same numbers); anything where
+        t ≥ tf (the caller masks those, with numpy's warnings off: the vector engine's)."""
+        return np.minimum(self._c / ((self.tf_ns - t_ns) / NS_PER_S), self.cap)
 
     def input(self, t_ns: int, s: float, rel: list[float], received: list[float]) -> float:
         raise NotImplementedError
@@ -169,6 +179,22 @@ class VectorLaw(Protocol):
     def inputs(
         self,
         t_ns: int,
+        s: np.ndarray,
+        es: np.ndarray | None,
+        count: np.ndarray,
+        ok: np.ndarray,
+        esj: np.ndarray,
+    ) -> np.ndarray: ...
+
+
+class WindowLaw(VectorLaw, Protocol):
+    """What the vector engine's windows need of a law
+    (:mod:`fwat_des.engine.cohorts.vector_async`): ``inputs`` with ``t_ns`` an array, each
+    agent's own instant."""
+
+    def inputs_at(
+        self,
+        t_ns: np.ndarray,
         s: np.ndarray,
         es: np.ndarray | None,
         count: np.ndarray,

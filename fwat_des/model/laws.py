@@ -87,6 +87,14 @@ class FwAT(Law):
             total += terms[:, k]
         return np.where(ok.any(axis=1), self.gain(t_ns) * total, 0.0)
 
+    def inputs_at(self, t_ns, s, es, count, ok, esj):
+        terms = np.where(ok, es[:, None] - esj, 0.0)
+        total = np.zeros(len(s))
+        for k in range(ok.shape[1]):
+            total += terms[:, k]
+        live = ok.any(axis=1) & (t_ns < self.tf_ns)
+        return np.where(live, self.gains(t_ns) * total, 0.0)
+
 
 class Pal(Law):
     """``u_i = −g(t) (1 − e^{s_i})`` — Pal et al. 2020, eq. (Pal_consensus_law)."""
@@ -104,6 +112,10 @@ class Pal(Law):
         if t_ns >= self.tf_ns:
             return np.zeros(len(s))
         return np.where(count > 0, -self.gain(t_ns) * (1.0 - es), 0.0)
+
+    def inputs_at(self, t_ns, s, es, count, ok, esj):
+        live = (count > 0) & (t_ns < self.tf_ns)
+        return np.where(live, -self.gains(t_ns) * (1.0 - es), 0.0)
 
 
 class PrescribedTimeLinear(Law):
@@ -127,6 +139,9 @@ class PrescribedTimeLinear(Law):
             return np.zeros(len(s))
         return self.gain(t_ns) * s
 
+    def inputs_at(self, t_ns, s, es, count, ok, esj):
+        return np.where(t_ns < self.tf_ns, self.gains(t_ns) * s, 0.0)
+
 
 class Linear(Law):
     """``u_i = k · s_i`` for all t — classic asymptotic consensus."""
@@ -139,6 +154,9 @@ class Linear(Law):
         return self.params.k * s
 
     def inputs(self, t_ns, s, es, count, ok, esj):
+        return self.params.k * s
+
+    def inputs_at(self, t_ns, s, es, count, ok, esj):
         return self.params.k * s
 
 

@@ -274,7 +274,8 @@ class LinkBanks:
 
     def fates(self, links: np.ndarray, t_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The delays (ns) and losses of the messages on each of ``links`` (distinct) sent at
-        each of the instants ``t_ns`` (increasing), shape (len(t_ns), len(links)): each link's
+        each of the instants ``t_ns`` (increasing; or, shape (count, len(links)), each message's
+        own), shape (count, len(links)): each link's
         next draws, a bank block at a time. Both are drawn for every message, so that neither
         stream depends on the other; a message sent in one of its link's outages is lost
         whatever its draw."""
@@ -317,7 +318,11 @@ class LinkBanks:
                 lost[c] |= self._lost_ge(links)
         for lo, hi, jammed in self.outages:
             during = (t_ns >= lo) & (t_ns < hi)
-            if during.any():
-                on = slice(None) if jammed is None else np.isin(links, jammed)
-                lost[np.ix_(during, np.arange(len(links))[on])] = True
+            if not during.any():
+                continue
+            if t_ns.ndim == 2:  # (each message its own send instant)
+                lost |= during if jammed is None else during & np.isin(links, jammed)
+                continue
+            on = slice(None) if jammed is None else np.isin(links, jammed)
+            lost[np.ix_(during, np.arange(len(links))[on])] = True
         return d, lost

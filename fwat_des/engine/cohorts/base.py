@@ -36,6 +36,14 @@ class CohortAgent:
         sample, samples, join, step, everyone, rows, log_row, snapshot, sound, new_sample = (
             cohorts.agent_calls()
         )
+        if getattr(cohorts, "windowed", False):  # (vector_async.WindowCohorts)
+            # each sample a timeout of its own at priority SAMPLE, as in the bare-SimPy floor:
+            # the windows' process works out the samples (WindowCohorts.windows)
+            env = sim.env
+            timeout = env.timeout
+            for t in sample_times(sim, i):
+                yield timeout(t - env.now)
+            return
         if not sim.synchronous:
             for t in sample_times(sim, i):
                 ev = samples.get(t)  # sim.sample(t), inline

@@ -124,7 +124,7 @@ class Cohorts(Joining):
                 sc, topo, sim.t0_ns, h, sim.end_ns, sends=self.sends, width=width
             )
         else:
-            self.network = VectorNetwork(sc, directed_pairs(topo), samples, width=width)
+            self.network = self.partial_network(sc, directed_pairs(topo), samples, width)
         self.noise = sc.sensing.noise
         self.noise_bank = None
         if self.noise > 0:
@@ -139,6 +139,32 @@ class Cohorts(Joining):
         self._hoods: dict[int, _Neighbourhood] = {}
         self._everyone = np.arange(n, dtype=np.int64)
         self.init_joining(n)
+
+    def partial_network(self, sc, pairs: np.ndarray, samples: int, width: int):
+        """The network of a run with offsets or jitter: messages instant by instant."""
+        return VectorNetwork(sc, pairs, samples, width=width)
+
+    def noisy(self, rel: np.ndarray, ok: np.ndarray, M: np.ndarray, count: np.ndarray):
+        """``rel`` (members × neighbour slots) with each member's next sensing-noise draws
+        added to its ``count`` measurements, in slot order (the slots ``ok`` with sensing by
+        messages)."""
+        if self.noise_bank is None or not rel.shape[1] or count.max() <= 0:
+            return rel
+        m, k = rel.shape
+        draws = self.noise_bank.take(M, count)
+        col = np.cumsum(ok, axis=1) - 1 if self.by_messages else np.arange(k)[None, :]
+        col = np.clip(np.broadcast_to(col, (m, k)), 0, draws.shape[1] - 1)
+        return rel + self.noise * np.take_along_axis(draws, col, axis=1)
+
+    def summed(self, rel: np.ndarray, ok: np.ndarray, M: np.ndarray, count: np.ndarray):
+        """Phase 1's sums ``s`` (with noise, pads and unusable slots 0) and e^s (None if the
+        law does not use it), from the members' relative measurements ``rel``."""
+        exact_pads = not self.by_messages and self.noise_bank is None
+        rel = self.noisy(rel, ok, M, count)
+        if not (exact_pads and np.isfinite(rel).all()):
+            rel = np.where(ok, rel, 0.0)
+        s = in_order_sums(rel)
+        return s, (exps(s) if self.law.uses_exp else None)
 
     def guarded(self, t_ns: int, u: np.ndarray) -> np.ndarray:
         """The guards after the law (:meth:`Simulation.guarded`, element-wise):
@@ -195,16 +221,7 @@ class Cohorts(Joining):
             ok = g.ok
             rel = xt[g.nb] - xi[:, None]
             count = g.deg
-        exact_pads = not self.by_messages and self.noise_bank is None
-        if self.noise_bank is not None and k and count.max() > 0:
-            draws = self.noise_bank.take(M, count)
-            col = np.cumsum(ok, axis=1) - 1 if self.by_messages else np.arange(k)[None, :]
-            col = np.clip(np.broadcast_to(col, (m, k)), 0, draws.shape[1] - 1)
-            rel = rel + self.noise * np.take_along_axis(draws, col, axis=1)
-        if not (exact_pads and np.isfinite(rel).all()):
-            rel = np.where(ok, rel, 0.0)
-        s = in_order_sums(rel)
-        es = exps(s) if law.uses_exp else None
+        s, es = self.summed(rel, ok, M, count)
         # phase 1: send ----------------------------------------------------------------
         if self.sends and len(g.send_row):
             r = g.send_row

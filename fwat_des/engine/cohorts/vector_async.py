@@ -1,0 +1,395 @@
+"""The vector engine with unsynchronised clocks (offsets, jitter): the samples of a *window* of
+time worked out together, level by level.
+
+With offsets or jitter every agent samples at its own instants, so the cohort of an instant is
+one agent and a per-instant numpy pass (:mod:`fwat_des.engine.cohorts.vector`) pays numpy's
+per-call costs for each sample. But what a sample needs is known ahead: the sample instants come
+from the agents' clocks, the network's part from the links' streams
+(:mod:`fwat_des.engine.cohorts.network_async`), and sample (i, t) depends only on the samples
+before t of i and of its neighbours (their states at t are closed forms from them, their messages
+were sent by them) — and, for a zero-delay message sent at t itself, on the phase 1 of a
+neighbour sampling at t too. So a window's samples are sorted into *levels*
+(:meth:`WindowCohorts._levels`): each sample's level is above those of the samples it depends on,
+and samples at one instant share a level. A level is then lived as one cohort
+(:meth:`WindowCohorts._level`): phase 1 for all its members (each at its own instant, reading
+states and messages as of that instant), then phase 2 — the life of one sample of
+:mod:`fwat_des.engine.agent`, element-wise, the same operations in the same order.
+
+A window (:meth:`WindowCohorts._window`) runs from the first sample after the previous one to the
+next log row, topology switch or end of run, or fewer instants for a large network; it is worked
+out when its first sample's event fires (the agents' processes keep their clocks: each joins at
+each of its instants, as in every engine). Nothing between reads a state: a log row comes at a
+window's end, a switch after it. A sample that diverges ends the run at its instant: what the
+window worked out after it is dropped, and the run stops there (at that instant's phase 2).
+
+The order of samples at one instant is the per-agent engine's: that of their previous samples
+(the order their processes asked for the instant's event), agent index for the first.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from collections.abc import Generator
+from typing import TYPE_CHECKING, Any, cast
+
+import numpy as np
+
+from ...model.clock import NS_PER_S
+from ..agent import sample_times
+from .network_async import WindowNetwork
+from .vector import Cohorts
+
+if TYPE_CHECKING:
+    from simpy.events import Event
+
+    from ...model.law_base import WindowLaw
+    from ..simulation import Simulation
+
+_LATE = 2**62  # "no sample left"
+
+
+class WindowCohorts(Cohorts):
+    """The vector engine's cohorts for a run with offsets or jitter (a law with ``inputs_at``)."""
+
+    #: samples worked out at a time, about (speed and memory only: a window never needs more
+    #: than its own samples and the messages in flight)
+    WINDOW_SAMPLES = 2**14
+
+    n: int
+    h: int
+    jittered: bool
+    nxt: np.ndarray
+    rank: np.ndarray
+    samples_before: int
+    wend: int
+    _clocks: list
+    _hint: np.ndarray
+    _finite_blowup: bool
+    net: WindowNetwork
+    wlaw: WindowLaw
+
+    def __init__(self, sim: Simulation):
+        super().__init__(sim)
+        net = self.network
+        assert isinstance(net, WindowNetwork), "partial_network: a WindowNetwork"
+        self.net = net
+        self.wlaw = cast("WindowLaw", sim.law)  # (windowed(): the law has inputs_at)
+        n = sim.scenario.agents.n
+        self.n = n
+        self.h = sim.h_ns
+        self.jittered = sim.scenario.sampling.jitter != 0
+        self._clocks = [sample_times(sim, i) for i in range(n)]
+        self.nxt = np.array([next(c, _LATE) for c in self._clocks], dtype=np.int64)
+        if not self.jittered:  # (each agent's instants are nxt + k·h from here)
+            self._clocks = []
+        # the event order of each agent's last sample, as a number that grows with it (the
+        # first samples' processes started in agent order)
+        self.rank = np.arange(n, dtype=np.int64) - n
+        self.samples_before = 0  # the samples of earlier windows
+        self._link_rows: dict[int, tuple[np.ndarray, ...]] = {}
+        self._hint = np.zeros(n, dtype=np.int64)  # each agent's level in its last period
+        self.wend = sim.t0_ns - 1
+        self._finite_blowup = math.isfinite(sim.blowup)
+
+    def partial_network(self, sc, pairs: np.ndarray, samples: int, width: int) -> WindowNetwork:
+        return WindowNetwork(sc, pairs, samples, width=width)
+
+    #: the agents' processes only keep their clocks (base.CohortAgent.run)
+    windowed = True
+
+    def windows(self) -> Generator[Event, Any, None]:
+        """The windows, as a SimPy process: each worked out at its first sample's instant
+        (priority SAMPLE: after a topology switch there, before its log row)."""
+        env, end = self.sim.env, self.sim.end_ns
+        while self.n:
+            start = int(self.nxt.min())
+            if start > end or self.sim.diverged_at is not None:
+                return
+            yield env.timeout(start - env.now)
+            with np.errstate(all="ignore"):  # (overflow and NaN: divergence, not warnings)
+                self._window(start)
+
+    def guarded_at(self, t: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """:meth:`guarded`, each member at its own instant ``t``."""
+        sim = self.sim
+        if sim.freeze_ns <= t[-1]:  # (t in event order: increasing)
+            u = np.where(t >= sim.freeze_ns, 0.0, u)
+        if sim.input_limit is not None:
+            u = np.clip(u, -sim.input_limit, sim.input_limit)  # (0 stays 0)
+        return u
+
+    # the window ---------------------------------------------------------------------------
+    def _end_of(self, start: int) -> int:
+        sim, topo = self.sim, self.sim.topology
+        k = bisect.bisect_left(sim.log_times, start)
+        ends = [sim.end_ns, topo.segments[topo.segment_index(start)].stop_ns - 1]
+        if k < len(sim.log_times):
+            ends.append(sim.log_times[k])
+        ends.append(start + max(1, self.h * self.WINDOW_SAMPLES // max(self.n, 1)) - 1)
+        return min(ends)
+
+    def _instants(self, end: int) -> tuple[np.ndarray, np.ndarray]:
+        """Every agent's samples up to ``end``, by agent then time: (agents, instants)."""
+        nxt, h = self.nxt, self.h
+        if not self.jittered:
+            cnt = np.where(nxt <= end, (end - nxt) // h + 1, 0)
+            a = np.repeat(np.arange(self.n, dtype=np.int64), cnt)
+            k = np.arange(len(a), dtype=np.int64) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+            self.nxt = nxt + cnt * h
+            return a, nxt[a] + k * h
+        agents: list[int] = []
+        times: list[int] = []
+        for i in np.flatnonzero(nxt <= end).tolist():
+            t, clock = int(nxt[i]), self._clocks[i]
+            while t <= end:
+                agents.append(i)
+                times.append(t)
+                t = next(clock, _LATE)
+            nxt[i] = t
+        return np.array(agents, dtype=np.int64), np.array(times, dtype=np.int64)
+
+    def _links(self, hood) -> tuple[np.ndarray, ...]:
+        """A graph's links, sorted: their ids, senders, receivers, and the column of each in its
+        sender's and in its receiver's neighbour row."""
+        got = self._link_rows.get(id(hood))
+        if got is None:
+            rows, cols = np.nonzero(hood.ok)
+            out = hood.out_link[rows, cols]
+            by_out = np.argsort(out, kind="stable")
+            into = hood.in_link[rows, cols]
+            by_in = np.argsort(into, kind="stable")
+            got = (out[by_out], rows[by_out], cols[by_out], rows[by_in], cols[by_in])
+            self._link_rows[id(hood)] = got
+        return got
+
+    def _window(self, start: int) -> None:
+        n = self.n
+        end = self.wend = self._end_of(start)
+        a_ba, t_ba = self._instants(end)
+        S = len(a_ba)
+        if not S:
+            return
+        # by agent (ba): each agent's first sample and count, each sample's index among them
+        cnt = np.bincount(a_ba, minlength=n)
+        head = np.cumsum(cnt) - cnt
+        k_ba = np.arange(S, dtype=np.int64) - head[a_ba]
+        first = k_ba == 0
+        up = np.maximum(np.arange(S) - 1, 0)  # (the previous sample, where not first)
+        # event order: by instant, then by the event order of the previous sample
+        ev = np.argsort(t_ba, kind="stable")
+        if (np.diff(t_ba[ev]) == 0).any():
+            prev_key = self.rank[a_ba]
+            while True:
+                pos = np.empty(S, dtype=np.int64)
+                pos[ev] = np.arange(S)
+                key = np.where(first, prev_key, self.samples_before + pos[up])
+                new = np.lexsort((key, t_ba))
+                if np.array_equal(new, ev):
+                    break
+                ev = new
+        pos = np.empty(S, dtype=np.int64)
+        pos[ev] = np.arange(S)
+        # each neighbour's last sample before each sample's instant (−1: before the window)
+        hood = self.hood(start)
+        a, T = a_ba[ev], t_ba[ev]
+        prev = np.where(first, -1, pos[up])[ev]
+        nb = hood.nb[a]
+        width = end - start + 1
+        p = np.searchsorted(a_ba * width + (t_ba - start), nb * width + (T - start)[:, None]) - 1
+        pc = np.maximum(p, 0)
+        dep = np.where((p >= 0) & (a_ba[pc] == nb), pos[pc], -1)
+        # levels; from here on, samples are numbered in level order (``lv``: event → level)
+        order, bounds = self._levels(a, T, prev, dep, start)
+        lv = np.empty(S, dtype=np.int64)
+        lv[order] = np.arange(S)
+        own = np.where(prev >= 0, n + lv[np.maximum(prev, 0)], a)[order]
+        a, T = a[order], T[order]
+        around = np.where(dep >= 0, n + lv[np.maximum(dep, 0)], nb)[order]
+        ok, deg = hood.ok[a], hood.deg[a]
+        dyn = self.dyn
+        AX = np.concatenate([dyn.x, np.empty(S)])
+        AU = np.concatenate([dyn.u, np.empty(S)])
+        AT = np.concatenate([dyn.t, T])  # (a sample's anchor is at its instant)
+        # the closed forms' elapsed times, known ahead: own state, neighbours' states
+        since_own = (T - AT[own]) / NS_PER_S
+        since = (T[:, None] - AT[around]) / NS_PER_S if not self.by_messages else None
+        reads1 = reads2 = None
+        lv_ba = lv[pos]  # each sample's level position, by agent
+        msgs = None
+        if self.sends:
+            net = self.net
+            links, src, out_col, dst, in_col = self._links(hood)
+            net.open(start, end, S)
+            count = cnt[src]
+            mstart = np.cumsum(count) - count
+            mba = np.repeat(head[src] - mstart, count) + np.arange(int(count.sum()))
+            net.send(links, mstart, count, t_ba[mba], lv_ba[mba])
+            msgs = (mba, np.repeat(out_col, count))
+            if hood.dmax:
+                rcount = cnt[dst]
+                rstart = np.cumsum(rcount) - rcount
+                rba = np.repeat(head[dst] - rstart, rcount) + np.arange(int(rcount.sum()))
+                rlink, at = np.repeat(links, rcount), t_ba[rba]
+                cell = (lv_ba[rba], np.repeat(in_col, rcount))
+                if self.law.sends:
+                    reads2 = self._reads(net, rlink, at, cell, ok.shape, inclusive=True)
+                if self.by_messages:
+                    reads1 = self._reads(net, rlink, at, cell, ok.shape, inclusive=False)
+        w = (a, T, own, around, ok, deg, reads1, reads2, AX, AU, AT, since_own, since)
+        U = np.empty(S)
+        good = np.ones(S, dtype=bool)
+        for c0, c1 in zip(bounds[:-1], bounds[1:], strict=True):
+            self._level(c0, c1, w, U, good)
+        self._close(w, U, good, (a_ba, t_ba, k_ba, head, cnt, lv_ba, pos), msgs)
+
+    def _reads(self, net, links, at, cell, shape, *, inclusive: bool):
+        """Per (sample, neighbour slot): the held payload's index and whether it is usable."""
+        src, usable = net.held(links, at, inclusive=inclusive)
+        full_src = np.full(shape, net.pay.shape[1] - 1, dtype=np.int64)
+        full_ok = np.zeros(shape, dtype=bool)
+        full_src[cell], full_ok[cell] = src, usable
+        return full_src, full_ok
+
+    def _levels(self, a, T, prev, dep, start) -> tuple[np.ndarray, list[int]]:
+        """The window's samples (event order) in level order, and where each level begins
+        (and the end): a sample's level is above those of every sample it depends on, the
+        samples of an instant share one. Worked out a period at a time (a period's samples
+        depend on earlier periods' through its base only), from each agent's level in the
+        previous period (the same, with fixed offsets: one pass checks it)."""
+        S = len(T)
+        # (dependencies × samples: numpy reduces across rows fast, along short rows not)
+        D = np.concatenate([prev[None, :], dep.T])
+        level = np.empty(S, dtype=np.int64)
+        cuts = np.searchsorted(T, start + self.h * np.arange(1, (T[-1] - start) // self.h + 1))
+        hint = self._hint
+        base = 0
+        for c0, c1 in zip([0, *cuts.tolist()], [*cuts.tolist(), S], strict=True):
+            if c1 <= c0:
+                continue
+            m = c1 - c0
+            local = np.where(D[:, c0:c1] >= c0, D[:, c0:c1] - c0, m)  # earlier: the sentinel
+            tied = np.diff(T[c0:c1]) == 0
+            starts = np.flatnonzero(np.concatenate([[True], ~tied])) if tied.any() else None
+            lv = np.zeros(m + 1, dtype=np.int64)
+            lv[:m] = hint[a[c0:c1]]
+            while True:  # (from the hint: checked, or mended, in as many passes as it is off)
+                new = lv[local].max(axis=0) + 1
+                if starts is not None:
+                    new = np.repeat(np.maximum.reduceat(new, starts), np.diff(np.append(starts, m)))
+                if np.array_equal(new, lv[:m]):
+                    break
+                lv[:m] = new
+            hint[a[c0:c1]] = lv[:m]
+            level[c0:c1] = base + lv[:m]
+            base += int(lv[:m].max())
+        order = np.argsort(level, kind="stable")
+        bounds = np.flatnonzero(np.diff(level[order])) + 1
+        return order, [0, *bounds.tolist(), S]
+
+    def _level(self, c0: int, c1: int, w, U: np.ndarray, good: np.ndarray) -> None:
+        """One level's samples (level positions ``c0:c1``, in event order): phase 1, then
+        phase 2 — :meth:`Cohorts._step`'s operations, each member at its own instant."""
+        a, T, own, around, ok_all, deg, reads1, reads2, AX, AU, _AT, since_own, since = w
+        sim, net, law = self.sim, self.net, self.wlaw
+        n = self.n
+        M, t = a[c0:c1], T[c0:c1]
+        A = own[c0:c1]
+        xi = AX[A] + AU[A] * since_own[c0:c1]
+        ok = ok_all[c0:c1]
+        m, k = ok.shape
+        # phase 1: sense ---------------------------------------------------------------
+        if self.by_messages:
+            if k:
+                assert reads1 is not None
+                ok = ok & reads1[1][c0:c1]
+                rel = net.pay[0][reads1[0][c0:c1]] - xi[:, None]
+            else:
+                rel = np.zeros((m, 0))
+            count = ok.sum(axis=1)
+        else:
+            B = around[c0:c1]
+            rel = (AX[B] + AU[B] * since[c0:c1]) - xi[:, None]
+            count = deg[c0:c1]
+        s, es = self.summed(rel, ok, M, count)
+        if self.sends:  # the payloads of this level's messages
+            base = net.base
+            net.pay[0][base + c0 : base + c1] = xi
+            net.pay[1][base + c0 : base + c1] = es if es is not None else 0.0
+        # phase 2: read what is held, compute, hold ---------------------------------------
+        if reads2 is not None:
+            rok = ok_all[c0:c1] & reads2[1][c0:c1]
+            esj = net.pay[1][reads2[0][c0:c1]]
+        else:
+            rok, esj = np.zeros((m, 0), dtype=bool), np.zeros((m, 0))
+        u = self.guarded_at(t, law.inputs_at(t, s, es, count, rok, esj))
+        fine = np.isfinite(u) & (np.abs(xi) <= sim.blowup)  # (NaN fails ≤)
+        good[c0:c1] = fine if self._finite_blowup else fine & np.isfinite(xi)
+        U[c0:c1] = u
+        AX[n + c0 : n + c1], AU[n + c0 : n + c1] = xi, u
+
+    def _close(self, w, U: np.ndarray, good: np.ndarray, by_agent, msgs) -> None:
+        """The window's end: the samples up to a divergence (if one) committed, the messages
+        they sent logged, the arrivals up to the window's end (or the divergence) settled."""
+        a, T, own, _around, _ok, _deg, _r1, _r2, AX, AU, AT, _s1, _s2 = w
+        a_ba, t_ba, k_ba, head, cnt, lv_ba, pos = by_agent
+        sim, n = self.sim, self.n
+        stop = None
+        last_ba = head + cnt - 1  # each agent's last sample (by agent), if it has one
+        has = cnt > 0
+        if good.all():
+            kept_last = ran_last = last_ba
+        else:
+            bad = np.flatnonzero(~good)
+            b = int(bad[np.lexsort((pos[np.argsort(lv_ba)][bad], T[bad]))[0]])
+            stop = int(T[b])
+            ok_ba = (t_ba < stop) | ((t_ba == stop) & good[lv_ba])
+            ran_ba = t_ba <= stop
+            kept_last = _last_true(ok_ba, head, cnt)
+            ran_last = _last_true(ran_ba, head, cnt)
+            has_kept = kept_last >= head
+            i, A = int(a[b]), int(own[b])
+            xi, ui, held, since = float(AX[n + b]), float(U[b]), float(AU[A]), int(AT[A])
+            sim.phase2(stop).callbacks.append(
+                lambda _ev: sim.diverge_agent(stop, i, xi, ui, held, since)
+            )
+        if msgs is not None:
+            net = self.net
+            mba, out_col = msgs
+            seq = self.seq[a_ba[mba]] + k_ba[mba]
+
+            def order(sent_by):
+                sel = slice(None) if sent_by is None else t_ba[mba] <= sent_by
+                return np.lexsort((out_col[sel], pos[mba[sel]]))
+
+            net.close(stop, self.wend if stop is None else stop, seq, order)
+        # each agent's last kept sample becomes its anchor, its last sample its rank
+        if stop is None:
+            ag = np.flatnonzero(has)
+            lk = lv_ba[kept_last[ag]]
+            self.seq[ag] += cnt[ag]
+            absu = np.abs(U)[lv_ba]
+            self.max_abs[ag] = np.maximum(self.max_abs[ag], np.maximum.reduceat(absu, head[ag]))
+        else:
+            ag = np.flatnonzero(has & has_kept)
+            lk = lv_ba[kept_last[ag]]
+            ran_n = ran_last - head + 1
+            self.seq += np.where(has, np.maximum(ran_n, 0), 0)
+            absu = np.where(ok_ba, np.abs(U)[lv_ba], 0.0)
+            hs = np.flatnonzero(has)
+            self.max_abs[hs] = np.maximum(self.max_abs[hs], np.maximum.reduceat(absu, head[hs]))
+        self.dyn.x[ag], self.dyn.u[ag], self.dyn.t[ag] = AX[n + lk], AU[n + lk], AT[n + lk]
+        rk = np.flatnonzero(has & (ran_last >= head))
+        self.rank[rk] = self.samples_before + pos[ran_last[rk]]
+        self.samples_before += len(T)
+
+
+def _last_true(mask: np.ndarray, head: np.ndarray, cnt: np.ndarray) -> np.ndarray:
+    """Per agent (samples by agent, time order): the index of its last sample where ``mask``
+    holds (``head − 1`` if none: below its first)."""
+    idx = np.where(mask, np.arange(len(mask)), -1)
+    has = cnt > 0
+    out = head - 1
+    got = np.maximum.reduceat(idx, head[has]) if has.any() else idx[:0]
+    out[has] = np.maximum(got, head[has] - 1)
+    return out

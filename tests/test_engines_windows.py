@@ -1,0 +1,195 @@
+"""The vector engine with unsynchronised clocks works out a window of samples at a time, in
+dependency levels (``engine/cohorts/vector_async.py``, its network ``network_async.py``). Its
+results are the agents engine's bit for bit — states, messages (rows, order, statuses), events,
+metrics — on scenarios that reach what the windows must get right: samples of one instant in
+the per-agent engine's order (equal offsets), zero-delay messages within an instant, messages
+overtaking each other and outliving their window, an agent sampling twice in a window (jitter,
+windows shorter than a period), topology switches and empty intervals under both removal
+policies, outages, ``max_age``, sensing by messages and with noise, the guards, and a run that
+diverges inside a window. (``tests/test_engines.py``'s random scenarios run the windows too.)
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+from conftest import make_scenario
+from test_engines import assert_same_results
+
+from fwat_des.engine.cohorts import vector_async
+from fwat_des.engine.simulation import Simulation
+from fwat_des.model.engines import WINDOW_MIN_AGENTS, choose_engine, windowed
+from fwat_des.model.laws import FwAT, make_law
+
+N = WINDOW_MIN_AGENTS + 16
+RR = {"g": {"generator": "random_regular", "d": 4, "seed": 5}}
+
+
+def _sections(**over: Any) -> dict[str, Any]:
+    d: dict[str, Any] = {
+        "agents": {"n": N, "x0": {"uniform": [0.0, 1.0]}},
+        "time": {"t0": 0.0, "tf": 0.05, "end": 0.06},
+        "sampling": {"period": 1e-3, "offsets": "random"},
+        "topology": {"graphs": RR, "schedule": [[0.0, "g"]]},
+        "network": {
+            "delay": {"model": "uniform", "low": 0.0, "high": 0.0025},
+            "loss": {"model": "bernoulli", "p": 0.2},
+        },
+        "log": {"every": 3, "messages": True},
+    }
+    for key, value in over.items():
+        d[key] = value
+    return d
+
+
+SWITCHING = {
+    "graphs": RR | {"c": {"generator": "cycle"}},
+    "schedule": [[0.0, "g"], [0.013, "c"], [0.031, "g"]],
+    "empty_intervals": [[0.02, 0.024]],
+}
+EQUAL_OFFSETS = [0.0, 0.0, 2.5e-4, 2.5e-4, 5e-4] * (N // 5) + [0.0] * (N % 5)
+
+CASES: dict[str, dict[str, Any]] = {
+    "offsets-delay-loss": {},
+    "jitter": {"sampling": {"period": 1e-3, "offsets": "random", "jitter": 3e-4}},
+    "equal-offsets-zero-delay-by-messages": {
+        "sampling": {"period": 1e-3, "offsets": EQUAL_OFFSETS},
+        "network": {"loss": {"model": "bernoulli", "p": 0.1}},
+        "sensing": {"mode": "messages", "noise": 0.01},
+    },
+    # equal offsets moved by ±1 ns: ties at most instants, in orders other than the agents'
+    "ties-in-their-processes-order": {
+        "sampling": {"period": 1e-3, "offsets": EQUAL_OFFSETS, "jitter": 1e-9},
+    },
+    "switching-drop-max-age-outage": {
+        "topology": SWITCHING,
+        "network": {
+            "delay": {"model": "exponential", "mean": 0.002},
+            "max_age": 0.003,
+            "outages": [[0.04, 0.045]],
+        },
+    },
+    "switching-deliver-gilbert-elliott": {
+        "topology": SWITCHING,
+        "network": {
+            "delay": {"model": "uniform", "low": 0.0, "high": 0.004},
+            "loss": {"model": "gilbert_elliott", "p_gb": 0.1, "p_bg": 0.3},
+            "on_link_removed": "deliver",
+        },
+    },
+    "pal-guards": {
+        "protocol": {
+            "law": "pal",
+            "eta": 1.0,
+            "guard": {"freeze_before": 0.01, "input_limit": 2.0},
+        },
+    },
+    "pt-linear-noise": {
+        "protocol": {"law": "pt-linear", "kappa": 1.0},
+        "sensing": {"noise": 0.05},
+    },
+    "linear-log-every-sample": {"protocol": {"law": "linear", "k": 3.0}, "log": {"every": 1}},
+    "diverges-inside-a-window": {
+        "agents": {"n": N, "x0": {"uniform": [0.0, 60.0]}},
+        "log": {"every": 10, "messages": True, "blowup": 1e4},
+    },
+}
+
+
+def _scenario(case: str):
+    return make_scenario(**_sections(**CASES[case]))
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_the_windows_give_the_agents_engines_results(case):
+    sc = _scenario(case)
+    assert type(Simulation(sc).cohorts) is vector_async.WindowCohorts  # (what is compared)
+    assert_same_results(sc)
+
+
+def test_the_cases_reach_what_they_are_named_for():
+    diverged = assert_same_results(_scenario("diverges-inside-a-window"))
+    assert diverged.metrics["status"] == "diverged"
+    # it stopped between two log rows, that is inside a window
+    stop = diverged.metrics["diverged_at"]
+    assert round(stop * 1e3) % 10 != 0 and diverged.metrics["messages_in_flight"] > 0
+    res = assert_same_results(_scenario("switching-deliver-gilbert-elliott"))
+    assert res.metrics["messages_stale"] > 0  # (messages overtook each other)
+    msgs = assert_same_results(_scenario("equal-offsets-zero-delay-by-messages")).messages
+    at_once = msgs[(msgs.arrives_at == msgs.sent_at) & (msgs.status == "delivered")]
+    assert at_once.groupby("sent_at").src.nunique().max() > 1  # (several senders an instant)
+    msgs = assert_same_results(_scenario("ties-in-their-processes-order")).messages
+    first = msgs.drop_duplicates(["sent_at", "src"])  # (each sender's first row, in row order)
+    assert (first.groupby("sent_at").src.diff() < 0).any()  # (a higher index sent first)
+
+
+@pytest.mark.parametrize(
+    "case", ["jitter", "switching-drop-max-age-outage", "diverges-inside-a-window"]
+)
+def test_windows_shorter_than_a_period_give_the_same_results(monkeypatch, case):
+    """Windows of a few samples: periods cut anywhere, agents that sample in one window and
+    not the next, an agent twice in a window (jitter)."""
+    monkeypatch.setattr(vector_async.WindowCohorts, "WINDOW_SAMPLES", 7)
+    assert_same_results(_scenario(case))
+
+
+def test_auto_takes_the_windows_from_enough_agents_for_the_laws_with_inputs_at():
+    def choice(n: int, engine: str = "auto", law=None, **sampling):
+        sc = make_scenario(**_sections(agents={"n": n, "x0": {"uniform": [0, 1]}}))
+        sc = sc.model_copy(update={"sampling": sc.sampling.model_copy(update=sampling)})
+        return choose_engine(sc, law or make_law(sc.protocol, sc.time.tf), engine), sc
+
+    assert choice(WINDOW_MIN_AGENTS)[0] == "vector"
+    assert choice(WINDOW_MIN_AGENTS - 1)[0] == "agents"
+    assert choice(WINDOW_MIN_AGENTS, offsets="zero", jitter=1e-4)[0] == "vector"
+
+    class OwnInput(FwAT):  # a user's law: its own input and inputs, no inputs_at
+        def input(self, t_ns, s, rel, received):
+            return super().input(t_ns, s, rel, received)
+
+        def inputs(self, t_ns, s, es, count, ok, esj):
+            return super().inputs(t_ns, s, es, count, ok, esj)
+
+    engine, sc = choice(WINDOW_MIN_AGENTS)
+    law = OwnInput(sc.protocol, sc.time.tf)
+    assert law.has_inputs and not law.has_inputs_at and not windowed(sc, law)
+    assert choice(WINDOW_MIN_AGENTS, law=law)[0] == "agents"
+    assert choice(WINDOW_MIN_AGENTS, "vector", law=law)[0] == "vector"  # (instant by instant)
+
+
+def test_window_runs_are_reproducible():
+    sc = _scenario("jitter")
+    a, b = Simulation(sc), Simulation(sc)
+    a.run()
+    b.run()
+    assert np.array_equal(a.dynamics.x, b.dynamics.x)
+    assert a.network.counts() == b.network.counts()
+
+
+@pytest.mark.parametrize(
+    ("base", "h", "jitter", "clamps"), [(200_000, 10**6, 10**5, 0), (0, 3, 5, 2)]
+)
+def test_jittered_instants_follow_their_recursion(base, h, jitter, clamps):
+    """``engine/agent.py``'s block-wise instants against the recursion written out draw by
+    draw, over several blocks; (0, 3, 5): jitter beyond the period, so both clamps (t0 and
+    the previous instant + 1) act (the stream of agent 4 draws −0.9 first)."""
+    from fwat_des.engine.agent import JITTER_BLOCK, _jittered
+    from fwat_des.model.streams import stream
+
+    t0, end = 0, base + (3 * JITTER_BLOCK + 7) * h
+    got = list(_jittered(base, h, jitter, stream(7, "jitter", 4), t0, end))
+    draws = stream(7, "jitter", 4).uniform(-1, 1, 4 * JITTER_BLOCK).tolist()
+    want, prev, acted = [], t0 - 1, set()
+    for k, d in enumerate(draws):
+        free = base + k * h + round(d * jitter)
+        t = max(free, t0, prev + 1)
+        if t > end:
+            break
+        if t != free:
+            acted.add("t0" if t == t0 and prev + 1 <= t0 else "previous")
+        want.append(t)
+        prev = t
+    assert got == want and len(want) > 3 * JITTER_BLOCK
+    assert len(acted) == clamps
