@@ -161,12 +161,18 @@ def test_the_cases_reach_what_they_are_named_for():
 
 def test_the_cases_run_on_the_engine_they_name():
     """Each case's vector run is the second-order cohort step, on the scheduled network in a
-    synchronous run and on the partial cohorts' network with offsets or jitter."""
+    synchronous run; with offsets or jitter, the windows for double integrators
+    (engine/cohorts/vector2_async.py) and the partial cohorts' network for unicycles."""
     for name, sections in CASES.items():
         sim = Simulation(make_scenario(**sections), engine="vector")
-        assert type(sim.cohorts).__name__ == "SecondOrderCohorts", name
-        scheduled = type(sim.network).__name__ == "ScheduledVectorNetwork"
-        assert scheduled == ("offsets" not in name and "jitter" not in name), name
+        unsynchronised = "offsets" in name or "jitter" in name
+        windows = unsynchronised and sim.scenario.agents.dynamics == "double"
+        want = ("SecondOrderWindowCohorts", "WindowNetwork") if windows else None
+        if not windows:
+            want = ("SecondOrderCohorts", "VectorNetwork" if unsynchronised else "Scheduled")
+        assert type(sim.cohorts).__name__ == want[0], name
+        assert type(sim.network).__name__.startswith(want[1]), name
+    assert any("offsets" in name or "jitter" in name for name in CASES)
 
 
 # ---------------------------------------------------------------------------------------------

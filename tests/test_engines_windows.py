@@ -18,7 +18,8 @@ import pytest
 from conftest import make_scenario
 from test_engines import assert_same_results
 
-from fwat_des.engine.cohorts import vector_async
+from fwat_des.engine.cohorts import vector2_async, vector_async
+from fwat_des.engine.cohorts.vector_async import WindowCohorts
 from fwat_des.engine.simulation import Simulation
 from fwat_des.model.engines import WINDOW_MIN_AGENTS, choose_engine, windowed
 from fwat_des.model.laws import FwAT, make_law
@@ -98,6 +99,41 @@ CASES: dict[str, dict[str, Any]] = {
 }
 
 
+# double integrators under fwat-double (the windows of engine/cohorts/vector2_async.py)
+DOUBLE = {
+    "n": N,
+    "dynamics": "double",
+    "x0": {"uniform": [0.0, 0.2]},
+    "v0": {"uniform": [-0.1, 0.1]},
+}
+FWAT2 = {"law": "fwat-double", "eta": 2.0, "eta2": 2.0, "t1": 0.02, "guard": {"gain_cap": 40.0}}
+CASES |= {
+    "double-offsets-delay-loss": {"agents": DOUBLE, "protocol": FWAT2},
+    "double-jitter-switching-deliver": {
+        "agents": DOUBLE,
+        "protocol": FWAT2,
+        "sampling": {"period": 1e-3, "offsets": "random", "jitter": 3e-4},
+        "topology": SWITCHING,
+        "network": {
+            "delay": {"model": "uniform", "low": 0.0, "high": 0.004},
+            "on_link_removed": "deliver",
+            "max_age": 0.003,
+        },
+    },
+    "double-ties-by-messages-noise": {
+        "agents": DOUBLE,
+        "protocol": FWAT2 | {"guard": {"gain_cap": 40.0, "input_limit": 5.0}},
+        "sampling": {"period": 1e-3, "offsets": EQUAL_OFFSETS, "jitter": 1e-9},
+        "sensing": {"mode": "messages", "noise": 0.01},
+    },
+    "double-diverges-inside-a-window": {
+        "agents": DOUBLE | {"x0": {"uniform": [0.0, 30.0]}},
+        "protocol": FWAT2 | {"guard": {}},
+        "log": {"every": 10, "messages": True, "blowup": 1e4},
+    },
+}
+
+
 def _scenario(case: str):
     return make_scenario(**_sections(**CASES[case]))
 
@@ -105,7 +141,8 @@ def _scenario(case: str):
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_the_windows_give_the_agents_engines_results(case):
     sc = _scenario(case)
-    assert type(Simulation(sc).cohorts) is vector_async.WindowCohorts  # (what is compared)
+    windows = vector2_async.SecondOrderWindowCohorts if "double" in case else WindowCohorts
+    assert type(Simulation(sc).cohorts) is windows  # (what is compared)
     assert_same_results(sc)
 
 
@@ -115,6 +152,9 @@ def test_the_cases_reach_what_they_are_named_for():
     # it stopped between two log rows, that is inside a window
     stop = diverged.metrics["diverged_at"]
     assert round(stop * 1e3) % 10 != 0 and diverged.metrics["messages_in_flight"] > 0
+    second = assert_same_results(_scenario("double-diverges-inside-a-window"))
+    assert second.metrics["status"] == "diverged"
+    assert round(second.metrics["diverged_at"] * 1e3) % 10 != 0
     res = assert_same_results(_scenario("switching-deliver-gilbert-elliott"))
     assert res.metrics["messages_stale"] > 0  # (messages overtook each other)
     msgs = assert_same_results(_scenario("equal-offsets-zero-delay-by-messages")).messages
@@ -126,7 +166,9 @@ def test_the_cases_reach_what_they_are_named_for():
 
 
 @pytest.mark.parametrize(
-    "case", ["jitter", "switching-drop-max-age-outage", "diverges-inside-a-window"]
+    "case",
+    ["jitter", "switching-drop-max-age-outage", "diverges-inside-a-window"]
+    + ["double-jitter-switching-deliver", "double-diverges-inside-a-window"],
 )
 def test_windows_shorter_than_a_period_give_the_same_results(monkeypatch, case):
     """Windows of a few samples: periods cut anywhere, agents that sample in one window and

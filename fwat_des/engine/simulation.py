@@ -41,7 +41,8 @@ engine works out a window of samples at a time, in dependency levels
 synchronous sampling (no offsets, no jitter), the vector engine from ``VECTOR_MIN_AGENTS``
 agents on (for the laws it runs) and the scalar engine below (or for the other first-order
 laws); with offsets or jitter, the vector engine's windows from ``WINDOW_MIN_AGENTS`` agents on
-(single integrators, a law with ``inputs_at``); the agents engine otherwise.
+(single integrators, a law with ``inputs_at``; double integrators, ``inputs2_at``); the agents
+engine otherwise.
 """
 
 from __future__ import annotations
@@ -79,6 +80,7 @@ from .cohorts.network_async import WindowNetwork
 from .cohorts.network_vec import VectorNetwork
 from .cohorts.schedule_fronts import ScheduledNetwork, ScheduledVectorNetwork
 from .cohorts.vector2 import SecondOrderCohorts
+from .cohorts.vector2_async import SecondOrderWindowCohorts
 from .cohorts.vector_async import WindowCohorts
 from .network import Network
 
@@ -139,7 +141,7 @@ class Simulation:
             if self.engine == "vector":
                 cohorts = cohort.Cohorts if self.law.order == 1 else SecondOrderCohorts
                 if windowed(sc, self.law):
-                    cohorts = WindowCohorts
+                    cohorts = WindowCohorts if self.law.order == 1 else SecondOrderWindowCohorts
             self.cohorts: scalar.ScalarCohorts | cohort.Cohorts = cohorts(self)
             self.network = self.cohorts.network
             self.dynamics = self.cohorts.dynamics(initial_states_of(sc), self.t0_ns)

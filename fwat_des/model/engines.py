@@ -7,7 +7,8 @@ vectorised form (``inputs``), and double integrators and unicycle hands with a s
 that has one (``inputs2``). ``"auto"`` takes, for synchronous sampling (no offsets, no jitter),
 the vector engine from :data:`VECTOR_MIN_AGENTS` agents on and the scalar engine below (or for
 the other first-order laws); with offsets or jitter, the vector engine's windows
-(:func:`windowed`: single integrators, a law with ``inputs_at``) from :data:`WINDOW_MIN_AGENTS`
+(:func:`windowed`: single integrators with a law that has ``inputs_at``, double integrators
+with one that has ``inputs2_at``) from :data:`WINDOW_MIN_AGENTS`
 agents on; the agents engine otherwise.
 
 Plain functions of a scenario and its law (duck-typed): the load-time size estimate, the
@@ -43,10 +44,12 @@ def vector_runs(law: Any, sc: Any) -> bool:
 
 def windowed(sc: Any, law: Any) -> bool:
     """Whether the vector engine runs ``sc`` a window of samples at a time
-    (:mod:`fwat_des.engine.cohorts.vector_async`): unsynchronised clocks, single integrators, a
-    law with its own ``inputs_at`` (one instant per agent). Otherwise, with offsets or jitter, it
+    (:mod:`fwat_des.engine.cohorts.vector_async`): unsynchronised clocks, single integrators with
+    a law that has its own ``inputs_at`` (one instant per agent) or double integrators with one
+    that has its own ``inputs2_at`` (unicycles: not yet). Otherwise, with offsets or jitter, it
     runs an instant at a time."""
-    return not synchronous(sc) and scalar_runs(law, sc) and bool(law.has_inputs_at)
+    fits = scalar_runs(law, sc) or (sc.agents.dynamics == "double" and law.order == 2)
+    return not synchronous(sc) and fits and bool(law.has_inputs_at)
 
 
 def second_order(sc: Any) -> bool:

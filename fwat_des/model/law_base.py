@@ -72,11 +72,12 @@ class Law:
     vector engine: ``s`` the agents' sums, ``es`` = e^s when ``uses_exp``, ``count`` how many
     relative measurements each made, ``ok``/``esj`` (agents × neighbour slots) which neighbours'
     messages are usable and their e^{s_j}), ``inputs_at`` (the same with ``t_ns`` an array, one
-    instant per agent: the vector engine with unsynchronised clocks, which takes the agents engine
-    for a law without it), for ``order = 2`` ``inputs2`` (the vector engine, one
-    coordinate: :class:`SecondOrderVectorLaw`) and ``matrix(t_ns, x, L) -> u`` (the law for all
-    agents in matrix form, what :func:`fwat_des.reference.sampled` runs for a law it does not
-    know). A form inherited from a class older than the one that defines ``input`` (``input2``)
+    instant per agent: the vector engine's windows with unsynchronised clocks, which step a law
+    without it instant by instant), for ``order = 2`` ``inputs2`` (the vector engine, one
+    coordinate: :class:`SecondOrderVectorLaw`; ``inputs2_at`` its windows' form) and
+    ``matrix(t_ns, x, L) -> u`` (the law for all agents in matrix form, what
+    :func:`fwat_des.reference.sampled` runs for a law it does not know).
+    A form inherited from a class older than the one that defines ``input`` (``input2``)
     does not count: a subclass that changes ``input`` and not ``inputs`` has no vectorised form.
     """
 
@@ -92,7 +93,8 @@ class Law:
     #: are the law's own (set for each subclass)
     has_inputs: ClassVar[bool] = False
     has_matrix: ClassVar[bool] = False
-    #: whether the law has its own ``inputs_at`` (agents at different instants at once)
+    #: whether the law has its own ``inputs_at`` (``inputs2_at`` for ``order = 2``): agents at
+    #: different instants at once
     has_inputs_at: ClassVar[bool] = False
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
@@ -101,7 +103,7 @@ class Law:
         primary, vectorised = ("input2", "inputs2") if cls.order == 2 else ("input", "inputs")
         cls.has_inputs = _own_form(cls, vectorised, primary)
         cls.has_matrix = _own_form(cls, "matrix", primary)
-        cls.has_inputs_at = cls.order == 1 and _own_form(cls, "inputs_at", primary)
+        cls.has_inputs_at = _own_form(cls, "inputs2_at" if cls.order == 2 else "inputs_at", primary)
         if not _own_form(cls, "input_many", primary):
             cls.input_many = Law.input_many  # type: ignore[method-assign]
 

@@ -256,6 +256,25 @@ class FwATDouble(Law):
             s1, s2 = (a, b) if every else (np.where(ok[:, k], a, s1), np.where(ok[:, k], b, s2))
         return self._finish(t_ns, s1, s2, v, exps)
 
+    def inputs2_at(self, t_ns, s, r, v, es, ok, esj, rj):
+        """:meth:`inputs2` with ``t_ns`` an array, each agent at its own instant."""
+        s1 = np.zeros(len(s))
+        s2 = np.zeros(len(s))
+        every = bool(ok.all())
+        for k in range(ok.shape[1]):
+            a, b = s1 + (es - esj[:, k]), s2 + (es * r - esj[:, k] * rj[:, k])
+            s1, s2 = (a, b) if every else (np.where(ok[:, k], a, s1), np.where(ok[:, k], b, s2))
+        H = np.maximum((self.tf_ns - t_ns) / NS_PER_S, self._floor)  # horizon(), element-wise
+        g = self.params.eta / H
+        e = v - g * s1
+        u = g * s2 + (g / H) * s1
+        track = t_ns < self.t1_ns
+        if track.any():
+            H1 = np.maximum((self.t1_ns - t_ns) / NS_PER_S, self._floor1)
+            u = np.where(track, u - (self.eta2 / H1) * (1.0 - exps(-e)), u)
+        live = t_ns < self.tf_ns
+        return np.where(live, u, 0.0), np.where(live, e, v)
+
     def _finish(self, t_ns, s1, s2, v, exp_of):
         """The input and tracking error from the sums s1 = Σ (e^{s_i} − e^{s_j}) and
         s2 = Σ (e^{s_i} r_i − e^{s_j} r_j), for t < tf: one agent's (floats, ``exp``) or many

@@ -175,19 +175,36 @@ class WindowNetwork(LinkBanks):
             else:
                 ids = np.arange(self.next_id, self.next_id + m, dtype=np.int64)
             self.next_id += m
-            keep = ~lost
-            new = (arr[keep], sent[keep], link[keep], ids[keep])
-            fl = tuple(np.concatenate([a, b]) for a, b in zip(self.fl, new, strict=True))
-            pay = np.concatenate([self.fl_pay, self.pay[:, self.base + slot[keep]]], axis=1)
-            by_link = np.argsort(fl[2], kind="stable")  # (two sorted runs)
-            self.fl = tuple(a[by_link] for a in fl)
-            self.fl_pay = pay[:, by_link]
+        else:
+            ids = _NO
+        # what arrives by ``settle_at`` (in flight, then the window's, merged by link: send
+        # order on each) is settled; the rest stays in flight. A payload by its index in
+        # ``pay``: in flight from L on, the window's from ``base`` on
+        L, F = self.n_links, len(self.fl[0])
+        keep = ~lost
+        now_w, later_w = keep & (arr <= settle_at), keep & (arr > settle_at)
+        now_c = self.fl[0] <= settle_at
+        at_c = np.arange(L, L + F, dtype=np.int64)
+        at_w = self.base + slot
+
+        def merged(mc, mw):
+            parts = [
+                (np.concatenate([a[mc], b[mw]]))
+                for a, b in zip((*self.fl, at_c), (arr, sent, link, ids, at_w), strict=True)
+            ]
+            by_link = np.argsort(parts[2], kind="stable")  # (two sorted runs)
+            return [a[by_link] for a in parts]
+
+        a_arr, a_sent, a_link, a_ids, a_at = merged(now_c, now_w)
+        f_arr, f_sent, f_link, f_ids, f_at = merged(~now_c, later_w)
+        self.fl = (f_arr, f_sent, f_link, f_ids)
+        self.fl_pay = self.pay[:, f_at]
         self.w = (_NO, _NO, _NO, np.zeros(0, dtype=bool), _NO)
-        self._settle(self.fl[0] <= settle_at)
+        self._arrive(a_arr, a_sent, a_link, a_ids, lambda held: self.pay[:, a_at[held]])
 
     # arrivals -----------------------------------------------------------------------------
     def _settle(self, due: np.ndarray) -> None:
-        """The messages in flight ``due`` arrive: statuses, and what each link holds after."""
+        """The messages in flight ``due`` arrive."""
         sel = np.flatnonzero(due)
         if not len(sel):
             return
@@ -196,11 +213,18 @@ class WindowNetwork(LinkBanks):
         rest = ~due
         self.fl = tuple(a[rest] for a in self.fl)
         self.fl_pay = self.fl_pay[:, rest]
+        self._arrive(arr, sent, link, ids, lambda held: pay[:, held])
+
+    def _arrive(self, arr, sent, link, ids, pays) -> None:
+        """Messages arrive (by link, send order on each; ``pays(positions)``: their payloads):
+        their statuses, and what each link holds after."""
+        if not len(link):
+            return
         delivered, last = arrival_order(link, sent, arr, self.newest_sent[link], by_link=True)
         held = np.flatnonzero(last)
         self.held_flag[link[held]] = True
         self.newest_sent[link[held]] = sent[held]
-        self.held_pay[:, link[held]] = pay[:, held]
+        self.held_pay[:, link[held]] = pays(held)
         log = self.log
         if log.record:
             new = np.where(delivered, np.int8(DELIVERED), np.int8(STALE))

@@ -58,6 +58,33 @@ class SecondOrderCohorts(Cohorts):
         self.dyn2 = DoubleIntegratorArrays.from_model(model)
         return self.dyn2
 
+    def summed2(self, M, ok, count, xi, vi, rel_of):
+        """Phase 1's sums per coordinate c — ``s`` of the consensus variables' relative
+        measurements, ``r`` of the velocities' (``rel_of(c, which, own)``: 0 positions, 1
+        velocities) — each measurement with its noise draw in the agent's order (coordinate by
+        coordinate, the positions' draws before the velocities'), and e^s per coordinate."""
+        m, k = ok.shape
+        d = self.dims
+        draws = None
+        if self.noise_bank is not None and k and count.max() > 0:
+            draws = self.noise_bank.take(M, 2 * d * count)
+            col = np.cumsum(ok, axis=1) - 1 if self.by_messages else np.arange(k)[None, :]
+            col = np.broadcast_to(col, (m, k))
+        # a pad (the agent itself) measures exactly 0.0 when sensing is exact and the states
+        # finite; otherwise pads and unusable messages are set to 0.0, which adds nothing
+        exact_pads = not self.by_messages and draws is None
+        s, r = np.zeros((m, d)), np.zeros((m, d))
+        for c in range(d):
+            for which, (own, sums) in enumerate(((xi, s), (vi, r))):
+                rel = rel_of(c, which, own)
+                if draws is not None:
+                    at = np.clip((2 * c + which) * count[:, None] + col, 0, draws.shape[1] - 1)
+                    rel = rel + self.noise * np.take_along_axis(draws, at, axis=1)
+                if not (exact_pads and np.isfinite(rel).all()):
+                    rel = np.where(ok, rel, 0.0)
+                sums[:, c] = in_order_sums(rel)
+        return s, r, [exps(s[:, c]) for c in range(d)]
+
     def _step(self, t: int, M: np.ndarray) -> None:
         sim, net = self.sim, self.network
         law = cast("SecondOrderVectorLaw", self.law)
@@ -75,31 +102,14 @@ class SecondOrderCohorts(Cohorts):
             count = ok.sum(axis=1)
         else:
             ok, count = g.ok, g.deg
-        draws = None
-        if self.noise_bank is not None and k and count.max() > 0:
-            draws = self.noise_bank.take(M, 2 * d * count)
-            col = np.cumsum(ok, axis=1) - 1 if self.by_messages else np.arange(k)[None, :]
-            col = np.broadcast_to(col, (m, k))
-        # a pad (the agent itself) measures exactly 0.0 when sensing is exact and the states
-        # finite; otherwise pads and unusable messages are set to 0.0, which adds nothing
-        exact_pads = not self.by_messages and draws is None
-        s, r = np.zeros((m, d)), np.zeros((m, d))
-        for c in range(d):
-            for which, (own, sums) in enumerate(((xi, s), (vi, r))):
-                if self.by_messages:
-                    held = net.held_pay[(2 + which) * d + c]
-                    rel = held[g.in_link] - own[:, c, None] if k else np.zeros((m, 0))
-                else:
-                    rel = (X if which == 0 else V)[:, c][g.nb] - own[:, c, None]
-                if draws is not None:
-                    # the agent's draws: coordinate by coordinate, positions then velocities
-                    at = (2 * c + which) * count[:, None] + col
-                    at = np.clip(at, 0, draws.shape[1] - 1)
-                    rel = rel + self.noise * np.take_along_axis(draws, at, axis=1)
-                if not (exact_pads and np.isfinite(rel).all()):
-                    rel = np.where(ok, rel, 0.0)
-                sums[:, c] = in_order_sums(rel)
-        es = [exps(s[:, c]) for c in range(d)]
+
+        def rel_of(c: int, which: int, own: np.ndarray) -> np.ndarray:
+            if self.by_messages:
+                held = net.held_pay[(2 + which) * d + c]
+                return held[g.in_link] - own[:, c, None] if k else np.zeros((m, 0))
+            return (X if which == 0 else V)[:, c][g.nb] - own[:, c, None]
+
+        s, r, es = self.summed2(M, ok, count, xi, vi, rel_of)
         # phase 1: send --------------------------------------------------------------------
         if self.sends and len(g.send_row):
             rows = g.send_row

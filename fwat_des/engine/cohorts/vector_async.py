@@ -114,7 +114,7 @@ class WindowCohorts(Cohorts):
         """:meth:`guarded`, each member at its own instant ``t``."""
         sim = self.sim
         if sim.freeze_ns <= t[-1]:  # (t in event order: increasing)
-            u = np.where(t >= sim.freeze_ns, 0.0, u)
+            u = np.where((t >= sim.freeze_ns).reshape(-1, *[1] * (u.ndim - 1)), 0.0, u)
         if sim.input_limit is not None:
             u = np.clip(u, -sim.input_limit, sim.input_limit)  # (0 stays 0)
         return u
@@ -206,15 +206,14 @@ class WindowCohorts(Cohorts):
         own = np.where(prev >= 0, n + lv[np.maximum(prev, 0)], a)[order]
         a, T = a[order], T[order]
         around = np.where(dep >= 0, n + lv[np.maximum(dep, 0)], nb)[order]
-        ok, deg = hood.ok[a], hood.deg[a]
-        dyn = self.dyn
-        AX = np.concatenate([dyn.x, np.empty(S)])
-        AU = np.concatenate([dyn.u, np.empty(S)])
-        AT = np.concatenate([dyn.t, T])  # (a sample's anchor is at its instant)
-        # the closed forms' elapsed times, known ahead: own state, neighbours' states
-        since_own = (T - AT[own]) / NS_PER_S
-        since = (T[:, None] - AT[around]) / NS_PER_S if not self.by_messages else None
-        reads1 = reads2 = None
+        w = _Window(a, T, own, around, hood.ok[a], hood.deg[a])
+        w.nb = nb[order]
+        # the anchors: the agents' at the window's start, then each sample's (at its instant),
+        # and the closed forms' elapsed times, known ahead: own state, neighbours' states
+        w.AT = AT = np.concatenate([self._anchor_times(), T])
+        w.since_own = (T - AT[own]) / NS_PER_S
+        w.since = (T[:, None] - AT[around]) / NS_PER_S if not self.by_messages else None
+        self._anchors(w)
         lv_ba = lv[pos]  # each sample's level position, by agent
         msgs = None
         if self.sends:
@@ -233,15 +232,35 @@ class WindowCohorts(Cohorts):
                 rlink, at = np.repeat(links, rcount), t_ba[rba]
                 cell = (lv_ba[rba], np.repeat(in_col, rcount))
                 if self.law.sends:
-                    reads2 = self._reads(net, rlink, at, cell, ok.shape, inclusive=True)
+                    w.reads2 = self._reads(net, rlink, at, cell, w.ok.shape, inclusive=True)
                 if self.by_messages:
-                    reads1 = self._reads(net, rlink, at, cell, ok.shape, inclusive=False)
-        w = (a, T, own, around, ok, deg, reads1, reads2, AX, AU, AT, since_own, since)
-        U = np.empty(S)
-        good = np.ones(S, dtype=bool)
+                    w.reads1 = self._reads(net, rlink, at, cell, w.ok.shape, inclusive=False)
         for c0, c1 in zip(bounds[:-1], bounds[1:], strict=True):
-            self._level(c0, c1, w, U, good)
-        self._close(w, U, good, (a_ba, t_ba, k_ba, head, cnt, lv_ba, pos), msgs)
+            self._level(c0, c1, w)
+        self._close(w, (a_ba, t_ba, k_ba, head, cnt, lv_ba, pos), msgs)
+
+    # the dynamics' part (single integrators here; vector2_async: second order) --------------
+    def _anchor_times(self) -> np.ndarray:
+        return self.dyn.t
+
+    def _anchors(self, w: _Window) -> None:
+        """The anchors' states (agents, then samples) and the samples' inputs."""
+        S, dyn = len(w.T), self.dyn
+        w.AX, w.AU = np.concatenate([dyn.x, np.empty(S)]), np.concatenate([dyn.u, np.empty(S)])
+
+    def _commit(self, w: _Window, agents: np.ndarray, at: np.ndarray) -> None:
+        """``agents`` re-anchor at their samples ``at`` (level positions)."""
+        n, dyn = self.n, self.dyn
+        dyn.x[agents], dyn.u[agents], dyn.t[agents] = w.AX[n + at], w.AU[n + at], w.AT[n + at]
+
+    def _diverged(self, w: _Window, b: int) -> tuple:
+        """``Simulation.diverge_agent``'s arguments after the instant, for sample ``b``."""
+        n, A = self.n, int(w.own[b])
+        return float(w.AX[n + b]), float(w.U[b]), float(w.AU[A]), int(w.AT[A])
+
+    def _sizes(self, w: _Window) -> np.ndarray:
+        """Each sample's largest input magnitude."""
+        return np.abs(w.U)
 
     def _reads(self, net, links, at, cell, shape, *, inclusive: bool):
         """Per (sample, neighbour slot): the held payload's index and whether it is usable."""
@@ -287,28 +306,38 @@ class WindowCohorts(Cohorts):
         bounds = np.flatnonzero(np.diff(level[order])) + 1
         return order, [0, *bounds.tolist(), S]
 
-    def _level(self, c0: int, c1: int, w, U: np.ndarray, good: np.ndarray) -> None:
+    def _sensed(self, w: _Window, c0: int, c1: int) -> np.ndarray:
+        """The level's neighbour slots it senses: its neighbours, or, sensing by messages,
+        those whose held message before its instant is usable."""
+        ok = w.ok[c0:c1]
+        if self.by_messages and ok.shape[1]:
+            assert w.reads1 is not None
+            ok = ok & w.reads1[1][c0:c1]
+        return ok
+
+    def _level(self, c0: int, c1: int, w: _Window) -> None:
         """One level's samples (level positions ``c0:c1``, in event order): phase 1, then
         phase 2 — :meth:`Cohorts._step`'s operations, each member at its own instant."""
-        a, T, own, around, ok_all, deg, reads1, reads2, AX, AU, _AT, since_own, since = w
+        a, T, own, around, ok_all, deg, reads1, reads2 = w.head()
+        AX, AU, since_own, since = w.AX, w.AU, w.since_own, w.since
         sim, net, law = self.sim, self.net, self.wlaw
         n = self.n
         M, t = a[c0:c1], T[c0:c1]
         A = own[c0:c1]
         xi = AX[A] + AU[A] * since_own[c0:c1]
-        ok = ok_all[c0:c1]
+        ok = self._sensed(w, c0, c1)
         m, k = ok.shape
         # phase 1: sense ---------------------------------------------------------------
         if self.by_messages:
             if k:
                 assert reads1 is not None
-                ok = ok & reads1[1][c0:c1]
                 rel = net.pay[0][reads1[0][c0:c1]] - xi[:, None]
             else:
                 rel = np.zeros((m, 0))
             count = ok.sum(axis=1)
         else:
             B = around[c0:c1]
+            assert since is not None  # (exact sensing)
             rel = (AX[B] + AU[B] * since[c0:c1]) - xi[:, None]
             count = deg[c0:c1]
         s, es = self.summed(rel, ok, M, count)
@@ -324,16 +353,16 @@ class WindowCohorts(Cohorts):
             rok, esj = np.zeros((m, 0), dtype=bool), np.zeros((m, 0))
         u = self.guarded_at(t, law.inputs_at(t, s, es, count, rok, esj))
         fine = np.isfinite(u) & (np.abs(xi) <= sim.blowup)  # (NaN fails ≤)
-        good[c0:c1] = fine if self._finite_blowup else fine & np.isfinite(xi)
-        U[c0:c1] = u
+        w.good[c0:c1] = fine if self._finite_blowup else fine & np.isfinite(xi)
+        w.U[c0:c1] = u
         AX[n + c0 : n + c1], AU[n + c0 : n + c1] = xi, u
 
-    def _close(self, w, U: np.ndarray, good: np.ndarray, by_agent, msgs) -> None:
+    def _close(self, w: _Window, by_agent, msgs) -> None:
         """The window's end: the samples up to a divergence (if one) committed, the messages
         they sent logged, the arrivals up to the window's end (or the divergence) settled."""
-        a, T, own, _around, _ok, _deg, _r1, _r2, AX, AU, AT, _s1, _s2 = w
+        a, T, good = w.a, w.T, w.good
         a_ba, t_ba, k_ba, head, cnt, lv_ba, pos = by_agent
-        sim, n = self.sim, self.n
+        sim = self.sim
         stop = None
         last_ba = head + cnt - 1  # each agent's last sample (by agent), if it has one
         has = cnt > 0
@@ -348,11 +377,8 @@ class WindowCohorts(Cohorts):
             kept_last = _last_true(ok_ba, head, cnt)
             ran_last = _last_true(ran_ba, head, cnt)
             has_kept = kept_last >= head
-            i, A = int(a[b]), int(own[b])
-            xi, ui, held, since = float(AX[n + b]), float(U[b]), float(AU[A]), int(AT[A])
-            sim.phase2(stop).callbacks.append(
-                lambda _ev: sim.diverge_agent(stop, i, xi, ui, held, since)
-            )
+            i, args = int(a[b]), self._diverged(w, b)
+            sim.phase2(stop).callbacks.append(lambda _ev: sim.diverge_agent(stop, i, *args))
         if msgs is not None:
             net = self.net
             mba, out_col = msgs
@@ -368,20 +394,47 @@ class WindowCohorts(Cohorts):
             ag = np.flatnonzero(has)
             lk = lv_ba[kept_last[ag]]
             self.seq[ag] += cnt[ag]
-            absu = np.abs(U)[lv_ba]
+            absu = self._sizes(w)[lv_ba]
             self.max_abs[ag] = np.maximum(self.max_abs[ag], np.maximum.reduceat(absu, head[ag]))
         else:
             ag = np.flatnonzero(has & has_kept)
             lk = lv_ba[kept_last[ag]]
             ran_n = ran_last - head + 1
             self.seq += np.where(has, np.maximum(ran_n, 0), 0)
-            absu = np.where(ok_ba, np.abs(U)[lv_ba], 0.0)
+            absu = np.where(ok_ba, self._sizes(w)[lv_ba], 0.0)
             hs = np.flatnonzero(has)
             self.max_abs[hs] = np.maximum(self.max_abs[hs], np.maximum.reduceat(absu, head[hs]))
-        self.dyn.x[ag], self.dyn.u[ag], self.dyn.t[ag] = AX[n + lk], AU[n + lk], AT[n + lk]
+        self._commit(w, ag, lk)
         rk = np.flatnonzero(has & (ran_last >= head))
         self.rank[rk] = self.samples_before + pos[ran_last[rk]]
         self.samples_before += len(T)
+
+
+class _Window:
+    """A window's samples in level order: agent, instant, the anchor of its own state and of
+    each neighbour's (index into the anchors: agents, then samples), its neighbour slots and
+    degree, its reads (held payload index, usable) before and at its instant, and what the
+    dynamics keep (anchors, elapsed times, inputs, verdicts)."""
+
+    def __init__(self, a, T, own, around, ok, deg):
+        self.a, self.T, self.own, self.around, self.ok, self.deg = a, T, own, around, ok, deg
+        self.reads1: tuple[np.ndarray, np.ndarray] | None = None
+        self.reads2: tuple[np.ndarray, np.ndarray] | None = None
+        self.U: np.ndarray = np.empty(len(T))
+        self.good = np.ones(len(T), dtype=bool)
+        self.AX: np.ndarray = np.empty(0)
+        self.AU: np.ndarray = np.empty(0)
+        self.since_own: np.ndarray = np.empty(0)
+        self.AT = np.empty(0, dtype=np.int64)
+        self.since: np.ndarray | None = None
+        self.nb = np.empty((0, 0), dtype=np.int64)  # each neighbour slot's agent
+        # (second order: velocities, tracking errors, the agents' offsets x*)
+        self.AV: np.ndarray = np.empty(0)
+        self.E: np.ndarray = np.empty(0)
+        self.offsets: np.ndarray = np.empty(0)
+
+    def head(self) -> tuple:
+        return self.a, self.T, self.own, self.around, self.ok, self.deg, self.reads1, self.reads2
 
 
 def _last_true(mask: np.ndarray, head: np.ndarray, cnt: np.ndarray) -> np.ndarray:

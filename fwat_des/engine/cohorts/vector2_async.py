@@ -1,0 +1,125 @@
+"""The vector engine's windows for double integrators (``fwat-double`` and any second-order law
+with ``inputs2_at``): :mod:`fwat_des.engine.cohorts.vector_async`'s windows and levels, each
+level living :mod:`fwat_des.engine.cohorts.vector2`'s second-order sample (read both first) with
+every member at its own instant.
+
+Per coordinate c, a member senses ``s_c = Σ_j (x_j,c − x_i,c)`` on the consensus variable
+x − x* and ``r_c = Σ_j (v_j,c − v_i,c)`` (closed forms from each agent's anchor: its sample in
+the window before the member's instant, or its state when the window opened), each relative
+measurement with its noise draw in the agent's order; its messages carry ``(e^{s_c}, r_c)`` (and
+x − x*, v when sensing by messages); phase 2 is ``Law.inputs2_at``, the guards, the divergence
+check (inputs, positions and velocities finite, positions within ``log.blowup``). Unicycle hands
+run instant by instant (their headings are integrated at each commit).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, cast
+
+import numpy as np
+
+from .vector2 import SecondOrderCohorts
+from .vector_async import WindowCohorts, _Window
+
+if TYPE_CHECKING:
+    from ..simulation import Simulation
+
+
+class SecondOrderWindowCohorts(WindowCohorts, SecondOrderCohorts):
+    """Windows of double-integrator samples. A message's payload columns are
+    :class:`SecondOrderCohorts`'."""
+
+    def __init__(self, sim: Simulation):
+        super().__init__(sim)
+        self.law2 = cast("_WindowLaw2", sim.law)
+
+    def _anchor_times(self) -> np.ndarray:
+        return self.dyn2.t
+
+    def _anchors(self, w: _Window) -> None:
+        S, d, dyn = len(w.T), self.dims, self.dyn2
+        w.AX = np.concatenate([dyn.x, np.empty((S, d))])  # positions
+        w.AV = np.concatenate([dyn.v, np.empty((S, d))])
+        w.AU = np.concatenate([dyn.u, np.empty((S, d))])
+        w.E = np.empty((S, d))
+        w.U = np.empty((S, d))
+        w.offsets = dyn.offsets
+
+    def _level(self, c0: int, c1: int, w: _Window) -> None:
+        a, T, own, around, ok_all, deg, reads1, reads2 = w.head()
+        AX, AV, AU = w.AX, w.AV, w.AU
+        sim, net, law, d = self.sim, self.net, self.law2, self.dims
+        n = self.n
+        M, t = a[c0:c1], T[c0:c1]
+        A = own[c0:c1]
+        tau = w.since_own[c0:c1][:, None]
+        pos = AX[A] + AV[A] * tau + AU[A] * tau * tau / 2  # (DoubleIntegratorArrays' forms)
+        vi = AV[A] + AU[A] * tau
+        xi = pos - w.offsets[M]  # the consensus variable x − x*
+        ok = self._sensed(w, c0, c1)
+        m, k = ok.shape
+        # phase 1: sense -----------------------------------------------------------------
+        if self.by_messages:
+            count = ok.sum(axis=1)
+        else:
+            count = deg[c0:c1]
+            B = around[c0:c1]
+            assert w.since is not None
+            tb = w.since[c0:c1][:, :, None]
+            Xj = AX[B] + AV[B] * tb + AU[B] * tb * tb / 2 - w.offsets[w.nb[c0:c1]]
+            Vj = AV[B] + AU[B] * tb
+
+        def rel_of(c: int, which: int, mine: np.ndarray) -> np.ndarray:
+            if not self.by_messages:
+                return (Xj if which == 0 else Vj)[:, :, c] - mine[:, c, None]
+            if not k:
+                return np.zeros((m, 0))
+            assert reads1 is not None
+            return net.pay[(2 + which) * d + c][reads1[0][c0:c1]] - mine[:, c, None]
+
+        s, r, es = self.summed2(M, ok, count, xi, vi, rel_of)
+        if self.sends:  # the payloads of this level's messages
+            at_pay = slice(net.base + c0, net.base + c1)
+            for c in range(d):
+                net.pay[2 * c][at_pay], net.pay[2 * c + 1][at_pay] = es[c], r[:, c]
+                if self.by_messages:
+                    net.pay[2 * d + c][at_pay], net.pay[3 * d + c][at_pay] = xi[:, c], vi[:, c]
+        # phase 2: read what is held, compute, hold -----------------------------------------
+        u, e = np.empty((m, d)), np.empty((m, d))
+        if k and reads2 is not None:
+            rok, src = ok_all[c0:c1] & reads2[1][c0:c1], reads2[0][c0:c1]
+        else:
+            rok, src = np.zeros((m, 0), dtype=bool), np.zeros((m, 0), dtype=np.int64)
+        for c in range(d):
+            esj, rj = net.pay[2 * c][src], net.pay[2 * c + 1][src]
+            u[:, c], e[:, c] = law.inputs2_at(t, s[:, c], r[:, c], vi[:, c], es[c], rok, esj, rj)
+        u = self.guarded_at(t, u)
+        fine = np.isfinite(u).all(axis=1) & np.isfinite(pos).all(axis=1)
+        fine &= np.isfinite(vi).all(axis=1)
+        w.good[c0:c1] = fine & (np.abs(pos).max(axis=1) <= sim.blowup)
+        w.U[c0:c1], w.E[c0:c1] = u, e
+        AX[n + c0 : n + c1], AV[n + c0 : n + c1], AU[n + c0 : n + c1] = pos, vi, u
+
+    def _commit(self, w: _Window, agents: np.ndarray, at: np.ndarray) -> None:
+        n, dyn = self.n, self.dyn2
+        dyn.x[agents], dyn.v[agents] = w.AX[n + at], w.AV[n + at]
+        dyn.u[agents], dyn.e[agents], dyn.t[agents] = w.AU[n + at], w.E[at], w.AT[n + at]
+
+    def _diverged(self, w: _Window, b: int) -> tuple:
+        n, A = self.n, int(w.own[b])
+        pos, vel = w.AX[n + b], w.AV[n + b]
+        state = (*pos.tolist(), *vel.tolist())
+        state_ok = bool(np.isfinite(state).all()) and bool(np.abs(pos).max() <= self.sim.blowup)
+        held = tuple(w.AU[A].tolist())
+        return state, tuple(w.U[b].tolist()), held, int(w.AT[A]), state_ok
+
+    def _sizes(self, w: _Window) -> np.ndarray:
+        return np.abs(w.U).max(axis=1)
+
+
+class _WindowLaw2:
+    """What the windows need of a second-order law: ``inputs2_at``
+    (:meth:`fwat_des.model.laws.FwATDouble.inputs2_at`)."""
+
+    def inputs2_at(self, t_ns, s, r, v, es, ok, esj, rj) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError
