@@ -217,11 +217,11 @@ def test_jittered_instants_follow_their_recursion(base, h, jitter, clamps):
     """``engine/agent.py``'s block-wise instants against the recursion written out draw by
     draw, over several blocks; (0, 3, 5): jitter beyond the period, so both clamps (t0 and
     the previous instant + 1) act (the stream of agent 4 draws −0.9 first)."""
-    from fwat_des.engine.agent import JITTER_BLOCK, _jittered
+    from fwat_des.engine.agent import JITTER_BLOCK, _jittered, _upto
     from fwat_des.model.streams import stream
 
     t0, end = 0, base + (3 * JITTER_BLOCK + 7) * h
-    got = list(_jittered(base, h, jitter, stream(7, "jitter", 4), t0, end))
+    got = list(_upto(_jittered(base, h, jitter, stream(7, "jitter", 4), t0), end))
     draws = stream(7, "jitter", 4).uniform(-1, 1, 4 * JITTER_BLOCK).tolist()
     want, prev, acted = [], t0 - 1, set()
     for k, d in enumerate(draws):

@@ -36,7 +36,8 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 
 from ...model.clock import NS_PER_S
-from ..agent import sample_times
+from ..agent import jittered_blocks, sample_times
+from .levels import levels
 from .network_async import WindowNetwork
 from .vector import Cohorts
 
@@ -64,6 +65,8 @@ class WindowCohorts(Cohorts):
     samples_before: int
     wend: int
     _clocks: list
+    _block: list
+    _at: list
     _hint: np.ndarray
     _finite_blowup: bool
     net: WindowNetwork
@@ -79,10 +82,16 @@ class WindowCohorts(Cohorts):
         self.n = n
         self.h = sim.h_ns
         self.jittered = sim.scenario.sampling.jitter != 0
-        self._clocks = [sample_times(sim, i) for i in range(n)]
-        self.nxt = np.array([next(c, _LATE) for c in self._clocks], dtype=np.int64)
-        if not self.jittered:  # (each agent's instants are nxt + k·h from here)
-            self._clocks = []
+        if self.jittered:  # each agent's instants, a block at a time, and where it is in it
+            self._clocks = [jittered_blocks(sim, i) for i in range(n)]
+            self._block = [next(c) for c in self._clocks]
+            self._at = [0] * n
+            self.nxt = np.array([int(b[0]) for b in self._block], dtype=np.int64)
+        else:  # (each agent's instants are nxt + k·h)
+            self._clocks, self._block, self._at = [], [], []
+            self.nxt = np.array(
+                [next(sample_times(sim, i), _LATE) for i in range(n)], dtype=np.int64
+            )
         # the event order of each agent's last sample, as a number that grows with it (the
         # first samples' processes started in agent order)
         self.rank = np.arange(n, dtype=np.int64) - n
@@ -138,16 +147,25 @@ class WindowCohorts(Cohorts):
             k = np.arange(len(a), dtype=np.int64) - np.repeat(np.cumsum(cnt) - cnt, cnt)
             self.nxt = nxt + cnt * h
             return a, nxt[a] + k * h
-        agents: list[int] = []
-        times: list[int] = []
-        for i in np.flatnonzero(nxt <= end).tolist():
-            t, clock = int(nxt[i]), self._clocks[i]
-            while t <= end:
-                agents.append(i)
-                times.append(t)
-                t = next(clock, _LATE)
-            nxt[i] = t
-        return np.array(agents, dtype=np.int64), np.array(times, dtype=np.int64)
+        who = np.flatnonzero(nxt <= end).tolist()
+        parts: list[np.ndarray] = []
+        counts = []
+        for i in who:
+            got = 0
+            while True:
+                block, at = self._block[i], self._at[i]
+                upto = int(np.searchsorted(block, end, side="right"))  # (increasing)
+                parts.append(block[at:upto])
+                got += upto - at
+                if upto < len(block):
+                    self._at[i] = upto
+                    nxt[i] = block[upto]
+                    break
+                self._block[i], self._at[i] = next(self._clocks[i]), 0
+            counts.append(got)
+        if not parts:
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        return np.repeat(np.array(who, dtype=np.int64), counts), np.concatenate(parts)
 
     def _links(self, hood) -> tuple[np.ndarray, ...]:
         """A graph's links, sorted: their ids, senders, receivers, and the column of each in its
@@ -200,7 +218,7 @@ class WindowCohorts(Cohorts):
         pc = np.maximum(p, 0)
         dep = np.where((p >= 0) & (a_ba[pc] == nb), pos[pc], -1)
         # levels; from here on, samples are numbered in level order (``lv``: event → level)
-        order, bounds = self._levels(a, T, prev, dep, start)
+        order, bounds = levels(T, prev, dep, start, self.h, a, self._hint)
         lv = np.empty(S, dtype=np.int64)
         lv[order] = np.arange(S)
         own = np.where(prev >= 0, n + lv[np.maximum(prev, 0)], a)[order]
@@ -269,42 +287,6 @@ class WindowCohorts(Cohorts):
         full_ok = np.zeros(shape, dtype=bool)
         full_src[cell], full_ok[cell] = src, usable
         return full_src, full_ok
-
-    def _levels(self, a, T, prev, dep, start) -> tuple[np.ndarray, list[int]]:
-        """The window's samples (event order) in level order, and where each level begins
-        (and the end): a sample's level is above those of every sample it depends on, the
-        samples of an instant share one. Worked out a period at a time (a period's samples
-        depend on earlier periods' through its base only), from each agent's level in the
-        previous period (the same, with fixed offsets: one pass checks it)."""
-        S = len(T)
-        # (dependencies × samples: numpy reduces across rows fast, along short rows not)
-        D = np.concatenate([prev[None, :], dep.T])
-        level = np.empty(S, dtype=np.int64)
-        cuts = np.searchsorted(T, start + self.h * np.arange(1, (T[-1] - start) // self.h + 1))
-        hint = self._hint
-        base = 0
-        for c0, c1 in zip([0, *cuts.tolist()], [*cuts.tolist(), S], strict=True):
-            if c1 <= c0:
-                continue
-            m = c1 - c0
-            local = np.where(D[:, c0:c1] >= c0, D[:, c0:c1] - c0, m)  # earlier: the sentinel
-            tied = np.diff(T[c0:c1]) == 0
-            starts = np.flatnonzero(np.concatenate([[True], ~tied])) if tied.any() else None
-            lv = np.zeros(m + 1, dtype=np.int64)
-            lv[:m] = hint[a[c0:c1]]
-            while True:  # (from the hint: checked, or mended, in as many passes as it is off)
-                new = lv[local].max(axis=0) + 1
-                if starts is not None:
-                    new = np.repeat(np.maximum.reduceat(new, starts), np.diff(np.append(starts, m)))
-                if np.array_equal(new, lv[:m]):
-                    break
-                lv[:m] = new
-            hint[a[c0:c1]] = lv[:m]
-            level[c0:c1] = base + lv[:m]
-            base += int(lv[:m].max())
-        order = np.argsort(level, kind="stable")
-        bounds = np.flatnonzero(np.diff(level[order])) + 1
-        return order, [0, *bounds.tolist(), S]
 
     def _sensed(self, w: _Window, c0: int, c1: int) -> np.ndarray:
         """The level's neighbour slots it senses: its neighbours, or, sensing by messages,
