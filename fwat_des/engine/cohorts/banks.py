@@ -274,9 +274,9 @@ class LinkBanks:
 
     def fates(self, links: np.ndarray, t_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The delays (ns) and losses of the messages on each of ``links`` (distinct) sent at
-        each of the instants ``t_ns`` (increasing; or, shape (count, len(links)), each message's
-        own), shape (count, len(links)): each link's
-        next draws, a bank block at a time. Both are drawn for every message, so that neither
+        the instants ``t_ns`` — shape (count,), increasing, or (count, len(links)), each
+        message's own — as arrays of shape (count, len(links)): each link's next draws, a bank
+        block at a time. Both are drawn for every message, so that neither
         stream depends on the other; a message sent in one of its link's outages is lost
         whatever its draw."""
         count = len(t_ns)

@@ -9,16 +9,17 @@ from the agents' clocks, the network's part from the links' streams
 before t of i and of its neighbours (their states at t are closed forms from them, their messages
 were sent by them) — and, for a zero-delay message sent at t itself, on the phase 1 of a
 neighbour sampling at t too. So a window's samples are sorted into *levels*
-(:meth:`WindowCohorts._levels`): each sample's level is above those of the samples it depends on,
-and samples at one instant share a level. A level is then lived as one cohort
+(:mod:`fwat_des.engine.cohorts.levels`): each sample's level is above those of the samples it
+depends on, and samples at one instant share a level. A level is then lived as one cohort
 (:meth:`WindowCohorts._level`): phase 1 for all its members (each at its own instant, reading
 states and messages as of that instant), then phase 2 — the life of one sample of
 :mod:`fwat_des.engine.agent`, element-wise, the same operations in the same order.
 
 A window (:meth:`WindowCohorts._window`) runs from the first sample after the previous one to the
 next log row, topology switch or end of run, or fewer instants for a large network; it is worked
-out when its first sample's event fires (the agents' processes keep their clocks: each joins at
-each of its instants, as in every engine). Nothing between reads a state: a log row comes at a
+out at its first sample's instant by the windows' own process (:meth:`WindowCohorts.windows`;
+the agents' processes keep their clocks, one timeout per sample, and do nothing else). Nothing
+between reads a state: a log row comes at a
 window's end, a switch after it. A sample that diverges ends the run at its instant: what the
 window worked out after it is dropped, and the run stops there (at that instant's phase 2).
 
