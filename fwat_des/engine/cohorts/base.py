@@ -32,10 +32,6 @@ class CohortAgent:
     def run(self) -> Generator[Event, Any, None]:
         sim, i = self.sim, self.i
         cohorts = sim.cohorts
-        # (every agent's locals are the same objects: Joining.agent_calls)
-        sample, samples, join, step, everyone, rows, log_row, snapshot, sound, new_sample = (
-            cohorts.agent_calls()
-        )
         if getattr(cohorts, "windowed", False):  # (vector_async.WindowCohorts)
             # each sample a timeout of its own at priority SAMPLE, as in the bare-SimPy floor:
             # the windows' process works out the samples (WindowCohorts.windows)
@@ -44,6 +40,10 @@ class CohortAgent:
             for t in sample_times(sim, i):
                 yield timeout(t - env.now)
             return
+        # (every agent's locals are the same objects: Joining.agent_calls)
+        sample, samples, join, step, everyone, rows, log_row, snapshot, sound, new_sample = (
+            cohorts.agent_calls()
+        )
         if not sim.synchronous:
             for t in sample_times(sim, i):
                 ev = samples.get(t)  # sim.sample(t), inline

@@ -72,18 +72,14 @@ class WindowNetwork(LinkBanks):
         self.base = L  # where the window's samples' payloads begin in ``pay``
 
     # a window ---------------------------------------------------------------------------
-    def open(self, lo: int, hi: int, samples: int) -> None:
-        """A window of ``samples`` samples at instants in ``[lo, hi]`` begins (then
-        :meth:`send`)."""
-        self._span = (lo, hi)
-        self._samples = samples
-
-    def send(self, link, start, count, sent, slot) -> None:
-        """The window's messages, by link then send order: ``count[k]`` on link ``link[k]``
+    def send(self, span, link, start, count, sent, slot) -> None:
+        """A window (``span``: its first and last instants and its number of samples) begins,
+        with its messages, by link then send order: ``count[k]`` on link ``link[k]``
         (distinct, increasing), from ``start[k]`` on in the arrays of their send instants
         ``sent`` and of the payload slots of the samples that send them, ``slot`` (their index
         in :attr:`pay` less :attr:`base`). Draws their fates (each link's in send order: round
         r is every link's r-th message) and prepares the reads (:meth:`held`)."""
+        self._span, self._samples = span[:2], span[2]
         m = len(sent)
         delay = np.zeros(m, dtype=np.int64)
         lost = np.zeros(m, dtype=bool)

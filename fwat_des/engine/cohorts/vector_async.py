@@ -64,7 +64,6 @@ class WindowCohorts(Cohorts):
     nxt: np.ndarray
     rank: np.ndarray
     samples_before: int
-    wend: int
     _clocks: list
     _block: list
     _at: list
@@ -99,7 +98,6 @@ class WindowCohorts(Cohorts):
         self.samples_before = 0  # the samples of earlier windows
         self._link_rows: dict[int, tuple[np.ndarray, ...]] = {}
         self._hint = np.zeros(n, dtype=np.int64)  # each agent's level in its last period
-        self.wend = sim.t0_ns - 1
         self._finite_blowup = math.isfinite(sim.blowup)
 
     def partial_network(self, sc, pairs: np.ndarray, samples: int, width: int) -> WindowNetwork:
@@ -184,7 +182,7 @@ class WindowCohorts(Cohorts):
 
     def _window(self, start: int) -> None:
         n = self.n
-        end = self.wend = self._end_of(start)
+        end = self._end_of(start)
         a_ba, t_ba = self._instants(end)
         S = len(a_ba)
         if not S:
@@ -238,11 +236,10 @@ class WindowCohorts(Cohorts):
         if self.sends:
             net = self.net
             links, src, out_col, dst, in_col = self._links(hood)
-            net.open(start, end, S)
             count = cnt[src]
             mstart = np.cumsum(count) - count
             mba = np.repeat(head[src] - mstart, count) + np.arange(int(count.sum()))
-            net.send(links, mstart, count, t_ba[mba], lv_ba[mba])
+            net.send((start, end, S), links, mstart, count, t_ba[mba], lv_ba[mba])
             msgs = (mba, np.repeat(out_col, count))
             if hood.dmax:
                 rcount = cnt[dst]
@@ -256,7 +253,7 @@ class WindowCohorts(Cohorts):
                     w.reads1 = self._reads(net, rlink, at, cell, w.ok.shape, inclusive=False)
         for c0, c1 in zip(bounds[:-1], bounds[1:], strict=True):
             self._level(c0, c1, w)
-        self._close(w, (a_ba, t_ba, k_ba, head, cnt, lv_ba, pos), msgs)
+        self._close(w, end, (a_ba, t_ba, k_ba, head, cnt, lv_ba, pos), order, msgs)
 
     # the dynamics' part (single integrators here; vector2_async: second order) --------------
     def _anchor_times(self) -> np.ndarray:
@@ -340,56 +337,47 @@ class WindowCohorts(Cohorts):
         w.U[c0:c1] = u
         AX[n + c0 : n + c1], AU[n + c0 : n + c1] = xi, u
 
-    def _close(self, w: _Window, by_agent, msgs) -> None:
+    def _close(self, w: _Window, end: int, by_agent, order: np.ndarray, msgs) -> None:
         """The window's end: the samples up to a divergence (if one) committed, the messages
-        they sent logged, the arrivals up to the window's end (or the divergence) settled."""
+        they sent logged, the arrivals up to the window's end (or the divergence) settled.
+        ``order``: each level position's event order."""
         a, T, good = w.a, w.T, w.good
         a_ba, t_ba, k_ba, head, cnt, lv_ba, pos = by_agent
         sim = self.sim
         stop = None
-        last_ba = head + cnt - 1  # each agent's last sample (by agent), if it has one
         has = cnt > 0
-        if good.all():
-            kept_last = ran_last = last_ba
-        else:
+        # each agent's last sample that ran and last that was kept (by agent; head − 1: none)
+        ran_last = kept_last = head + cnt - 1
+        kept_ba = None
+        if not good.all():
             bad = np.flatnonzero(~good)
-            b = int(bad[np.lexsort((pos[np.argsort(lv_ba)][bad], T[bad]))[0]])
+            b = int(bad[np.argmin(order[bad])])  # (the first in event order: the earliest)
             stop = int(T[b])
-            ok_ba = (t_ba < stop) | ((t_ba == stop) & good[lv_ba])
-            ran_ba = t_ba <= stop
-            kept_last = _last_true(ok_ba, head, cnt)
-            ran_last = _last_true(ran_ba, head, cnt)
-            has_kept = kept_last >= head
+            kept_ba = (t_ba < stop) | ((t_ba == stop) & good[lv_ba])
+            kept_last = _last_true(kept_ba, head, cnt)
+            ran_last = _last_true(t_ba <= stop, head, cnt)
             i, args = int(a[b]), self._diverged(w, b)
             sim.phase2(stop).callbacks.append(lambda _ev: sim.diverge_agent(stop, i, *args))
         if msgs is not None:
-            net = self.net
             mba, out_col = msgs
             seq = self.seq[a_ba[mba]] + k_ba[mba]
 
-            def order(sent_by):
+            def send_order(sent_by):
                 sel = slice(None) if sent_by is None else t_ba[mba] <= sent_by
                 return np.lexsort((out_col[sel], pos[mba[sel]]))
 
-            net.close(stop, self.wend if stop is None else stop, seq, order)
+            self.net.close(stop, end if stop is None else stop, seq, send_order)
         # each agent's last kept sample becomes its anchor, its last sample its rank
-        if stop is None:
-            ag = np.flatnonzero(has)
-            lk = lv_ba[kept_last[ag]]
-            self.seq[ag] += cnt[ag]
-            absu = self._sizes(w)[lv_ba]
-            self.max_abs[ag] = np.maximum(self.max_abs[ag], np.maximum.reduceat(absu, head[ag]))
-        else:
-            ag = np.flatnonzero(has & has_kept)
-            lk = lv_ba[kept_last[ag]]
-            ran_n = ran_last - head + 1
-            self.seq += np.where(has, np.maximum(ran_n, 0), 0)
-            absu = np.where(ok_ba, self._sizes(w)[lv_ba], 0.0)
-            hs = np.flatnonzero(has)
-            self.max_abs[hs] = np.maximum(self.max_abs[hs], np.maximum.reduceat(absu, head[hs]))
-        self._commit(w, ag, lk)
-        rk = np.flatnonzero(has & (ran_last >= head))
-        self.rank[rk] = self.samples_before + pos[ran_last[rk]]
+        self.seq += np.where(has, ran_last - head + 1, 0)
+        sizes = self._sizes(w)[lv_ba]
+        if kept_ba is not None:
+            sizes = np.where(kept_ba, sizes, 0.0)
+        ag = np.flatnonzero(has)
+        self.max_abs[ag] = np.maximum(self.max_abs[ag], np.maximum.reduceat(sizes, head[ag]))
+        kept = np.flatnonzero(has & (kept_last >= head))
+        self._commit(w, kept, lv_ba[kept_last[kept]])
+        ran = np.flatnonzero(has & (ran_last >= head))
+        self.rank[ran] = self.samples_before + pos[ran_last[ran]]
         self.samples_before += len(T)
 
 
