@@ -310,3 +310,50 @@ def test_a_cycle_of_100000_agents_loads_in_bounded_time():
         warnings.simplefilter("error", ScenarioWarning)  # η above the bound: no warning
         load_scenario(sc)
     assert time.monotonic() - t < 60
+
+
+def _graphs_with_isolated_agents(count: int, seed: int):
+    """Random edge sets on 1–40 agents, some of them isolated, some empty, some complete."""
+    rng = random.Random(seed)
+    for _ in range(count):
+        n = rng.randint(1, 40)
+        pairs = list(itertools.combinations(range(n), 2))
+        yield n, frozenset(rng.sample(pairs, rng.randint(0, len(pairs))))
+
+
+def test_the_matrices_are_those_scipy_builds_from_the_edges():
+    """The adjacency and Laplacian are built from the sorted keys i·n + j: the same canonical
+    CSR (row pointers, sorted columns, values; an isolated agent's zero diagonal not stored)
+    as scipy's COO → CSR of both directions and its D − A, so every product sums the same
+    terms in the same order."""
+    import scipy.sparse as sp
+
+    for n, edges in _graphs_with_isolated_agents(200, 5):
+        e = np.array(sorted(edges), dtype=np.int64).reshape(-1, 2)
+        i, j = np.concatenate([e[:, 0], e[:, 1]]), np.concatenate([e[:, 1], e[:, 0]])
+        adj = sp.csr_matrix((np.ones(len(i)), (i, j)), shape=(n, n))
+        lap = (sp.diags(np.asarray(adj.sum(axis=1)).ravel()) - adj).tocsr()
+        g = spectra.LaplacianGraph(edges, n)
+        for got, want in ((g.adjacency, adj), (g.laplacian, lap)):
+            assert got.has_sorted_indices and got.shape == want.shape
+            for part in ("indptr", "indices", "data"):
+                assert np.array_equal(getattr(got, part), getattr(want, part)), (n, part)
+
+
+def test_neighbour_lists_and_link_numbering_come_from_the_same_keys():
+    """Topology's neighbour lists (sorted, by agent) and the cohort engines' numbering of the
+    directed links (sorted pairs, unique over the used graphs) against plain loops."""
+    from fwat_des.engine.cohorts.schedule import directed_pairs
+    from fwat_des.model.graphs import _adjacency
+
+    for n, edges in _graphs_with_isolated_agents(200, 6):
+        want: list[list[int]] = [[] for _ in range(n)]
+        for a, b in edges:
+            want[a].append(b)
+            want[b].append(a)
+        assert _adjacency(edges, n) == [sorted(row) for row in want]
+    graphs = {"a": frozenset({(0, 1), (1, 2)}), "b": frozenset({(0, 1), (2, 3)}), "c": frozenset()}
+    topo = type("Topo", (), {"n": 4, "graphs": graphs, "used_graphs": ["a", "c", "b"]})()
+    got = directed_pairs(topo).tolist()
+    want_pairs = {p for g in graphs.values() for a, b in g for p in ((a, b), (b, a))}
+    assert got == [list(p) for p in sorted(want_pairs)]

@@ -16,7 +16,15 @@ import numpy as np
 from .clock import to_ns, to_s
 from .collector import paused_collector
 from .errors import ScenarioError, path_key
-from .spectra import Eigenvalue, Spectrum, is_connected, lambda2, lambda_max, spectrum
+from .spectra import (
+    Eigenvalue,
+    Spectrum,
+    directed_keys,
+    is_connected,
+    lambda2,
+    lambda_max,
+    spectrum,
+)
 from .streams import name_id, stream
 
 if TYPE_CHECKING:
@@ -321,13 +329,12 @@ def _union(intervals: list[tuple[int, int]]) -> list[tuple[int, int]]:
 
 
 def _adjacency(edges: frozenset[Edge], n: int) -> list[list[int]]:
-    adj: list[list[int]] = [[] for _ in range(n)]
-    for i, j in edges:
-        adj[i].append(j)
-        adj[j].append(i)
-    for row in adj:
-        row.sort()
-    return adj
+    """The sorted neighbour lists, cut from the sorted keys ``i·n + j`` of both directions
+    (their entries one int object per agent, not one per link: 170 bytes an agent at d = 6)."""
+    keys = directed_keys(edges, n)
+    cuts = np.searchsorted(keys, np.arange(n + 1, dtype=np.int64) * n).tolist()
+    dst = list(map(list(range(n)).__getitem__, (keys % max(n, 1)).tolist()))
+    return [dst[a:b] for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
 
 
 def _schedule_steps(sc: Scenario, t0: int, end: int) -> list[tuple[int, str]]:

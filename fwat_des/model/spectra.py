@@ -163,17 +163,30 @@ class LaplacianGraph:
 
         self.n = n
         self.m = len(edges)
-        flat = np.fromiter(itertools.chain.from_iterable(edges), dtype=np.int64, count=2 * self.m)
-        i, j = flat[0::2], flat[1::2]
-        ones = np.ones(2 * self.m)
-        adj = sp.csr_matrix(
-            (ones, (np.concatenate([i, j]), np.concatenate([j, i]))), shape=(n, n), dtype=np.float64
+        keys = directed_keys(_key(edges), n)
+        src, dst = keys // max(n, 1), keys % max(n, 1)
+        # the adjacency and the Laplacian in canonical CSR (rows by i, columns sorted), built
+        # from the sorted keys i·n + j: what scipy's COO → CSR and D − A make, without them
+        row_end = np.searchsorted(keys, np.arange(1, n + 1, dtype=np.int64) * n)
+        ptr = np.concatenate([[0], row_end])
+        index = np.int32 if len(keys) + n < 2**31 else np.int64
+        self.degree = np.diff(ptr).astype(np.float64)
+        self.adjacency = sp.csr_matrix(
+            (np.ones(len(keys)), dst.astype(index), ptr.astype(index)), shape=(n, n)
         )
-        self.adjacency = adj
-        self.degree = np.asarray(adj.sum(axis=1)).reshape(-1)
-        # L = D − A with every diagonal entry stored (isolated agents too)
-        self.laplacian = (sp.diags(self.degree) - adj).tocsr()
-        self._i, self._j = i, j
+        # L = D − A: the diagonal entry of row i before its first neighbour j > i (none for
+        # an isolated agent, as scipy's D − A drops its zero)
+        rows = np.flatnonzero(self.degree)
+        before = (ptr[:-1] + np.bincount(src[dst < src], minlength=n)[:n])[rows]
+        self.laplacian = sp.csr_matrix(
+            (
+                np.insert(np.full(len(keys), -1.0), before, self.degree[rows]),
+                np.insert(dst, before, rows).astype(index),
+                (ptr + np.concatenate([[0], np.cumsum(self.degree > 0)])).astype(index),
+            ),
+            shape=(n, n),
+        )
+        self._i, self._j = src, dst
 
     @cached_property
     def connected(self) -> bool:
@@ -185,7 +198,8 @@ class LaplacianGraph:
 
     @cached_property
     def edge_degree_bound(self) -> float:
-        """max over edges of dᵢ + dⱼ: an upper bound of λmax (Anderson and Morley)."""
+        """max over edges of dᵢ + dⱼ: an upper bound of λmax (Anderson and Morley); over
+        both directions of every edge, the same maximum."""
         if not self.m:
             return 0.0
         return float(np.max(self.degree[self._i] + self.degree[self._j]))
@@ -324,6 +338,20 @@ def _lambda2_bounds(g: LaplacianGraph) -> tuple[float, float]:
 # the entry points -----------------------------------------------------------------------------
 def _key(edges: Collection[Edge]) -> frozenset[Edge]:
     return edges if isinstance(edges, frozenset) else frozenset(edges)
+
+
+@lru_cache(maxsize=4)
+def directed_keys(edges: frozenset[Edge], n: int) -> np.ndarray:
+    """Both directions of every edge as the keys ``i·n + j``, sorted (int64): the adjacency's
+    CSR order, the neighbour lists' order and the engines' numbering of the links all come
+    from it (cached per edge set; one pass over the set's tuples, which at 10⁵ agents costs
+    more than everything done with the keys)."""
+    flat = np.fromiter(itertools.chain.from_iterable(edges), dtype=np.int64, count=2 * len(edges))
+    i, j = flat[0::2], flat[1::2]
+    keys = np.concatenate([i * n + j, j * n + i])
+    keys.sort()
+    keys.flags.writeable = False  # (shared by every caller)
+    return keys
 
 
 @lru_cache(maxsize=4)

@@ -39,6 +39,7 @@ import math
 import numpy as np
 
 from ...model.clock import to_ns
+from ...model.spectra import directed_keys
 from ..network import DELIVERED, IN_FLIGHT, LINK_DOWN, LOST, STALE, message_counts
 from .banks import LinkBanks
 from .network_vec import VectorMessageLog, arrival_order
@@ -298,13 +299,12 @@ def directed_pairs(topology) -> np.ndarray:
     int64 array: the links' numbering. (Sorted and made unique in numpy, as the keys
     ``i·n + j``: a set of 6·10⁵ tuples and its sort took 3 s at 10⁵ agents.)"""
     n = max(topology.n, 1)
-    edges = [np.array(list(topology.graphs[g]), dtype=np.int64) for g in topology.used_graphs]
-    edges = [e.reshape(-1, 2) for e in edges if e.size]
-    if not edges:
+    graphs = [topology.graphs[g] for g in topology.used_graphs]
+    keys = [directed_keys(edges, n) for edges in graphs if edges]
+    if not keys:
         return np.zeros((0, 2), dtype=np.int64)
-    e = np.concatenate(edges)
-    keys = np.unique(np.concatenate([e[:, 0] * n + e[:, 1], e[:, 1] * n + e[:, 0]]))
-    return np.column_stack([keys // n, keys % n])
+    k = keys[0] if len(keys) == 1 else np.unique(np.concatenate(keys))
+    return np.column_stack([k // n, k % n])
 
 
 def neighbour_pairs(adj: list[list[int]]) -> tuple[np.ndarray, np.ndarray]:
