@@ -343,7 +343,7 @@ def test_the_matrices_are_those_scipy_builds_from_the_edges():
 def test_neighbour_lists_and_link_numbering_come_from_the_same_keys():
     """Topology's neighbour lists (sorted, by agent) and the cohort engines' numbering of the
     directed links (sorted pairs, unique over the used graphs) against plain loops."""
-    from fwat_des.engine.cohorts.schedule import directed_pairs
+    from fwat_des.engine.cohorts.schedule import directed_pairs, neighbour_pairs
     from fwat_des.model.graphs import _adjacency
 
     for n, edges in _graphs_with_isolated_agents(200, 6):
@@ -351,7 +351,11 @@ def test_neighbour_lists_and_link_numbering_come_from_the_same_keys():
         for a, b in edges:
             want[a].append(b)
             want[b].append(a)
-        assert _adjacency(edges, n) == [sorted(row) for row in want]
+        adj = _adjacency(edges, n)
+        assert adj == [sorted(row) for row in want]
+        src, dst = neighbour_pairs(adj)  # (the lists' own arrays) as of plain lists
+        plain = neighbour_pairs([list(row) for row in adj])
+        assert np.array_equal(src, plain[0]) and np.array_equal(dst, plain[1])
     graphs = {"a": frozenset({(0, 1), (1, 2)}), "b": frozenset({(0, 1), (2, 3)}), "c": frozenset()}
     topo = type("Topo", (), {"n": 4, "graphs": graphs, "used_graphs": ["a", "c", "b"]})()
     got = directed_pairs(topo).tolist()

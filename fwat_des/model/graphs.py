@@ -15,16 +15,9 @@ import numpy as np
 
 from .clock import to_ns, to_s
 from .collector import paused_collector
+from .edges import directed_keys
 from .errors import ScenarioError, path_key
-from .spectra import (
-    Eigenvalue,
-    Spectrum,
-    directed_keys,
-    is_connected,
-    lambda2,
-    lambda_max,
-    spectrum,
-)
+from .spectra import Eigenvalue, Spectrum, is_connected, lambda2, lambda_max, spectrum
 from .streams import name_id, stream
 
 if TYPE_CHECKING:
@@ -328,13 +321,29 @@ def _union(intervals: list[tuple[int, int]]) -> list[tuple[int, int]]:
     return out
 
 
-def _adjacency(edges: frozenset[Edge], n: int) -> list[list[int]]:
+class NeighbourLists(list):
+    """A graph's sorted neighbour lists (agent i's is ``self[i]``) that also know their links
+    as arrays: :meth:`pairs` (the engines' numbering starts from them; converting 6·10⁵ list
+    entries back to an array costs 0.15 s at 10⁵ agents)."""
+
+    __slots__ = ("_keys", "_n")
+
+    def __init__(self, rows, keys: np.ndarray, n: int):
+        super().__init__(rows)
+        self._keys, self._n = keys, max(n, 1)
+
+    def pairs(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every (agent, neighbour) in the lists' order, as the arrays of both."""
+        return self._keys // self._n, self._keys % self._n
+
+
+def _adjacency(edges: frozenset[Edge], n: int) -> NeighbourLists:
     """The sorted neighbour lists, cut from the sorted keys ``i·n + j`` of both directions
     (their entries one int object per agent, not one per link: 170 bytes an agent at d = 6)."""
     keys = directed_keys(edges, n)
     cuts = np.searchsorted(keys, np.arange(n + 1, dtype=np.int64) * n).tolist()
     dst = list(map(list(range(n)).__getitem__, (keys % max(n, 1)).tolist()))
-    return [dst[a:b] for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
+    return NeighbourLists((dst[a:b] for a, b in zip(cuts[:-1], cuts[1:], strict=True)), keys, n)
 
 
 def _schedule_steps(sc: Scenario, t0: int, end: int) -> list[tuple[int, str]]:

@@ -33,7 +33,6 @@ bound) and the upper bound of λmax.
 
 from __future__ import annotations
 
-import itertools
 import math
 import time
 from collections.abc import Callable, Collection
@@ -41,6 +40,8 @@ from dataclasses import dataclass
 from functools import cached_property, lru_cache
 
 import numpy as np
+
+from .edges import csr_matrices, directed_keys, pair_arrays
 
 Edge = tuple[int, int]
 
@@ -159,34 +160,10 @@ class LaplacianGraph:
     """A graph on agents ``0..n-1`` as sparse matrices, with what the methods need."""
 
     def __init__(self, edges: Collection[Edge], n: int):
-        import scipy.sparse as sp
-
         self.n = n
         self.m = len(edges)
-        keys = directed_keys(_key(edges), n)
-        src, dst = keys // max(n, 1), keys % max(n, 1)
-        # the adjacency and the Laplacian in canonical CSR (rows by i, columns sorted), built
-        # from the sorted keys i·n + j: what scipy's COO → CSR and D − A make, without them
-        row_end = np.searchsorted(keys, np.arange(1, n + 1, dtype=np.int64) * n)
-        ptr = np.concatenate([[0], row_end])
-        index = np.int32 if len(keys) + n < 2**31 else np.int64
-        self.degree = np.diff(ptr).astype(np.float64)
-        self.adjacency = sp.csr_matrix(
-            (np.ones(len(keys)), dst.astype(index), ptr.astype(index)), shape=(n, n)
-        )
-        # L = D − A: the diagonal entry of row i before its first neighbour j > i (none for
-        # an isolated agent, as scipy's D − A drops its zero)
-        rows = np.flatnonzero(self.degree)
-        before = (ptr[:-1] + np.bincount(src[dst < src], minlength=n)[:n])[rows]
-        self.laplacian = sp.csr_matrix(
-            (
-                np.insert(np.full(len(keys), -1.0), before, self.degree[rows]),
-                np.insert(dst, before, rows).astype(index),
-                (ptr + np.concatenate([[0], np.cumsum(self.degree > 0)])).astype(index),
-            ),
-            shape=(n, n),
-        )
-        self._i, self._j = src, dst
+        self.adjacency, self.laplacian, self.degree = csr_matrices(_key(edges), n)
+        self._i, self._j = pair_arrays(directed_keys(_key(edges), n), n)
 
     @cached_property
     def connected(self) -> bool:
@@ -338,20 +315,6 @@ def _lambda2_bounds(g: LaplacianGraph) -> tuple[float, float]:
 # the entry points -----------------------------------------------------------------------------
 def _key(edges: Collection[Edge]) -> frozenset[Edge]:
     return edges if isinstance(edges, frozenset) else frozenset(edges)
-
-
-@lru_cache(maxsize=4)
-def directed_keys(edges: frozenset[Edge], n: int) -> np.ndarray:
-    """Both directions of every edge as the keys ``i·n + j``, sorted (int64): the adjacency's
-    CSR order, the neighbour lists' order and the engines' numbering of the links all come
-    from it (cached per edge set; one pass over the set's tuples, which at 10⁵ agents costs
-    more than everything done with the keys)."""
-    flat = np.fromiter(itertools.chain.from_iterable(edges), dtype=np.int64, count=2 * len(edges))
-    i, j = flat[0::2], flat[1::2]
-    keys = np.concatenate([i * n + j, j * n + i])
-    keys.sort()
-    keys.flags.writeable = False  # (shared by every caller)
-    return keys
 
 
 @lru_cache(maxsize=4)

@@ -105,9 +105,27 @@ class LinkIndex:
         if not len(self.keys):
             return np.full(src.shape, -1, dtype=np.int64)
         q = src * self.n + dst
-        pos = np.minimum(np.searchsorted(self.keys, q), len(self.keys) - 1)
+        pos = np.minimum(self._positions(q.ravel()).reshape(q.shape), len(self.keys) - 1)
         found = (self.keys[pos] == q) & (src >= 0) & (dst >= 0) & (dst < self.n)
         return np.where(found, pos, -1)
+
+    #: from this many keys on a lookup sorts them first: numpy's binary search of 6·10⁵
+    #: unsorted keys among 6·10⁵ (every link's reverse, at 10⁵ agents) takes 0.4 s, of the
+    #: same keys sorted 0.03 s, the sort 0.13 s
+    SORT_FROM = 4096
+
+    def _positions(self, q: np.ndarray) -> np.ndarray:
+        """``searchsorted(keys, q)``: for many keys out of order, in sorted order; for the
+        links' own keys in their order (a graph's send order), their numbers directly."""
+        keys = self.keys
+        if len(q) == len(keys) and np.array_equal(q, keys):
+            return np.arange(len(q), dtype=np.int64)
+        if len(q) < self.SORT_FROM or bool((q[1:] >= q[:-1]).all()):
+            return np.searchsorted(keys, q)
+        order = np.argsort(q)
+        pos = np.empty(len(q), dtype=np.int64)
+        pos[order] = self._positions(q[order])
+        return pos
 
     def require(self, src: Any, dst: Any) -> np.ndarray:
         """:meth:`ids` of pairs that must all be links (KeyError naming the first that is not)."""

@@ -39,7 +39,8 @@ import math
 import numpy as np
 
 from ...model.clock import to_ns
-from ...model.spectra import directed_keys
+from ...model.edges import directed_keys
+from ...model.graphs import NeighbourLists
 from ..network import DELIVERED, IN_FLIGHT, LINK_DOWN, LOST, STALE, message_counts
 from .banks import LinkBanks
 from .network_vec import VectorMessageLog, arrival_order
@@ -309,7 +310,10 @@ def directed_pairs(topology) -> np.ndarray:
 
 def neighbour_pairs(adj: list[list[int]]) -> tuple[np.ndarray, np.ndarray]:
     """The links ``(i, j)`` of neighbour lists, in their order (sender, then neighbour), as
-    the arrays of their senders and receivers."""
+    the arrays of their senders and receivers (a topology's lists know them:
+    :class:`~fwat_des.model.graphs.NeighbourLists`)."""
+    if isinstance(adj, NeighbourLists):
+        return adj.pairs()
     deg = np.fromiter(map(len, adj), dtype=np.int64, count=len(adj))
     src = np.repeat(np.arange(len(adj), dtype=np.int64), deg)
     dst = np.fromiter(itertools.chain.from_iterable(adj), dtype=np.int64, count=int(deg.sum()))
