@@ -225,9 +225,14 @@ class Topology:
         self.segments = segs
         self.starts = [s.start_ns for s in segs]
         self._adj = {name: _adjacency(edges, n) for name, edges in self.graphs.items()}
-        self._no_edges: list[list[int]] = [[] for _ in range(n)]
         self.empty_intervals_ns = empties
-        self._last: tuple[int, int, list[list[int]]] = (0, 0, self._no_edges)
+        self._last: tuple[int, int, list[list[int]]] = (0, 0, [])  # (an empty span)
+
+    @cached_property
+    def _no_edges(self) -> NeighbourLists:
+        """Every agent's empty neighbour list (an empty interval's), made when first asked
+        for (64 bytes an agent)."""
+        return NeighbourLists(([] for _ in range(self.n)), np.zeros(0, dtype=np.int64), self.n)
 
     def segment_index(self, t_ns: int) -> int:
         return max(bisect.bisect_right(self.starts, t_ns) - 1, 0)

@@ -30,45 +30,68 @@ class CohortAgent:
         return float(self.sim.cohorts.max_abs[self.i])
 
     def run(self) -> Generator[Event, Any, None]:
+        """The agent's SimPy process: one of the generators below, by the run's clocks (each
+        keeps only what it uses: a generator's frame holds every local of its function, and
+        at 10⁵ agents the one generator for every case was 176 bytes an agent more)."""
         sim, i = self.sim, self.i
         cohorts = sim.cohorts
+        times = sample_times(sim, i)
         if getattr(cohorts, "windowed", False):  # (vector_async.WindowCohorts)
-            # each sample a timeout of its own at priority SAMPLE, as in the bare-SimPy floor:
-            # the windows' process works out the samples (WindowCohorts.windows)
-            env = sim.env
-            timeout = env.timeout
-            for t in sample_times(sim, i):
-                yield timeout(t - env.now)
-            return
+            return _own_clock(sim.env, times)
         # (every agent's locals are the same objects: Joining.agent_calls)
-        sample, samples, join, step, everyone, rows, log_row, snapshot, sound, new_sample = (
-            cohorts.agent_calls()
-        )
+        calls = cohorts.agent_calls()
         if not sim.synchronous:
-            for t in sample_times(sim, i):
-                ev = samples.get(t)  # sim.sample(t), inline
-                yield ev if ev is not None else sample(t)
-                join(t, i)
-            return
-        # synchronous (Joining): every agent samples at every instant. The first agent to ask
-        # for an instant's sample event makes it; the last (n − 1) forgets it, steps them all
-        # and writes the instant's log row, if there is one, checked as the log process checks
-        # its rows (the step has checked every state and input it committed, but not a
-        # unicycle's heading; a run that diverged stops before its row)
-        last = i == len(everyone) - 1
-        for t in sample_times(sim, i):
-            ev = samples.get(t)
-            if ev is None:
-                ev = samples[t] = new_sample(t)
-            yield ev
-            if last:
-                del samples[t]
-                step(t, everyone)
-                row = rows.get(t)
-                if row is not None and sim.diverged_at is None:
-                    snap = snapshot(t)
-                    if sound(t, snap):
-                        log_row(row, t, snap)
+            return _joining(i, times, *calls[:3])
+        if i < len(cohorts.everyone) - 1:
+            return _waiting(times, calls[1], calls[-1])
+        return _stepping(sim, times, calls)
+
+
+def _own_clock(env, times) -> Generator[Event, Any, None]:
+    """Each sample a timeout of its own at priority SAMPLE, as in the bare-SimPy floor: the
+    windows' process works out the samples (WindowCohorts.windows)."""
+    timeout = env.timeout
+    for t in times:
+        yield timeout(t - env.now)
+
+
+def _joining(i, times, sample, samples, join) -> Generator[Event, Any, None]:
+    """Unsynchronised clocks: at each sample, join the instant's cohort."""
+    for t in times:
+        ev = samples.get(t)  # sim.sample(t), inline
+        yield ev if ev is not None else sample(t)
+        join(t, i)
+
+
+def _waiting(times, samples, new_sample) -> Generator[Event, Any, None]:
+    """Synchronous, agents 0 … n − 2: every agent samples at every instant; the first to ask
+    for an instant's sample event makes it, and their resumes at it do nothing (the last
+    agent steps them all)."""
+    for t in times:
+        ev = samples.get(t)
+        if ev is None:
+            ev = samples[t] = new_sample(t)
+        yield ev
+
+
+def _stepping(sim, times, calls) -> Generator[Event, Any, None]:
+    """Synchronous, agent n − 1 (the last to resume at an instant's sample event): it forgets
+    the event, steps them all and writes the instant's log row, if there is one, checked as
+    the log process checks its rows (the step has checked every state and input it
+    committed, but not a unicycle's heading; a run that diverged stops before its row)."""
+    _sample, samples, _join, step, everyone, rows, log_row, snapshot, sound, new_sample = calls
+    for t in times:
+        ev = samples.get(t)
+        if ev is None:
+            ev = samples[t] = new_sample(t)
+        yield ev
+        del samples[t]
+        step(t, everyone)
+        row = rows.get(t)
+        if row is not None and sim.diverged_at is None:
+            snap = snapshot(t)
+            if sound(t, snap):
+                log_row(row, t, snap)
 
 
 class Joining:
