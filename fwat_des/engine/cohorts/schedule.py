@@ -197,12 +197,19 @@ class Schedule:
         self.block_lost = self._send(links, k0, t) if len(links) else None
         ids, arr, sent, link, delivered = self._arrive(self.fl[0] <= int(t[-1]))
         self.verdicts = (ids, arr, delivered)
-        # hold changes: each delivered message, for the reads from the first instant at or
-        # after its arrival (phase 1 only if it arrived strictly before that instant); of a
-        # link's changes due by the same read, only the last (its newest) is kept. ``_arrive``
-        # gives the due messages by link, in send order on each, so the changes of one link
-        # come in arrival order (delivered ones arrive in send order)
-        a, s, lk, mid = arr[delivered], sent[delivered], link[delivered], ids[delivered]
+        self._hold_changes(arr[delivered], sent[delivered], link[delivered], ids[delivered], B)
+        # (the block's arrays gone before the front end's: at 10⁵ agents 0.4 KB an agent)
+        del ids, arr, sent, link, delivered
+        self._prepare(carried)
+
+    def _hold_changes(self, a, s, lk, mid, B: int) -> None:
+        """The block's hold changes from its delivered messages (arrivals ``a``, send times
+        ``s``, links ``lk``, ids ``mid``): each, for the reads from the first instant at or
+        after its arrival (phase 1 only if it arrived strictly before that instant); of a
+        link's changes due by the same read, only the last (its newest) is kept. ``_arrive``
+        gives the due messages by link, in send order on each, so the changes of one link
+        come in arrival order (delivered ones arrive in send order)."""
+        t_first, h = self.t0 + self.k0 * self.h, self.h
         b = np.maximum(-((t_first - a) // h), 0)
         window = 2 * b + (t_first + b * h == a)
         last = np.ones(len(lk), dtype=bool)
@@ -214,7 +221,6 @@ class Schedule:
         self.upd_link, self.upd_sent, self.upd_id = lk[order], s[order], mid[order]
         self.upd_end = np.searchsorted(window[by_window], np.arange(2 * B), side="right").tolist()
         self.applied = 0
-        self._prepare(carried)
 
     def _send_order(self, adj: list[list[int]]) -> np.ndarray:
         """The links of one graph's neighbour lists in send order (sender, then neighbour)."""
@@ -226,27 +232,37 @@ class Schedule:
     def _send(self, links: np.ndarray, k0: int, t: np.ndarray) -> np.ndarray:
         """The block's messages on ``links`` at instants ``t``: fates, log rows, in flight."""
         B, A = len(t), len(links)
-        fates, lost = self.banks.fates(links, t)  # (outages included)
-        arrives = t[:, None] + fates
+        arrives, lost = self.banks.fates(links, t)  # (outages included)
+        arrives += t[:, None]  # (the delays' own array)
         m = B * A
-        ids = np.arange(self.next_id, self.next_id + m, dtype=np.int64)
+        first_id = self.next_id
         self.next_id += m
         log = self.log
         n_lost = int(np.count_nonzero(lost))
         log.count(m, n_lost)
-        sent = np.repeat(t, A)
         if log.record:
             log.new(
                 np.tile(self.banks.src[links], B),
                 np.tile(self.banks.dst[links], B),
                 np.repeat(np.arange(k0, k0 + B, dtype=np.int64), A),
-                sent,
+                np.repeat(t, A),
                 arrives.ravel(),
                 np.where(lost.ravel(), np.int8(LOST), np.int8(IN_FLIGHT)),
             )
-        keep = ~lost.ravel()
-        new = (arrives.ravel()[keep], sent[keep], np.tile(links, B)[keep], ids[keep])
-        self.fl = tuple(np.concatenate([old, add]) for old, add in zip(self.fl, new, strict=True))
+        # the messages not lost joined to those in flight, a column at a time (at 10⁵ agents
+        # a block's full-size temporaries were the run's peak of memory)
+        kept = np.flatnonzero(~lost.ravel())
+        cols = [arrives.ravel()[kept], None, None, None]
+        del arrives
+        cols[1] = t[kept // A] if B > 1 else np.full(len(kept), t[0])
+        cols[2] = links[kept % A] if B > 1 else links[kept]
+        cols[3] = kept + first_id
+        del kept
+        fl, self.fl = list(self.fl), ()
+        for c in range(4):
+            fl[c] = np.concatenate([fl[c], cols[c]])
+            cols[c] = None
+        self.fl = tuple(fl)
         return lost
 
     def _unsend(self, k: int) -> None:
@@ -280,8 +296,14 @@ class Schedule:
         if not len(sel):
             return NO_IDS, NO_IDS, NO_IDS, NO_IDS, np.zeros(0, dtype=bool)
         by_link = sel[np.argsort(self.fl[2][sel], kind="stable")]
+        del sel
         arr, sent, link, ids = (a[by_link] for a in self.fl)
-        self.fl = tuple(a[~due] for a in self.fl)
+        del by_link
+        stay = ~due
+        fl, self.fl = list(self.fl), ()
+        for c in range(4):  # (a column at a time: see _send)
+            fl[c] = fl[c][stay]
+        self.fl = tuple(fl)
         delivered, last = arrival_order(link, sent, arr, self.newest_sent[link], by_link=True)
         held = np.flatnonzero(last)
         self.newest_sent[link[held]] = sent[held]

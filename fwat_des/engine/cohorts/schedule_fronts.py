@@ -184,7 +184,7 @@ class ScheduledVectorNetwork(Schedule):
         size = C + (self.k1 - self.k0) * A
         pay = [np.empty(size) for _ in self._pay]
         for new, old in zip(pay, self._pay, strict=True):
-            new[:C] = old[rows]
+            np.take(old, rows, out=new[:C])  # (no temporary of the carried payloads)
         self._pay, self._carried, self._first = pay, carried, first
         ids = self.upd_id
         self._rows = np.where(ids >= first, C + ids - first, np.searchsorted(carried, ids))
