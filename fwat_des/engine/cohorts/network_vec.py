@@ -286,9 +286,12 @@ def arrival_order(link, sent, arrives, prior, *, by_link: bool = False):
     link arrived strictly before it (arrival order, ties by send time). Returns that, and
     the message each link holds afterwards (its newest, if it beats ``prior``). ``by_link``:
     the messages are sorted by link already."""
-    # by link, in send order within each
-    order = np.arange(len(link)) if by_link else np.argsort(link, kind="stable")
-    lk, ar = link[order], arrives[order]
+    # by link, in send order within each (already, or sorted so: its copies in that order)
+    if by_link:
+        order, lk, ar, st, pr = np.arange(len(link)), link, arrives, sent, prior
+    else:
+        order = np.argsort(link, kind="stable")
+        lk, ar, st, pr = link[order], arrives[order], sent[order], prior[order]
     m = len(lk)
     end = np.empty(m, dtype=bool)  # the last (newest) message of each link
     np.not_equal(lk[1:], lk[:-1], out=end[:-1])
@@ -301,13 +304,14 @@ def arrival_order(link, sent, arrives, prior, *, by_link: bool = False):
     base = int(ar.min())
     span = int(ar.max()) - base + 1
     if span * (int(group[-1]) + 1) >= OFFSET_LIMIT:  # too wide to offset: one by one
-        return _arrival_order_slow(order, lk, sent[order], ar, prior[order])
-    key = (ar - base) + group * span  # each link's keys lie above all earlier links'
-    run = np.minimum.accumulate(key[::-1])[::-1]
+        return _arrival_order_slow(order, lk, st, ar, pr)
+    key = ar - base
+    key += group * span  # each link's keys lie above all earlier links'
+    del group
     later = np.empty(m, dtype=np.int64)
-    later[:-1] = run[1:]
+    later[:-1] = np.minimum.accumulate(key[::-1])[::-1][1:]
     later[end] = 2**62
-    ok = (sent[order] > prior[order]) & (key <= later)
+    ok = (st > pr) & (key <= later)
     delivered = np.empty(m, dtype=bool)
     delivered[order] = ok
     last = np.zeros(m, dtype=bool)

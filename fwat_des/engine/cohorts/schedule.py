@@ -197,8 +197,9 @@ class Schedule:
         self.block_lost = self._send(links, k0, t) if len(links) else None
         ids, arr, sent, link, delivered = self._arrive(self.fl[0] <= int(t[-1]))
         self.verdicts = (ids, arr, delivered)
-        self._hold_changes(arr[delivered], sent[delivered], link[delivered], ids[delivered], B)
-        # (the block's arrays gone before the front end's: at 10⁵ agents 0.4 KB an agent)
+        # (each array gone once used: at 10⁵ agents the block's were the run's peak of memory)
+        sent, link = sent[delivered], link[delivered]
+        self._hold_changes(arr[delivered], sent, link, ids[delivered], B)
         del ids, arr, sent, link, delivered
         self._prepare(carried)
 
