@@ -25,7 +25,7 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 
-from bench_engine import floor_seconds, p1_scenario, row  # noqa: E402
+from bench_engine import p1_scenario, row  # noqa: E402
 
 import fwat_des as fd  # noqa: E402
 
@@ -59,22 +59,44 @@ def _child(code: str) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-def bench_s1(n: int) -> list[dict]:
+#: S1's measuring interpreters (the median of their ratios is the row's figure)
+S1_REPEATS = 3
+
+
+def bench_s1(n: int, repeats: int = S1_REPEATS) -> list[dict]:
     """Set-up per agent: ``load_scenario`` plus a two-sample ``simulate`` (everything before
-    the first sample, and its tables), against the floor's cost per agent-sample at n."""
-    t = time.perf_counter()
-    sc = p1_scenario(n, 2, messages=False)
-    load = time.perf_counter() - t
-    t = time.perf_counter()
-    fd.simulate(sc)
-    first = time.perf_counter() - t
-    floor = floor_seconds(n, 20) / (20 * n)
-    ratio = (load + first) / n / floor
+    the first sample, and its tables), against the floor's cost per agent-sample at n timed
+    right after it in the same interpreter. Each of ``repeats`` fresh interpreters (no graph
+    or spectrum cached; every import a run makes done first) gives one ratio; the row is
+    their median, so that one stretch of a loaded host does not make it."""
+    runs = [
+        _child(
+            f"""
+            fd.simulate(p1_scenario(10, 2, messages=False))  # the imports, as a user's second run
+            t = time.perf_counter()
+            sc = p1_scenario({n}, 2, messages=False)
+            load = time.perf_counter() - t
+            t = time.perf_counter()
+            fd.simulate(sc)
+            first = time.perf_counter() - t
+            floor = floor_seconds({n}, 20) / (20 * {n})
+            print(json.dumps({{"load": load, "first": first, "floor": floor}}))
+            """
+        )
+        for _ in range(repeats)
+    ]
+    for r in runs:
+        r["ratio"] = (r["load"] + r["first"]) / n / r["floor"]
+    runs.sort(key=lambda r: r["ratio"])
+    mid = runs[len(runs) // 2]
+    ratio = mid["ratio"]
+    spread = f"{runs[0]['ratio']:.0f}–{runs[-1]['ratio']:.0f}× in {repeats}"
     return [
         row(
             "S1",
             f"set-up per agent at n = {n} (load + a 2-sample run) ÷ floor per agent-sample",
-            f"{ratio:.0f}× ({load:.1f} s load + {first:.1f} s run; floor {1e6 * floor:.2f} µs)",
+            f"{ratio:.0f}× ({mid['load']:.1f} s load + {mid['first']:.1f} s run; floor "
+            f"{1e6 * mid['floor']:.2f} µs; {spread} interpreters)",
             "≤ 20",
             ratio <= 20,
         )
