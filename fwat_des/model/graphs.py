@@ -15,7 +15,7 @@ import numpy as np
 
 from .clock import to_ns, to_s
 from .collector import paused_collector
-from .edges import directed_keys
+from .edges import directed_keys, pair_arrays
 from .errors import ScenarioError, path_key
 from .spectra import Eigenvalue, Spectrum, is_connected, lambda2, lambda_max, spectrum
 from .streams import name_id, stream
@@ -335,11 +335,11 @@ class NeighbourLists(list):
 
     def __init__(self, rows, keys: np.ndarray, n: int):
         super().__init__(rows)
-        self._keys, self._n = keys, max(n, 1)
+        self._keys, self._n = keys, n
 
     def pairs(self) -> tuple[np.ndarray, np.ndarray]:
         """Every (agent, neighbour) in the lists' order, as the arrays of both."""
-        return self._keys // self._n, self._keys % self._n
+        return pair_arrays(self._keys, self._n)
 
 
 def _adjacency(edges: frozenset[Edge], n: int) -> NeighbourLists:
@@ -347,7 +347,7 @@ def _adjacency(edges: frozenset[Edge], n: int) -> NeighbourLists:
     (their entries one int object per agent, not one per link: 170 bytes an agent at d = 6)."""
     keys = directed_keys(edges, n)
     cuts = np.searchsorted(keys, np.arange(n + 1, dtype=np.int64) * n).tolist()
-    dst = list(map(list(range(n)).__getitem__, (keys % max(n, 1)).tolist()))
+    dst = list(map(list(range(n)).__getitem__, pair_arrays(keys, n)[1].tolist()))
     return NeighbourLists((dst[a:b] for a, b in zip(cuts[:-1], cuts[1:], strict=True)), keys, n)
 
 

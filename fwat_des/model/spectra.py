@@ -162,8 +162,8 @@ class LaplacianGraph:
     def __init__(self, edges: Collection[Edge], n: int):
         self.n = n
         self.m = len(edges)
-        self.adjacency, self.laplacian, self.degree = csr_matrices(_key(edges), n)
-        self._i, self._j = pair_arrays(directed_keys(_key(edges), n), n)
+        self._edges = _key(edges)
+        self.adjacency, self.laplacian, self.degree = csr_matrices(self._edges, n)
 
     @cached_property
     def connected(self) -> bool:
@@ -179,7 +179,8 @@ class LaplacianGraph:
         both directions of every edge, the same maximum."""
         if not self.m:
             return 0.0
-        return float(np.max(self.degree[self._i] + self.degree[self._j]))
+        i, j = pair_arrays(directed_keys(self._edges, self.n), self.n)
+        return float(np.max(self.degree[i] + self.degree[j]))
 
     @cached_property
     def envelope(self) -> tuple[int, float]:

@@ -5,8 +5,8 @@ whoever samples then, otherwise)."""
 
 from __future__ import annotations
 
-from collections.abc import Generator
-from typing import TYPE_CHECKING, Any
+from collections.abc import Callable, Generator
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 from ..agent import sample_times
 
@@ -14,6 +14,21 @@ if TYPE_CHECKING:
     from simpy.events import Event
 
     from ..simulation import Simulation
+
+
+class AgentCalls(NamedTuple):
+    """What the agents' processes call, made once for all of them (:meth:`Joining.agent_calls`)."""
+
+    sample: Callable
+    samples: dict
+    join: Callable
+    step: Callable
+    everyone: list
+    rows: dict
+    log_row: Callable
+    snapshot: Callable
+    sound: Callable
+    new_sample: Callable
 
 
 class CohortAgent:
@@ -41,9 +56,9 @@ class CohortAgent:
         # (every agent's locals are the same objects: Joining.agent_calls)
         calls = cohorts.agent_calls()
         if not sim.synchronous:
-            return _joining(i, times, *calls[:3])
-        if i < len(cohorts.everyone) - 1:
-            return _waiting(times, calls[1], calls[-1])
+            return _joining(i, times, calls.sample, calls.samples, calls.join)
+        if i < len(calls.everyone) - 1:
+            return _waiting(times, calls.samples, calls.new_sample)
         return _stepping(sim, times, calls)
 
 
@@ -74,12 +89,18 @@ def _waiting(times, samples, new_sample) -> Generator[Event, Any, None]:
         yield ev
 
 
-def _stepping(sim, times, calls) -> Generator[Event, Any, None]:
+def _stepping(sim, times, calls: AgentCalls) -> Generator[Event, Any, None]:
     """Synchronous, agent n − 1 (the last to resume at an instant's sample event): it forgets
     the event, steps them all and writes the instant's log row, if there is one, checked as
     the log process checks its rows (the step has checked every state and input it
     committed, but not a unicycle's heading; a run that diverged stops before its row)."""
-    _sample, samples, _join, step, everyone, rows, log_row, snapshot, sound, new_sample = calls
+    samples, step, everyone, rows = calls.samples, calls.step, calls.everyone, calls.rows
+    log_row, snapshot, sound, new_sample = (
+        calls.log_row,
+        calls.snapshot,
+        calls.sound,
+        calls.new_sample,
+    )
     for t in times:
         ev = samples.get(t)
         if ev is None:
@@ -110,15 +131,15 @@ class Joining:
     def init_joining(self, n: int) -> None:
         self.everyone = list(range(n))
         self._members: dict[int, list[int]] = {}
-        self._calls: tuple | None = None
+        self._calls: AgentCalls | None = None
 
-    def agent_calls(self) -> tuple:
+    def agent_calls(self) -> AgentCalls:
         """What every :meth:`CohortAgent.run` keeps in its locals, bound methods included, made
         once for all agents: made by each, they would be 64 bytes apiece an agent (0.4 KB of
         an agent's 10⁵-agent footprint)."""
         if self._calls is None:
             sim = self.sim
-            self._calls = (
+            self._calls = AgentCalls(
                 *(sim.sample, sim.samples, self.join, self.step, self.everyone),
                 *(sim.rows_by_step, sim.log_row, sim.dynamics.snapshot, sim.sound_row),
                 sim.sample_event,

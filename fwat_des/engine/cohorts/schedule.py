@@ -39,7 +39,7 @@ import math
 import numpy as np
 
 from ...model.clock import to_ns
-from ...model.edges import directed_keys
+from ...model.edges import directed_keys, pair_arrays
 from ...model.graphs import NeighbourLists
 from ..network import DELIVERED, IN_FLIGHT, LINK_DOWN, LOST, STALE, message_counts
 from .banks import LinkBanks
@@ -255,10 +255,9 @@ class Schedule:
         kept = np.flatnonzero(~lost.ravel())
         cols = [arrives.ravel()[kept], None, None, None]
         del arrives
-        cols[1] = t[kept // A] if B > 1 else np.full(len(kept), t[0])
-        cols[2] = links[kept % A] if B > 1 else links[kept]
-        cols[3] = kept + first_id
-        del kept
+        at, on = np.divmod(kept, A)  # each kept message's instant and link, in the block
+        cols[1], cols[2], cols[3] = t[at], links[on], kept + first_id
+        del kept, at, on
         fl, self.fl = list(self.fl), ()
         for c in range(4):
             fl[c] = np.concatenate([fl[c], cols[c]])
@@ -328,7 +327,7 @@ def directed_pairs(topology) -> np.ndarray:
     if not keys:
         return np.zeros((0, 2), dtype=np.int64)
     k = keys[0] if len(keys) == 1 else np.unique(np.concatenate(keys))
-    return np.column_stack([k // n, k % n])
+    return np.column_stack(pair_arrays(k, n))
 
 
 def neighbour_pairs(adj: list[list[int]]) -> tuple[np.ndarray, np.ndarray]:
