@@ -340,6 +340,45 @@ def test_the_matrices_are_those_scipy_builds_from_the_edges():
                 assert np.array_equal(getattr(got, part), getattr(want, part)), (n, part)
 
 
+def test_an_edge_set_behaves_as_the_frozenset_of_its_tuples():
+    """A topology's graphs are EdgeSets (sorted keys, not tuples): against the frozenset of
+    the same tuples, on random graphs with isolated agents, empty and complete ones —
+    size, membership (including pairs the wrong way round, out of range, not pairs),
+    iteration in sorted order, equality both ways, set operations, the difference on the
+    keys, hashing (equal sets alike whatever their n), pickling, and the keys and matrices
+    the spectra and engines take from them."""
+    import pickle
+
+    from fwat_des.model.edges import EdgeSet, csr_matrices, directed_keys
+
+    previous = None
+    for n, edges in _graphs_with_isolated_agents(200, 7):
+        es = EdgeSet.of(edges, n)
+        assert len(es) == len(edges) and list(es) == sorted(edges)
+        assert es == edges and edges == es and not (es != edges)
+        probes = [*itertools.islice(edges, 5), (0, n), (-1, n + 2), (1, 0), (0, 0), "ab", (0,)]
+        probes += [(a, b) for a in range(min(n, 6)) for b in range(min(n, 6))]
+        for pair in probes:
+            assert (pair in es) == (pair in edges), pair
+        other = frozenset(itertools.islice(edges, len(edges) // 2))
+        assert es & other == edges & other and es | other == edges | other
+        assert es - other == edges - other and es <= edges and (es < edges) is False
+        half = EdgeSet.of(other, n)
+        diff = es - half
+        assert isinstance(diff, EdgeSet) and diff == edges - other
+        assert hash(EdgeSet.of(edges, n + 3)) == hash(es) and EdgeSet.of(edges, n + 3) == es
+        back = pickle.loads(pickle.dumps(es))
+        assert back == es and back.n == es.n and hash(back) == hash(es)
+        assert np.array_equal(directed_keys(es, n), directed_keys(edges, n))
+        a1, l1, d1 = csr_matrices(es, n)
+        a2, l2, d2 = csr_matrices(edges, n)
+        assert (a1 != a2).nnz == 0 and (l1 != l2).nnz == 0 and np.array_equal(d1, d2)
+        if previous is not None and previous[0] == n and previous[1] != edges:
+            assert EdgeSet.of(previous[1], n) != es
+        previous = (n, edges)
+    assert EdgeSet.of([], 5) == frozenset() and not EdgeSet.of([], 5)
+
+
 def test_neighbour_lists_and_link_numbering_come_from_the_same_keys():
     """Topology's neighbour lists (sorted, by agent) and the cohort engines' numbering of the
     directed links (sorted pairs, unique over the used graphs) against plain loops."""

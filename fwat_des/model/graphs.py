@@ -7,6 +7,7 @@ import bisect
 import itertools
 import random
 import time
+from collections.abc import Set
 from dataclasses import dataclass
 from functools import cached_property
 from typing import TYPE_CHECKING
@@ -15,7 +16,7 @@ import numpy as np
 
 from .clock import to_ns, to_s
 from .collector import paused_collector
-from .edges import directed_keys, pair_arrays
+from .edges import EdgeSet, directed_keys, pair_arrays
 from .errors import ScenarioError, path_key
 from .spectra import Eigenvalue, Spectrum, is_connected, lambda2, lambda_max, spectrum
 from .streams import name_id, stream
@@ -26,27 +27,28 @@ if TYPE_CHECKING:
 Edge = tuple[int, int]
 
 
-def build_graph(name: str, spec, n: int, seed: int) -> frozenset[Edge]:
-    """The undirected edge set ``{(i, j): i < j}`` of a named graph.
+def build_graph(name: str, spec, n: int, seed: int) -> EdgeSet:
+    """The undirected edge set ``{(i, j): i < j}`` of a named graph, as arrays
+    (:class:`~fwat_des.model.edges.EdgeSet`).
 
     A random generator without its own ``seed`` draws from the scenario's stream keyed
     ``("graph", crc32(name))``.
     """
     if getattr(spec, "edges", None) is not None:  # an explicit edge list, else a generator
-        return frozenset((min(i, j), max(i, j)) for i, j in spec.edges)
+        return EdgeSet.of(frozenset((min(i, j), max(i, j)) for i, j in spec.edges), n)
     key = (name, spec.model_dump_json(), n, seed)
     edges = _GENERATED.get(key)
     if edges is None:
         if len(_GENERATED) >= 64:
             _GENERATED.clear()
         with paused_collector():  # (millions of pairs and tuples, no cyclic garbage)
-            edges = _GENERATED[key] = _generate(name, spec, n, seed)
+            edges = _GENERATED[key] = EdgeSet.of(_generate(name, spec, n, seed), n)
     return edges
 
 
 #: generated graphs, remembered: a scenario's graphs are built by its checks and again by each
 #: run (a 10 000-agent random regular graph takes networkx ~0.3 s)
-_GENERATED: dict[tuple[str, str, int, int], frozenset[Edge]] = {}
+_GENERATED: dict[tuple[str, str, int, int], EdgeSet] = {}
 
 
 def _generate(name: str, spec, n: int, seed: int) -> frozenset[Edge]:
@@ -202,7 +204,7 @@ class Topology:
         n = sc.agents.n
         self.n = n
         t0, end = to_ns(sc.time.t0), to_ns(sc.time.end_time)
-        self.graphs: dict[str, frozenset[Edge]] = {
+        self.graphs: dict[str, EdgeSet] = {
             name: build_graph(name, spec, n, sc.seed) for name, spec in sc.topology.graphs.items()
         }
         steps = _schedule_steps(sc, t0, end)
@@ -253,11 +255,16 @@ class Topology:
             self._last = (seg.start_ns, seg.stop_ns, adj)
         return adj
 
-    def edges_of_segment(self, k: int) -> frozenset[Edge]:
+    def edges_of_segment(self, k: int) -> EdgeSet:
         seg = self.segments[k]
-        return frozenset() if seg.empty or seg.graph is None else self.graphs[seg.graph]
+        return self._none if seg.empty or seg.graph is None else self.graphs[seg.graph]
 
-    def edges_at(self, t_ns: int) -> frozenset[Edge]:
+    @cached_property
+    def _none(self) -> EdgeSet:
+        """No edge among the agents (an empty interval's edge set)."""
+        return EdgeSet(np.zeros(0, dtype=np.int64), self.n)
+
+    def edges_at(self, t_ns: int) -> EdgeSet:
         return self.edges_of_segment(self.segment_index(t_ns))
 
     @cached_property
@@ -342,7 +349,7 @@ class NeighbourLists(list):
         return pair_arrays(self._keys, self._n)
 
 
-def _adjacency(edges: frozenset[Edge], n: int) -> NeighbourLists:
+def _adjacency(edges: Set[Edge], n: int) -> NeighbourLists:
     """The sorted neighbour lists, cut from the sorted keys ``i·n + j`` of both directions
     (their entries one int object per agent, not one per link: 170 bytes an agent at d = 6)."""
     keys = directed_keys(edges, n)

@@ -35,13 +35,13 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Collection
+from collections.abc import Callable, Collection, Set
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
 
 import numpy as np
 
-from .edges import csr_matrices, directed_keys, pair_arrays
+from .edges import EdgeSet, csr_matrices, directed_keys, pair_arrays
 
 Edge = tuple[int, int]
 
@@ -314,16 +314,18 @@ def _lambda2_bounds(g: LaplacianGraph) -> tuple[float, float]:
 
 
 # the entry points -----------------------------------------------------------------------------
-def _key(edges: Collection[Edge]) -> frozenset[Edge]:
-    return edges if isinstance(edges, frozenset) else frozenset(edges)
+def _key(edges: Collection[Edge]) -> Set[Edge]:
+    """A hashable edge set for the caches: a frozenset or an :class:`~.edges.EdgeSet` as it
+    is, anything else as a frozenset."""
+    return edges if isinstance(edges, frozenset | EdgeSet) else frozenset(edges)
 
 
 @lru_cache(maxsize=4)
-def _graph(edges: frozenset[Edge], n: int) -> LaplacianGraph:
+def _graph(edges: Set[Edge], n: int) -> LaplacianGraph:
     return LaplacianGraph(edges, n)
 
 
-def laplacian(edges: frozenset[Edge] | list[Edge], n: int) -> np.ndarray:
+def laplacian(edges: Collection[Edge], n: int) -> np.ndarray:
     """Dense graph Laplacian, shape (n, n) (for the dense spectra of small graphs and tests;
     :func:`sparse_laplacian` for products)."""
     L = np.zeros((n, n))
@@ -336,7 +338,7 @@ def laplacian(edges: frozenset[Edge] | list[Edge], n: int) -> np.ndarray:
 
 
 @lru_cache(maxsize=16)
-def _dense(edges: frozenset[Edge], n: int) -> tuple[float, float]:
+def _dense(edges: Set[Edge], n: int) -> tuple[float, float]:
     ev = np.linalg.eigvalsh(laplacian(edges, n))
     return float(max(ev[1], 0.0)), float(ev[-1])
 
@@ -377,12 +379,12 @@ def spectrum(edges: Collection[Edge], n: int) -> Spectrum:
 
 
 @lru_cache(maxsize=16)
-def _lambda2_cached(edges: frozenset[Edge], n: int) -> Eigenvalue:
+def _lambda2_cached(edges: Set[Edge], n: int) -> Eigenvalue:
     return _lambda2(edges, n, None)
 
 
 @lru_cache(maxsize=16)
-def _lambda_max_cached(edges: frozenset[Edge], n: int) -> Eigenvalue:
+def _lambda_max_cached(edges: Set[Edge], n: int) -> Eigenvalue:
     return _lambda_max(edges, n, None)
 
 
@@ -394,7 +396,7 @@ def _auto(g: LaplacianGraph, method: str | None) -> list[str]:
     return ["shift-invert"] if g.factor_fits() else ["lanczos"]
 
 
-def _lambda2(edges: frozenset[Edge], n: int, method: str | None) -> Eigenvalue:
+def _lambda2(edges: Set[Edge], n: int, method: str | None) -> Eigenvalue:
     if n <= 1 or not edges:
         return Eigenvalue.exact(0.0, "trivial")
     if method == "dense" or (method is None and n <= DENSE_MAX_N):
@@ -414,7 +416,7 @@ def _lambda2(edges: frozenset[Edge], n: int, method: str | None) -> Eigenvalue:
     return Eigenvalue(low, low, high, "bounds", converged=False)
 
 
-def _lambda_max(edges: frozenset[Edge], n: int, method: str | None) -> Eigenvalue:
+def _lambda_max(edges: Set[Edge], n: int, method: str | None) -> Eigenvalue:
     if n <= 1 or not edges:
         return Eigenvalue.exact(0.0, "trivial")
     if method == "dense" or (method is None and n <= DENSE_MAX_N):

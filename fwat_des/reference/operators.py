@@ -6,7 +6,7 @@ per distinct graph of a topology (:class:`OperatorCache`).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass
 from typing import Any
 
@@ -62,7 +62,7 @@ def _fwat_kernel(
     return fwat_drift
 
 
-def operators_of(edges: frozenset[tuple[int, int]], n: int) -> Operators:
+def operators_of(edges: Collection[tuple[int, int]], n: int) -> Operators:
     """B (row e = (i, j), i < j: +1 at i, −1 at j) and L = BᵀB; CSR above SPARSE_ABOVE."""
     pairs = np.array(sorted(edges), dtype=np.intp).reshape(-1, 2)
     m = len(pairs)

@@ -29,6 +29,7 @@ one graph spreads over several of the next.
 from __future__ import annotations
 
 import math
+from collections.abc import Set
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -136,7 +137,8 @@ def _modal_ratio(topo: Topology, samples: _Sampling, p: int, x0: np.ndarray) -> 
 
     x = np.array(x0, dtype=float)
     x = x - x.mean()  # the mean is invariant (1ᵀL = 0): leave it out of the round-off
-    bases: dict[frozenset, tuple[np.ndarray, np.ndarray]] = {}  # one eigh per distinct graph
+    # one eigh per distinct graph
+    bases: dict[Set[tuple[int, int]], tuple[np.ndarray, np.ndarray]] = {}
     for seg, a, b in _runs(samples.segment):
         edges = topo.edges_of_segment(seg)
         if not edges:
