@@ -218,6 +218,27 @@ def test_stream_bank_block_takes_are_the_streams_draws(block):
             assert out[:, col].tolist() == [refs[r].next() for _ in range(k)]
 
 
+@pytest.mark.parametrize("block", [2, 3, 5])
+def test_a_bank_refilled_whole_draws_into_its_buffer_the_streams_values(block, monkeypatch):
+    """A stepped bank whose rows all run out together (every link sends at every instant)
+    draws straight into its buffer, scaled there: each row still gets its own stream's
+    values, scaled as the model scales them, at every refill (takes of 1 to ``block``
+    draws of every row, the rows asked in the bank's order and another)."""
+    monkeypatch.setattr(streams_module, "PCG_ROWS_FROM", 0)
+    ids = np.array([[0, 1], [1, 0], [4, 2], [2, 4], [7, 3]])
+    scale = lambda v: 0.5 + 3.0 * v  # noqa: E731 (an affine map, as Generator.uniform's)
+    uniforms = lambda r, out: r.random(out=out)  # noqa: E731
+    bank = StreamBank(5, "delay", ids, uniforms, block=block, scale=scale, uniform=True)
+    refs = [BufferedDraws(stream(5, "delay", *row), lambda r, n: r.random(n)) for row in ids]
+    every, other = np.arange(len(ids)), np.array([3, 0, 4, 1, 2])
+    for step in range(12):
+        k = 1 + step % block
+        rows = every if step % 3 else other
+        out = bank.take_block(rows, k)
+        for col, r in enumerate(rows.tolist()):
+            assert out[:, col].tolist() == [scale(refs[r].next()) for _ in range(k)]
+
+
 @pytest.mark.parametrize(("key", "dim"), [("x0", 1), ("v0", 1), ("position0", 2)])
 def test_uniform_initial_states_are_each_agents_own_stream(key, dim):
     """Drawn for every agent at once, agent i's initial value is still

@@ -69,13 +69,15 @@ class PCG64Rows:
     def __len__(self) -> int:
         return len(self.hi)
 
-    def doubles(self, rows: np.ndarray, k: int) -> np.ndarray:
+    def doubles(self, rows: np.ndarray, k: int, out: np.ndarray | None = None) -> np.ndarray:
         """The next ``k`` standard uniform doubles of each stream in ``rows`` (distinct),
-        shape (k, len(rows)): ``Generator.random(k)`` of each, as columns.
+        shape (k, len(rows)): ``Generator.random(k)`` of each, as columns (written into
+        ``out`` if given, of that shape).
 
         Stepped :data:`CHUNK` rows at a time: a step's two dozen temporaries, one value a
         row each, would otherwise be 1 KB an agent at 10⁵ agents (6·10⁵ links a bank)."""
-        out = np.empty((k, len(rows)))
+        if out is None:
+            out = np.empty((k, len(rows)))
         for a in range(0, len(rows), CHUNK):
             part = rows[a : a + CHUNK]
             hi, lo = self.hi[part], self.lo[part]

@@ -213,6 +213,19 @@ class StreamBank:
     def _refill(self, rows: np.ndarray) -> None:
         block, buf, pos, rngs = self.block, self.buf, self.pos, self._rngs
         p_rows = pos[rows]
+        if self._pcg is not None and len(rows) == self.rows and (p_rows == p_rows[0]).all():
+            # every row at one position (a large network's links all sending at each instant):
+            # drawn into the buffer itself, in the rows' order (each row's values are its own
+            # stream's, whatever the order rows are stepped in)
+            p = int(p_rows[0])
+            keep = block - p
+            if keep:
+                buf[:keep] = buf[p:]
+            self._pcg.doubles(np.arange(self.rows), p, out=buf[keep:])
+            if self._scale is not None:
+                buf[keep:] = self._scale(buf[keep:])
+            pos[:] = 0
+            return
         for p in np.unique(p_rows).tolist():  # rows at one position: one 2-D copy (usually all)
             same = rows[p_rows == p]
             if self._pcg is not None:  # every row at once: (p, rows), as the buffer is laid out

@@ -23,7 +23,7 @@ from ...model.links import (
     NoLoss,
     UniformDelay,
 )
-from ...model.streams import StreamBank, streams
+from ...model.streams import PCG_ROWS_FROM, StreamBank, streams
 from ...scenario.schema import Scenario
 from ..network import (
     FATE_BLOCK,
@@ -75,11 +75,11 @@ def _link_models(kind: str, cls: Any, spec: Any, seed: int, pairs: np.ndarray) -
     ]
 
 
-#: values buffered in one bank, over all its rows (≈ 16 MB of doubles): at 10⁵ agents of
-#: degree 6, 3 a link (13 held 1.2 KB an agent in two banks, and as much again while refilled).
-#: Banks that many rows long step their streams in numpy, at a cost per value whatever the
-#: block, so that a short block costs no speed
-BANK_VALUES = 2**21
+#: values buffered in one bank, over all its rows (≈ 16 MB of doubles), and in a bank of
+#: PCG_ROWS_FROM rows or more (≈ 8 MB): at 10⁵ agents of degree 6, 2 a link (13 held 1.2 KB an
+#: agent in two banks, 3 held 288 bytes). Banks that long step their streams in numpy, at a
+#: cost per value whatever the block, so that a short block costs no speed
+BANK_VALUES, LONG_BANK_VALUES = 2**21, 2**20
 
 
 class LinkIndex:
@@ -159,7 +159,8 @@ class LinkIndex:
 
 def bank_block(rows: int, draws_needed: int) -> int:
     """Values per row: up to 256, fewer for very many rows or short runs (speed only)."""
-    return max(2, min(256, BANK_VALUES // max(rows, 1), draws_needed))
+    budget = BANK_VALUES if rows < PCG_ROWS_FROM else LONG_BANK_VALUES
+    return max(2, min(256, budget // max(rows, 1), draws_needed))
 
 
 class LinkBanks:

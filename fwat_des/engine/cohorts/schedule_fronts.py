@@ -182,10 +182,12 @@ class ScheduledVectorNetwork(Schedule):
         )
         self._width = A = 0 if self.block_lost is None else self.block_lost.shape[1]
         size = C + (self.k1 - self.k0) * A
-        pay = [np.empty(size) for _ in self._pay]
-        for new, old in zip(pay, self._pay, strict=True):
-            np.take(old, rows, out=new[:C])  # (no temporary of the carried payloads)
-        self._pay, self._carried, self._first = pay, carried, first
+        old, self._pay = self._pay, []
+        while old:  # a column at a time, each old one gone once taken (10⁵ agents: 90 B each)
+            col = np.empty(size)
+            np.take(old.pop(0), rows, out=col[:C])  # (no temporary of the carried payloads)
+            self._pay.append(col)
+        self._carried, self._first = carried, first
         ids = self.upd_id
         self._rows = np.where(ids >= first, C + ids - first, np.searchsorted(carried, ids))
 
