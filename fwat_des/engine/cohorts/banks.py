@@ -258,8 +258,10 @@ class LinkBanks:
         self._loss_model_rows = self._row_maps(self.loss_models)
 
     def _row_maps(self, groups) -> tuple[np.ndarray, np.ndarray] | None:
-        """For each link: its group (−1 if none) and its row in the group's bank."""
-        if not groups:
+        """For each link: its group (−1 if none) and its row in the group's bank; None if no
+        group, or one of every link (whose rows are the links: :meth:`_select`; two arrays a
+        link, 192 bytes an agent at 10⁵ agents of degree 6, for the delay and loss banks)."""
+        if not groups or len(groups[0][0]) == self.n_links:
             return None
         group = np.full(self.n_links, -1, dtype=np.int64)
         row = np.zeros(self.n_links, dtype=np.int64)
@@ -290,6 +292,11 @@ class LinkBanks:
             else:
                 lost[sel] = out
         return lost
+
+    def begin(self, t_ns: int) -> None:
+        """A cohort step at ``t_ns`` begins (a network that works its messages out as they are
+        sent has nothing to do here; :class:`~.schedule_fronts.ScheduledVectorNetwork` works
+        out the instant's block)."""
 
     def fates(self, links: np.ndarray, t_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The delays (ns) and losses of the messages on each of ``links`` (distinct) sent at

@@ -145,6 +145,13 @@ class ScheduledVectorNetwork(Schedule):
         self._rows = NO_IDS  # the hold changes' payload rows
         self._width = 0
 
+    def begin(self, t_ns: int) -> None:
+        """A cohort step at ``t_ns`` begins: the instant's block is worked out now, before the
+        step makes its arrays (at 10⁵ agents the step's relative states and payloads, 0.2 KB an
+        agent, were alive through the block's own peak)."""
+        if t_ns != self.cur_t:
+            self._at(t_ns)
+
     def broadcast(self, links, seq, t_ns: int, pay) -> None:
         """Messages on ``links`` (the instant's, in send order) sent at ``t_ns``, carrying the
         payload columns ``pay`` (one entry per link in each): kept for their reads."""

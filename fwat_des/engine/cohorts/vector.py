@@ -206,6 +206,7 @@ class Cohorts(Joining):
 
     def _step(self, t: int, M: np.ndarray) -> None:
         sim, net, law = self.sim, self.network, self.law
+        net.begin(t)
         hood = self.hood(t)
         g = hood.of(M)
         m, k = len(M), hood.dmax

@@ -87,6 +87,7 @@ class SecondOrderCohorts(Cohorts):
 
     def _step(self, t: int, M: np.ndarray) -> None:
         sim, net = self.sim, self.network
+        net.begin(t)
         law = cast("SecondOrderVectorLaw", self.law)
         dyn, d = self.dyn2, self.dims
         hood = self.hood(t)
