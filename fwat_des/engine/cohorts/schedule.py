@@ -211,8 +211,18 @@ class Schedule:
         gives the due messages by link, in send order on each, so the changes of one link
         come in arrival order (delivered ones arrive in send order)."""
         t_first, h = self.t0 + self.k0 * self.h, self.h
-        b = np.maximum(-((t_first - a) // h), 0)
-        window = 2 * b + (t_first + b * h == a)
+        # b = max(ceil((a − t_first) / h), 0), window = 2·b + (t_first + b·h == a): in place
+        # (at 10⁵ agents each temporary is 48 bytes an agent, at the block's peak)
+        window = t_first - a
+        window //= h
+        np.negative(window, out=window)
+        np.maximum(window, 0, out=window)
+        at_instant = window * h
+        at_instant += t_first
+        at_instant = at_instant == a
+        window *= 2
+        window += at_instant
+        del at_instant
         last = np.ones(len(lk), dtype=bool)
         last[:-1] = (lk[1:] != lk[:-1]) | (window[1:] != window[:-1])
         window = window[last]
