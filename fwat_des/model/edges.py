@@ -37,6 +37,8 @@ class EdgeSet(Set[Edge]):
     @classmethod
     def of(cls, edges: Iterable[Edge], n: int) -> EdgeSet:
         """The edge set of pairs ``(i, j)``, i < j, each once (a frozenset's, an edge list's)."""
+        if isinstance(edges, EdgeSet) and edges.n == max(n, 1):
+            return edges
         edges = edges if isinstance(edges, Set) else frozenset(edges)
         flat = np.fromiter(
             itertools.chain.from_iterable(edges), dtype=np.int64, count=2 * len(edges)
@@ -101,13 +103,7 @@ def directed_keys(edges: Set[Edge], n: int) -> np.ndarray:
     CSR order, the neighbour lists' order and the engines' numbering of the links all come
     from it (cached per edge set; one pass over the set's tuples, which at 10⁵ agents costs
     more than everything done with the keys, and an :class:`EdgeSet` has none)."""
-    if isinstance(edges, EdgeSet) and edges.n == max(n, 1):
-        i, j = edges.pairs()
-    else:
-        flat = np.fromiter(
-            itertools.chain.from_iterable(edges), dtype=np.int64, count=2 * len(edges)
-        )
-        i, j = flat[0::2], flat[1::2]
+    i, j = EdgeSet.of(edges, n).pairs()
     keys = np.concatenate([i * n + j, j * n + i])
     keys.sort()
     keys.flags.writeable = False  # (shared by every caller)
