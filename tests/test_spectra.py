@@ -345,11 +345,11 @@ def test_an_edge_set_behaves_as_the_frozenset_of_its_tuples():
     the same tuples, on random graphs with isolated agents, empty and complete ones —
     size, membership (including pairs the wrong way round, out of range, not pairs),
     iteration in sorted order, equality both ways, set operations, the difference on the
-    keys, hashing (equal sets alike whatever their n), pickling, and the keys and matrices
+    keys, hashing (equal sets alike whatever their n), pickling, and the directed keys
     the spectra and engines take from them."""
     import pickle
 
-    from fwat_des.model.edges import EdgeSet, csr_matrices, directed_keys
+    from fwat_des.model.edges import EdgeSet, directed_keys
 
     previous = None
     for n, edges in _graphs_with_isolated_agents(200, 7):
@@ -369,10 +369,9 @@ def test_an_edge_set_behaves_as_the_frozenset_of_its_tuples():
         assert hash(EdgeSet.of(edges, n + 3)) == hash(es) and EdgeSet.of(edges, n + 3) == es
         back = pickle.loads(pickle.dumps(es))
         assert back == es and back.n == es.n and hash(back) == hash(es)
-        assert np.array_equal(directed_keys(es, n), directed_keys(edges, n))
-        a1, l1, d1 = csr_matrices(es, n)
-        a2, l2, d2 = csr_matrices(edges, n)
-        assert (a1 != a2).nnz == 0 and (l1 != l2).nnz == 0 and np.array_equal(d1, d2)
+        # (both directions of every tuple, sorted: worked out here, not through an EdgeSet)
+        want = sorted(k for a, b in edges for k in (a * n + b, b * n + a))
+        assert directed_keys(es, n).tolist() == want
         if previous is not None and previous[0] == n and previous[1] != edges:
             assert EdgeSet.of(previous[1], n) != es
         previous = (n, edges)

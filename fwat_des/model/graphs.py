@@ -35,7 +35,7 @@ def build_graph(name: str, spec, n: int, seed: int) -> EdgeSet:
     ``("graph", crc32(name))``.
     """
     if getattr(spec, "edges", None) is not None:  # an explicit edge list, else a generator
-        return EdgeSet.of(frozenset((min(i, j), max(i, j)) for i, j in spec.edges), n)
+        return EdgeSet.of(((min(i, j), max(i, j)) for i, j in spec.edges), n)
     key = (name, spec.model_dump_json(), n, seed)
     edges = _GENERATED.get(key)
     if edges is None:

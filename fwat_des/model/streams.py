@@ -213,23 +213,22 @@ class StreamBank:
     def _refill(self, rows: np.ndarray) -> None:
         block, buf, pos, rngs = self.block, self.buf, self.pos, self._rngs
         p_rows = pos[rows]
-        if self._pcg is not None and len(rows) == self.rows and (p_rows == p_rows[0]).all():
-            # every row at one position (a large network's links all sending at each instant):
-            # drawn into the buffer itself, in the rows' order (each row's values are its own
-            # stream's, whatever the order rows are stepped in)
-            p = int(p_rows[0])
-            keep = block - p
-            if keep:
-                buf[:keep] = buf[p:]
-            self._pcg.doubles(np.arange(self.rows), p, out=buf[keep:])
-            if self._scale is not None:
-                buf[keep:] = self._scale(buf[keep:])
-            pos[:] = 0
-            return
         for p in np.unique(p_rows).tolist():  # rows at one position: one 2-D copy (usually all)
             same = rows[p_rows == p]
-            if self._pcg is not None:  # every row at once: (p, rows), as the buffer is laid out
-                drawn = self._pcg.doubles(same, p)
+            # every row (a large network's links all sending at each instant): the buffer's own
+            # columns, taken in the bank's order (each row's values are its own stream's,
+            # whatever the order rows are drawn in), and a stepped bank's draws made in place
+            whole = len(same) == self.rows
+            if whole:
+                same = np.arange(self.rows)
+            cols = slice(None) if whole else same
+            keep = block - p
+            if keep:
+                buf[:keep, cols] = buf[p:, cols]
+            pcg = self._pcg
+            into = buf[keep:] if pcg is not None and whole else None
+            if pcg is not None:  # every row at once: (p, rows), as the buffer is laid out
+                drawn = pcg.doubles(same, p, out=into)
             else:
                 fresh = np.empty((len(same), p))
                 for k, r in enumerate(same.tolist()):
@@ -241,10 +240,8 @@ class StreamBank:
                 drawn = fresh.T
             if self._scale is not None:  # (element-wise)
                 drawn = self._scale(drawn)
-            keep = block - p
-            if keep:
-                buf[:keep, same] = buf[p:, same]
-            buf[keep:, same] = drawn
+            if drawn is not into:  # (drawn in place and not scaled: there already)
+                buf[keep:, cols] = drawn
             pos[same] = 0
 
     def take(self, rows: np.ndarray, k: int | np.ndarray = 1) -> np.ndarray:
