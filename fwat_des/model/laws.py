@@ -248,22 +248,12 @@ class FwATDouble(Law):
     def inputs2(self, t_ns, s, r, v, es, ok, esj, rj):
         if t_ns >= self.tf_ns:
             return np.zeros(len(s)), v.copy()
-        s1 = np.zeros(len(s))
-        s2 = np.zeros(len(s))
-        every = bool(ok.all())
-        for k in range(ok.shape[1]):  # neighbour by neighbour, as input2() adds them
-            a, b = s1 + (es - esj[:, k]), s2 + (es * r - esj[:, k] * rj[:, k])
-            s1, s2 = (a, b) if every else (np.where(ok[:, k], a, s1), np.where(ok[:, k], b, s2))
+        s1, s2 = _coupling_sums(es, r, ok, esj, rj)
         return self._finish(t_ns, s1, s2, v, exps)
 
     def inputs2_at(self, t_ns, s, r, v, es, ok, esj, rj):
         """:meth:`inputs2` with ``t_ns`` an array, each agent at its own instant."""
-        s1 = np.zeros(len(s))
-        s2 = np.zeros(len(s))
-        every = bool(ok.all())
-        for k in range(ok.shape[1]):
-            a, b = s1 + (es - esj[:, k]), s2 + (es * r - esj[:, k] * rj[:, k])
-            s1, s2 = (a, b) if every else (np.where(ok[:, k], a, s1), np.where(ok[:, k], b, s2))
+        s1, s2 = _coupling_sums(es, r, ok, esj, rj)
         H = np.maximum((self.tf_ns - t_ns) / NS_PER_S, self._floor)  # horizon(), element-wise
         g = self.params.eta / H
         e = v - g * s1
@@ -287,6 +277,20 @@ class FwATDouble(Law):
             H1 = max((self.t1_ns - t_ns) / NS_PER_S, self._floor1)
             u = u - (self.eta2 / H1) * (1.0 - exp_of(-e))
         return u, e
+
+
+def _coupling_sums(es, r, ok, esj, rj) -> tuple[np.ndarray, np.ndarray]:
+    """``S1 = Σ_j (e^{s_i} − e^{s_j})`` and ``S2 = Σ_j (e^{s_i} r_i − e^{s_j} r_j)`` over each
+    row's usable neighbours (``ok``), added neighbour by neighbour as ``input2`` adds them. A
+    neighbour not heard from adds 0.0, which leaves every partial sum as it is (none is −0.0:
+    the first addition to 0.0 gives +0.0 or a non-zero), and its terms are never read."""
+    t1 = np.where(ok, es[:, None] - esj, 0.0)
+    t2 = np.where(ok, (es * r)[:, None] - esj * rj, 0.0)
+    s1, s2 = np.zeros(len(es)), np.zeros(len(es))
+    for k in range(ok.shape[1]):
+        s1 += t1[:, k]
+        s2 += t2[:, k]
+    return s1, s2
 
 
 # ------------------------------------------------------------------------------------------
