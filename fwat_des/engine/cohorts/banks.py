@@ -157,10 +157,16 @@ class LinkIndex:
         return isinstance(pair, tuple) and self.get(pair) is not None
 
 
+#: values per row at most: a refill of a bank of generators costs a Python call a row, so a
+#: row's block is as long as the budget allows (a 1000-agent network of degree 6: 349 values, a
+#: 300-sample run one refill, not two), up to this
+MAX_BLOCK = 1024
+
+
 def bank_block(rows: int, draws_needed: int) -> int:
-    """Values per row: up to 256, fewer for very many rows or short runs (speed only)."""
+    """Values per row: up to :data:`MAX_BLOCK`, fewer for many rows or short runs (speed only)."""
     budget = BANK_VALUES if rows < PCG_ROWS_FROM else LONG_BANK_VALUES
-    return max(2, min(256, budget // max(rows, 1), draws_needed))
+    return max(2, min(MAX_BLOCK, budget // max(rows, 1), draws_needed))
 
 
 class LinkBanks:
