@@ -214,24 +214,64 @@ def test_window_runs_are_reproducible():
     ("base", "h", "jitter", "clamps"), [(200_000, 10**6, 10**5, 0), (0, 3, 5, 2)]
 )
 def test_jittered_instants_follow_their_recursion(base, h, jitter, clamps):
-    """``engine/agent.py``'s block-wise instants against the recursion written out draw by
-    draw, over several blocks; (0, 3, 5): jitter beyond the period, so both clamps (t0 and
-    the previous instant + 1) act (the stream of agent 4 draws −0.9 first)."""
-    from fwat_des.engine.agent import JITTER_BLOCK, _jittered, _upto
+    """``engine/clocks.py``'s block-wise instants against the recursion written out draw by
+    draw, over several blocks, for two agents at once (the same draws, bases ``base`` and
+    ``base + 1``); (0, 3, 5): jitter beyond the period, so both clamps (t0 and the previous
+    instant + 1) act (the stream of agent 4 draws −0.9 first)."""
+    from fwat_des.engine.clocks import JITTER_BLOCK, jittered
     from fwat_des.model.streams import stream
 
     t0, end = 0, base + (3 * JITTER_BLOCK + 7) * h
-    got = list(_upto(_jittered(base, h, jitter, stream(7, "jitter", 4), t0), end))
+    bases = [base, base + 1]
+    rng, carry, blocks = stream(7, "jitter", 4), np.full(2, t0), []
+    for j in range(4):
+        d = rng.uniform(-1, 1, JITTER_BLOCK)
+        block, carry = jittered(bases, h, jitter, np.stack([d, d]), j * JITTER_BLOCK, carry, t0)
+        blocks.append(block)
+    rows = np.concatenate(blocks, axis=1)
     draws = stream(7, "jitter", 4).uniform(-1, 1, 4 * JITTER_BLOCK).tolist()
-    want, prev, acted = [], t0 - 1, set()
-    for k, d in enumerate(draws):
-        free = base + k * h + round(d * jitter)
-        t = max(free, t0, prev + 1)
-        if t > end:
-            break
-        if t != free:
-            acted.add("t0" if t == t0 and prev + 1 <= t0 else "previous")
-        want.append(t)
-        prev = t
-    assert got == want and len(want) > 3 * JITTER_BLOCK
+    acted = set()
+    for row, b in zip(rows, bases, strict=True):
+        want, prev = [], t0 - 1
+        for k, d in enumerate(draws):
+            free = b + k * h + round(d * jitter)
+            t = max(free, t0, prev + 1)
+            if t > end:
+                break
+            if t != free and b == base:
+                acted.add("t0" if t == t0 and prev + 1 <= t0 else "previous")
+            want.append(t)
+            prev = t
+        assert [t for t in row.tolist() if t <= end] == want and len(want) > 3 * JITTER_BLOCK
     assert len(acted) == clamps
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_levels_are_the_longest_chains_of_dependencies(seed):
+    """``levels`` against the longest chain below each sample worked out sample by sample in
+    event order (a dependency is always earlier): random windows with ties (several samples
+    at one instant share a level), dependencies before the window (−1) and repeated ones."""
+    from fwat_des.engine.cohorts.levels import levels
+
+    rng = np.random.default_rng(seed)
+    S, k = int(rng.integers(1, 400)), int(rng.integers(0, 7))
+    T = np.sort(rng.integers(0, S // 2 + 2, S))
+    first = np.searchsorted(T, T, side="left")  # each sample's instant's first sample
+    prev = np.where(rng.random(S) < 0.2, -1, (rng.random(S) * first).astype(np.int64) - 1)
+    dep = np.where(
+        rng.random((S, k)) < 0.3, -1, (rng.random((S, k)) * first[:, None]).astype(np.int64) - 1
+    )
+    want = [0] * S
+    for s in range(S):  # an instant at a time (its samples together): every dependency is final
+        if first[s] != s:
+            continue
+        members = range(s, int(np.searchsorted(T, T[s], side="right")))
+        below = [d for m in members for d in [int(prev[m]), *dep[m].tolist()] if d >= 0]
+        for m in members:
+            want[m] = max([want[d] + 1 for d in below], default=0)
+    order, bounds = levels(T, prev, dep)
+    got = np.empty(S, dtype=np.int64)
+    for lv, (c0, c1) in enumerate(zip(bounds[:-1], bounds[1:], strict=True)):
+        got[order[c0:c1]] = lv
+        assert np.all(np.diff(order[c0:c1]) > 0)  # event order within a level
+    assert got.tolist() == want and bounds[-1] == S

@@ -10,7 +10,7 @@ import pytest
 from conftest import BASE, make_scenario
 
 import fwat_des as fd
-from fwat_des.engine.agent import sample_times
+from fwat_des.engine.clocks import sample_times
 from fwat_des.engine.network import Network
 from fwat_des.engine.simulation import Simulation
 from fwat_des.model import streams as streams_module
@@ -105,6 +105,36 @@ def test_offsets_and_jitter_sample_times(make):
     fixed = make(sampling={"period": 1e-3, "offsets": [0.0, 1e-4, 2e-4, 9e-4]})
     sim = Simulation(fixed)
     assert [next(iter(sample_times(sim, i))) for i in range(4)] == [0, 100_000, 200_000, 900_000]
+
+
+def test_each_agents_instants_come_from_its_own_streams(make):
+    """The clocks work every agent's instants out together, a block of samples at a time, and
+    let a block go once every agent has read it: agent i's instants are still those of its own
+    ``offset`` and ``jitter`` streams, written out here draw by draw, over several blocks."""
+    from fwat_des.engine.clocks import JITTER_BLOCK
+
+    h, jit = 1_000_000, 300_000
+    sc = make(
+        sampling={"period": 1e-3, "offsets": "random", "jitter": 3e-4},
+        time={"t0": 0.0, "tf": 1.0, "end": (2 * JITTER_BLOCK + 9) * 1e-3},
+    )
+    sim = Simulation(sc)
+    iters = [sample_times(sim, i) for i in range(4)]
+    got: list[list[int]] = [[] for _ in range(4)]
+    for _ in range(2 * JITTER_BLOCK + 9):  # (the agents read in turn, as their processes do)
+        for i, it in enumerate(iters):
+            got[i] += [t for t in [next(it, None)] if t is not None]
+    assert not sim.clocks._blocks  # (every block read by every agent: let go)
+    for i in range(4):
+        base = min(int(stream(sc.seed, "offset", i).integers(0, h)), h - 1)
+        want, prev = [], -1
+        for k, d in enumerate(stream(sc.seed, "jitter", i).uniform(-1, 1, 3 * JITTER_BLOCK)):
+            t = max(base + k * h + round(d * jit), 0, prev + 1)
+            if t > sim.end_ns:
+                break
+            want.append(t)
+            prev = t
+        assert got[i] == want and len(want) > 2 * JITTER_BLOCK
 
 
 # ---------------------------------------------------------------------------------------------

@@ -24,14 +24,13 @@ from __future__ import annotations
 
 import bisect
 import math
-from collections.abc import Generator, Iterator
+from collections.abc import Generator
 from typing import TYPE_CHECKING, Any, cast
-
-import numpy as np
 
 from ..model.clock import NS_PER_S, to_ns
 from ..model.dynamics import DoubleIntegrator, SingleIntegrator
 from ..model.streams import BufferedDraws, stream
+from .clocks import sample_times
 from .network import Network
 
 if TYPE_CHECKING:
@@ -41,66 +40,9 @@ if TYPE_CHECKING:
     from .simulation import Simulation
 
 
-def sample_times(sim: Simulation, i: int) -> Iterator[int]:
-    """Agent i's sample instants ``t0 + o_i + k·h (+ jitter)`` up to ``end`` (integer ns)."""
-    h = sim.h_ns
-    base = _base(sim, i)
-    if sim.scenario.sampling.jitter == 0:
-        return iter(range(base, sim.end_ns + 1, h))
-    return _upto(jittered_blocks(sim, i), sim.end_ns)
-
-
-def jittered_blocks(sim: Simulation, i: int) -> Iterator[np.ndarray]:
-    """Agent i's jittered instants (:func:`_jittered`), a block of draws at a time, unending."""
-    sc = sim.scenario
-    rng = stream(sc.seed, "jitter", i)
-    return _jittered(_base(sim, i), sim.h_ns, to_ns(sc.sampling.jitter), rng, sim.t0_ns)
-
-
-def _base(sim: Simulation, i: int) -> int:
-    """Agent i's first nominal instant ``t0 + o_i``."""
-    sc = sim.scenario
-    h, offsets = sim.h_ns, sc.sampling.offsets
-    if offsets == "zero":
-        o = 0
-    elif offsets == "random":
-        o = min(int(stream(sc.seed, "offset", i).integers(0, h)), h - 1)
-    else:
-        o = to_ns(offsets[i])
-    return sim.t0_ns + o
-
-
-def _upto(blocks: Iterator[np.ndarray], end: int) -> Iterator[int]:
-    for block in blocks:
-        for t in block.tolist():
-            if t > end:
-                return
-            yield t
-
-
 def noise_draws(sc, i: int) -> BufferedDraws:
     """Agent i's sensing-noise draws: standard normals from its own stream."""
     return BufferedDraws(stream(sc.seed, "noise", i), lambda r, size: r.standard_normal(size))
-
-
-#: jitter draws taken from an agent's stream at a time (the values do not depend on it)
-JITTER_BLOCK = 256
-
-
-def _jittered(base: int, h: int, jitter_ns: int, rng, t0: int) -> Iterator[np.ndarray]:
-    """``t_k = max(base + k·h + round(d_k · jitter), t0, t_{k−1} + 1)`` with d_k uniform in
-    [−1, 1) from the agent's stream: from t0 on and increasing, :data:`JITTER_BLOCK` at a time.
-    With ``z_k = t_k − k``, ``z_k = max(b_k − k, z_{k−1})`` where ``b_k = max(base + k·h +
-    round(d_k · jitter), t0)`` and ``z_{−1} = t0`` (the instant before t0 is t0 − 1), so each
-    block is a running maximum. (``np.rint`` rounds half to even, as ``round`` does.)"""
-    k0, carry = 0, t0
-    while True:
-        k = np.arange(k0, k0 + JITTER_BLOCK, dtype=np.int64)
-        d = rng.uniform(-1, 1, JITTER_BLOCK)
-        b = np.maximum(base + k * h + np.rint(d * jitter_ns).astype(np.int64), t0)
-        z = np.maximum.accumulate(np.maximum(b - k, carry))
-        yield z + k
-        k0, carry = k0 + JITTER_BLOCK, int(z[-1])
 
 
 class SampledAgent:

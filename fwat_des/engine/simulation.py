@@ -73,6 +73,7 @@ from ..output.results import EVENT_COLUMNS, Result
 from ..scenario.derived import initial_states_of, topology_of
 from ..scenario.load import Scenario, validated
 from .agent import Agent, SampledAgent, SecondOrderAgent
+from .clocks import Clocks
 from .cohorts import scalar
 from .cohorts import vector as cohort
 from .cohorts.base import CohortAgent
@@ -123,6 +124,7 @@ class Simulation:
         self.end_ns = to_ns(sc.time.end_time)
         self.h_ns = to_ns(sc.sampling.period)
         self.env = simpy.Environment(initial_time=self.t0_ns)
+        self.clocks = Clocks(sc, self.h_ns, self.t0_ns, self.end_ns)
         self.topology = topology_of(sc)
         self.law: Law = make_law(sc.protocol, sc.time.tf)
         self.engine = choose_engine(sc, self.law, engine)

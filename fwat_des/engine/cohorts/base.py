@@ -8,7 +8,7 @@ from __future__ import annotations
 from collections.abc import Callable, Generator
 from typing import TYPE_CHECKING, Any, NamedTuple
 
-from ..agent import sample_times
+from ..clocks import sample_times
 
 if TYPE_CHECKING:
     from simpy.events import Event

@@ -4,77 +4,71 @@ Sample (i, t) depends on the last samples before t of agent i and of each of its
 (their states at t are closed forms from them, their messages were sent by them), and, for a
 zero-delay message sent at t, on the phase 1 of a neighbour sampling at t too: so the samples of
 an instant share a level, and every other dependency lies in a lower one. A level is then one
-cohort, lived in one numpy pass. The levels here are the fewest a period at a time: each period's
-samples get ``1 + max`` of their dependencies' levels within the period, above the period's base
-(the levels before it), worked out by passes of that rule from a hint (each agent's level in
-the previous period: with fixed offsets the same, so one pass checks it), or, where the hint is
-off, afresh a few dozen samples at a time.
+cohort, lived in one numpy pass, so the fewer the levels the fewer the passes.
+
+The levels here are the fewest there are: each instant's samples are one node of the window's
+dependency graph, and a node's level is the length of the longest chain of dependencies below
+it, found by peeling the graph (Kahn's algorithm, one numpy step a level): level 0 is the nodes
+with no dependency inside the window, level L + 1 those whose last dependency was in level L.
 """
 
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 
 
-def levels(T, prev, dep, start: int, h: int, a, hint) -> tuple[np.ndarray, list[int]]:
-    """The window's samples (event order: instants ``T``, agents ``a``; ``prev`` each one's
-    agent's previous sample, ``dep`` each neighbour's last before it, −1 where before the
-    window) in level order, and where each level begins (and the end). ``hint``: each agent's
-    level in its last period, updated."""
+def levels(T: np.ndarray, prev: np.ndarray, dep: np.ndarray) -> tuple[np.ndarray, list[int]]:
+    """The window's samples (event order: instants ``T``; ``prev`` each one's agent's previous
+    sample, ``dep`` each neighbour's last before it, −1 where before the window) in level order
+    (event order within a level), and where each level begins (and the end)."""
     S = len(T)
-    # (dependencies × samples: numpy reduces across rows fast, along short rows not)
-    D = np.concatenate([prev[None, :], dep.T])
-    level = np.empty(S, dtype=np.int64)
-    cuts = np.searchsorted(T, start + h * np.arange(1, (T[-1] - start) // h + 1))
-    base = 0
-    for c0, c1 in zip([0, *cuts.tolist()], [*cuts.tolist(), S], strict=True):
-        if c1 <= c0:
-            continue
-        m = c1 - c0
-        local = np.where(D[:, c0:c1] >= c0, D[:, c0:c1] - c0, m)  # earlier: the sentinel
-        tied = np.diff(T[c0:c1]) == 0
-        starts = np.flatnonzero(np.concatenate([[True], ~tied])) if tied.any() else None
-        lv = np.zeros(m + 1, dtype=np.int64)
-        lv[:m] = hint[a[c0:c1]]
-        # the hint checked, or mended where it is a pass or two off; else worked out afresh
-        # a few dozen samples at a time (each sample's level is final once those it depends
-        # on are: a chunk needs as many passes as its own depth, not the period's)
-        if not _relax(lv, local, starts, 0, m, passes=2):
-            lv[:m] = 0
-            step = max(64, m // 8)
-            cuts = np.arange(step, m, step)
-            if starts is not None:  # (a chunk never splits an instant's samples)
-                at = np.searchsorted(starts, cuts)
-                cuts = np.unique(np.append(starts, m)[at])
-            for q0, q1 in zip([0, *cuts.tolist()], [*cuts.tolist(), m], strict=True):
-                if q1 > q0:
-                    _relax(lv, local, starts, q0, q1)
-        hint[a[c0:c1]] = lv[:m]
-        level[c0:c1] = base + lv[:m]
-        base += int(lv[:m].max())
-    order = np.argsort(level, kind="stable")
-    bounds = np.flatnonzero(np.diff(level[order])) + 1
+    if not S:
+        return np.zeros(0, dtype=np.int64), [0]
+    # nodes: the instants' samples (event order: T increasing, so an instant's are together)
+    new = np.empty(S, dtype=bool)
+    new[0] = True
+    np.not_equal(T[1:], T[:-1], out=new[1:])
+    alone = bool(new.all())
+    node = np.arange(S) if alone else np.cumsum(new) - 1
+    G = int(node[-1]) + 1
+    D = np.concatenate([prev[:, None], dep], axis=1)
+    has = D >= 0
+    parents = node[D[has]]  # by dependent sample (rows of D in order), then column
+    per_sample = has.sum(axis=1)
+    indeg = per_sample if alone else np.bincount(node, weights=per_sample, minlength=G)
+    indeg = np.append(indeg.astype(np.int64), 2**62)  # (node G: the pad, never released)
+    # each node's dependents, padded with G: the node-by-parent incidence transposed (scipy's
+    # counting sort; an instant that depends twice on one node counts it twice, both ways)
+    ptr = np.zeros(G + 1, dtype=np.int64)
+    np.cumsum(indeg[:G], out=ptr[1:])
+    by_parent = sp.csr_matrix(
+        (np.ones(len(parents), dtype=np.int8), parents, ptr), shape=(G, G)
+    ).tocsc()
+    count = np.diff(by_parent.indptr)
+    slot = np.arange(len(by_parent.indices)) - np.repeat(by_parent.indptr[:-1], count)
+    kids = np.full((G + 1, max(1, int(count.max()))), G, dtype=np.int64)
+    kids[np.repeat(np.arange(G), count), slot] = by_parent.indices
+    # peel: each step releases the nodes whose every dependency is now below
+    level = np.empty(G, dtype=np.int64)
+    front = np.flatnonzero(indeg == 0)
+    stamp = np.empty(G + 1, dtype=np.int64)
+    L, released = 0, len(front)
+    while len(front):
+        level[front] = L
+        L += 1
+        below = kids[front].ravel()
+        np.subtract.at(indeg, below, 1)
+        ready = below[indeg[below] == 0]
+        if len(ready) > 1:  # (a node released by several of the front: once)
+            at = np.arange(len(ready))
+            stamp[ready] = at
+            ready = ready[stamp[ready] == at]
+        front = ready
+        released += len(ready)
+    assert released == G, "levels: the dependencies of a window's samples form no cycle"
+    per = level if alone else level[node]
+    keys = per.astype(np.uint16) if L <= 2**16 else per  # (a radix sort, stable)
+    order = np.argsort(keys, kind="stable")
+    bounds = np.flatnonzero(np.diff(per[order])) + 1
     return order, [0, *bounds.tolist(), S]
-
-
-def _relax(lv, local, starts, lo: int, hi: int, passes: int | None = None) -> bool:
-    """Passes of ``lv[lo:hi] = 1 + max(lv[deps])`` (``local``: dependencies × samples; the
-    samples from each of ``starts`` on to the next share the highest) until nothing changes
-    (True), or ``passes`` of them (False if something still changed)."""
-    blk = local[:, lo:hi]
-    groups = None
-    if starts is not None:
-        inside = starts[np.searchsorted(starts, lo) : np.searchsorted(starts, hi)] - lo
-        if len(inside) < hi - lo:  # (some instant here has several samples)
-            groups = (inside, np.diff(np.append(inside, hi - lo)))
-    done = 0
-    while True:
-        new = lv[blk].max(axis=0) + 1
-        if groups is not None:
-            new = np.repeat(np.maximum.reduceat(new, groups[0]), groups[1])
-        if np.array_equal(new, lv[lo:hi]):
-            return True
-        lv[lo:hi] = new
-        done += 1
-        if passes is not None and done >= passes:
-            return False

@@ -37,7 +37,6 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 
 from ...model.clock import NS_PER_S
-from ..agent import jittered_blocks, sample_times
 from .levels import levels
 from .network_async import WindowNetwork
 from .vector import Cohorts
@@ -46,6 +45,7 @@ if TYPE_CHECKING:
     from simpy.events import Event
 
     from ...model.law_base import WindowLaw
+    from ..clocks import Clocks
     from ..simulation import Simulation
 
 _LATE = 2**62  # "no sample left"
@@ -64,10 +64,8 @@ class WindowCohorts(Cohorts):
     nxt: np.ndarray
     rank: np.ndarray
     samples_before: int
-    _clocks: list
-    _block: list
-    _at: list
-    _hint: np.ndarray
+    k_next: np.ndarray
+    clocks: Clocks
     _finite_blowup: bool
     net: WindowNetwork
     wlaw: WindowLaw
@@ -81,23 +79,21 @@ class WindowCohorts(Cohorts):
         n = sim.scenario.agents.n
         self.n = n
         self.h = sim.h_ns
-        self.jittered = sim.scenario.sampling.jitter != 0
-        if self.jittered:  # each agent's instants, a block at a time, and where it is in it
-            self._clocks = [jittered_blocks(sim, i) for i in range(n)]
-            self._block = [next(c) for c in self._clocks]
-            self._at = [0] * n
-            self.nxt = np.array([int(b[0]) for b in self._block], dtype=np.int64)
+        clocks: Clocks = sim.clocks
+        self.clocks = clocks
+        self.jittered = clocks.jittered
+        if self.jittered:  # the windows read the instants too, and each agent's next sample
+            clocks.read()
+            self.k_next = np.zeros(n, dtype=np.int64)
+            first = clocks.columns(0, 1)[:, 0]
         else:  # (each agent's instants are nxt + k·h)
-            self._clocks, self._block, self._at = [], [], []
-            self.nxt = np.array(
-                [next(sample_times(sim, i), _LATE) for i in range(n)], dtype=np.int64
-            )
+            first = clocks.bases
+        self.nxt = np.where(first <= sim.end_ns, first, _LATE)
         # the event order of each agent's last sample, as a number that grows with it (the
         # first samples' processes started in agent order)
         self.rank = np.arange(n, dtype=np.int64) - n
         self.samples_before = 0  # the samples of earlier windows
         self._link_rows: dict[int, tuple[np.ndarray, ...]] = {}
-        self._hint = np.zeros(n, dtype=np.int64)  # each agent's level in its last period
         self._finite_blowup = math.isfinite(sim.blowup)
 
     def partial_network(self, sc, pairs: np.ndarray, samples: int, width: int) -> WindowNetwork:
@@ -146,25 +142,16 @@ class WindowCohorts(Cohorts):
             k = np.arange(len(a), dtype=np.int64) - np.repeat(np.cumsum(cnt) - cnt, cnt)
             self.nxt = nxt + cnt * h
             return a, nxt[a] + k * h
-        who = np.flatnonzero(nxt <= end).tolist()
-        parts: list[np.ndarray] = []
-        counts = []
-        for i in who:
-            got = 0
-            while True:
-                block, at = self._block[i], self._at[i]
-                upto = int(np.searchsorted(block, end, side="right"))  # (increasing)
-                parts.append(block[at:upto])
-                got += upto - at
-                if upto < len(block):
-                    self._at[i] = upto
-                    nxt[i] = block[upto]
-                    break
-                self._block[i], self._at[i] = next(self._clocks[i]), 0
-            counts.append(got)
-        if not parts:
-            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-        return np.repeat(np.array(who, dtype=np.int64), counts), np.concatenate(parts)
+        # (t_k ≥ base + k·h − jitter: no sample after k_last is due by ``end``)
+        clocks, k_next = self.clocks, self.k_next
+        k_last = (end - clocks.bases + clocks.jitter_ns) // h
+        k0, k1 = int(k_next.min()), int(k_last.max()) + 1
+        cols = clocks.columns(k0, max(k0, k1) + 1)  # (and each agent's next one)
+        due = (np.arange(k0, k0 + cols.shape[1]) >= k_next[:, None]) & (cols <= end)
+        cnt = due.sum(axis=1)
+        self.k_next = k_next + cnt
+        self.nxt = np.where(self.nxt <= end, cols[np.arange(self.n), self.k_next - k0], nxt)
+        return np.repeat(np.arange(self.n, dtype=np.int64), cnt), cols[due]
 
     def _links(self, hood) -> tuple[np.ndarray, ...]:
         """A graph's links, sorted: their ids, senders, receivers, and the column of each in its
@@ -217,7 +204,7 @@ class WindowCohorts(Cohorts):
         pc = np.maximum(p, 0)
         dep = np.where((p >= 0) & (a_ba[pc] == nb), pos[pc], -1)
         # levels; from here on, samples are numbered in level order (``lv``: event → level)
-        order, bounds = levels(T, prev, dep, start, self.h, a, self._hint)
+        order, bounds = levels(T, prev, dep)
         lv = np.empty(S, dtype=np.int64)
         lv[order] = np.arange(S)
         own = np.where(prev >= 0, n + lv[np.maximum(prev, 0)], a)[order]
