@@ -53,8 +53,9 @@ class SecondOrderWindowCohorts(WindowCohorts, SecondOrderCohorts):
         M, t = a[c0:c1], T[c0:c1]
         A = own[c0:c1]
         tau = w.since_own[c0:c1][:, None]
-        pos = AX[A] + AV[A] * tau + AU[A] * tau * tau / 2  # (DoubleIntegratorArrays' forms)
-        vi = AV[A] + AU[A] * tau
+        av, au = AV[A], AU[A]
+        pos = AX[A] + av * tau + au * tau * tau / 2  # (DoubleIntegratorArrays' forms)
+        vi = av + au * tau
         xi = pos - w.offsets[M]  # the consensus variable x − x*
         ok = self._sensed(w, c0, c1)
         m, k = ok.shape
@@ -66,8 +67,9 @@ class SecondOrderWindowCohorts(WindowCohorts, SecondOrderCohorts):
             B = around[c0:c1]
             assert w.since is not None
             tb = w.since[c0:c1][:, :, None]
-            Xj = AX[B] + AV[B] * tb + AU[B] * tb * tb / 2 - w.offsets[w.nb[c0:c1]]
-            Vj = AV[B] + AU[B] * tb
+            bv, bu = AV[B], AU[B]
+            Xj = AX[B] + bv * tb + bu * tb * tb / 2 - w.offsets[w.nb[c0:c1]]
+            Vj = bv + bu * tb
 
         def rel_of(c: int, which: int, mine: np.ndarray) -> np.ndarray:
             if not self.by_messages:
