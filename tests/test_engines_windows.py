@@ -269,9 +269,14 @@ def test_the_levels_are_the_longest_chains_of_dependencies(seed):
         below = [d for m in members for d in [int(prev[m]), *dep[m].tolist()] if d >= 0]
         for m in members:
             want[m] = max([want[d] + 1 for d in below], default=0)
-    order, bounds = levels(T, prev, dep)
+    order, bounds, per = levels(T, prev, dep)
     got = np.empty(S, dtype=np.int64)
     for lv, (c0, c1) in enumerate(zip(bounds[:-1], bounds[1:], strict=True)):
         got[order[c0:c1]] = lv
         assert np.all(np.diff(order[c0:c1]) > 0)  # event order within a level
-    assert got.tolist() == want and bounds[-1] == S
+    assert got.tolist() == want == per.tolist() and bounds[-1] == S
+    # a guess is kept only where it is those levels: the right one, or wrong ones, same result
+    right = np.array(want, dtype=np.int64)
+    for guess in (right, right + 1, np.roll(right, 1), right[:-1]):
+        o, b, p = levels(T, prev, dep, guess)
+        assert np.array_equal(o, order) and b == bounds and p.tolist() == want

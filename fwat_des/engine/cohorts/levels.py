@@ -18,13 +18,17 @@ import numpy as np
 import scipy.sparse as sp
 
 
-def levels(T: np.ndarray, prev: np.ndarray, dep: np.ndarray) -> tuple[np.ndarray, list[int]]:
+def levels(T: np.ndarray, prev: np.ndarray, dep: np.ndarray, guess: np.ndarray | None = None):
     """The window's samples (event order: instants ``T``; ``prev`` each one's agent's previous
     sample, ``dep`` each neighbour's last before it, −1 where before the window) in level order
-    (event order within a level), and where each level begins (and the end)."""
+    (event order within a level), where each level begins (and the end), and each sample's
+    level. ``guess``: levels to try first (the previous window's: with fixed offsets, windows
+    of the same length have the same levels), kept if they are the longest chains here — a
+    check of one pass, since those are the only levels with every node one above its highest
+    dependency."""
     S = len(T)
     if not S:
-        return np.zeros(0, dtype=np.int64), [0]
+        return np.zeros(0, dtype=np.int64), [0], np.zeros(0, dtype=np.int64)
     # nodes: the instants' samples (event order: T increasing, so an instant's are together)
     new = np.empty(S, dtype=bool)
     new[0] = True
@@ -33,6 +37,28 @@ def levels(T: np.ndarray, prev: np.ndarray, dep: np.ndarray) -> tuple[np.ndarray
     node = np.arange(S) if alone else np.cumsum(new) - 1
     G = int(node[-1]) + 1
     D = np.concatenate([prev[:, None], dep], axis=1)
+    if guess is not None and len(guess) == S and _longest(guess, D, None if alone else new):
+        per = guess
+    else:
+        per = _peeled(D, node, G, alone)
+    keys = per.astype(np.uint16) if S <= 2**16 else per  # (a radix sort, stable)
+    order = np.argsort(keys, kind="stable")
+    bounds = np.flatnonzero(np.diff(per[order])) + 1
+    return order, [0, *bounds.tolist(), S], per
+
+
+def _longest(per: np.ndarray, D: np.ndarray, new: np.ndarray | None) -> bool:
+    """Whether ``per`` gives every instant's samples one level above their highest dependency
+    (0 without one): the longest chains (they solve that in topological order, one way)."""
+    need = np.append(per, -1)[np.where(D >= 0, D, len(per))].max(axis=1) + 1
+    if new is not None:  # (an instant's samples: the highest of theirs)
+        starts = np.flatnonzero(new)
+        need = np.repeat(np.maximum.reduceat(need, starts), np.diff(np.append(starts, len(per))))
+    return bool(np.array_equal(need, per))
+
+
+def _peeled(D: np.ndarray, node: np.ndarray, G: int, alone: bool) -> np.ndarray:
+    """Each sample's level, by peeling the instants' dependency graph (Kahn's algorithm)."""
     has = D >= 0
     parents = node[D[has]]  # by dependent sample (rows of D in order), then column
     per_sample = has.sum(axis=1)
@@ -67,8 +93,4 @@ def levels(T: np.ndarray, prev: np.ndarray, dep: np.ndarray) -> tuple[np.ndarray
         front = ready
         released += len(ready)
     assert released == G, "levels: the dependencies of a window's samples form no cycle"
-    per = level if alone else level[node]
-    keys = per.astype(np.uint16) if L <= 2**16 else per  # (a radix sort, stable)
-    order = np.argsort(keys, kind="stable")
-    bounds = np.flatnonzero(np.diff(per[order])) + 1
-    return order, [0, *bounds.tolist(), S]
+    return level if alone else level[node]

@@ -94,6 +94,7 @@ class WindowCohorts(Cohorts):
         self.rank = np.arange(n, dtype=np.int64) - n
         self.samples_before = 0  # the samples of earlier windows
         self._link_rows: dict[int, tuple[np.ndarray, ...]] = {}
+        self._levels: np.ndarray | None = None  # the last window's levels (levels())
         self._finite_blowup = math.isfinite(sim.blowup)
 
     def partial_network(self, sc, pairs: np.ndarray, samples: int, width: int) -> WindowNetwork:
@@ -153,6 +154,20 @@ class WindowCohorts(Cohorts):
         self.nxt = np.where(self.nxt <= end, cols[np.arange(self.n), self.k_next - k0], nxt)
         return np.repeat(np.arange(self.n, dtype=np.int64), cnt), cols[due]
 
+    def _last_before(self, nb, T, span, a_ba, t_ba, head, cnt) -> np.ndarray:
+        """Per sample (instants ``T``, event order) and neighbour slot (agents ``nb``): the
+        neighbour's last sample in the window before the instant (its index by agent), −1 if
+        none. Without jitter an agent's samples are its first one's + k·h: no search."""
+        if not self.jittered:
+            first = np.where(cnt > 0, t_ba[np.minimum(head, len(t_ba) - 1)], _LATE)
+            k = (T[:, None] - first[nb] - 1) // self.h  # (the last k with first + k·h < T)
+            return np.where(k >= 0, head[nb] + k, -1)
+        start, end = span
+        width = end - start + 1
+        p = np.searchsorted(a_ba * width + (t_ba - start), nb * width + (T - start)[:, None]) - 1
+        pc = np.maximum(p, 0)
+        return np.where((p >= 0) & (a_ba[pc] == nb), p, -1)
+
     def _links(self, hood) -> tuple[np.ndarray, ...]:
         """A graph's links, sorted: their ids, senders, receivers, and the column of each in its
         sender's and in its receiver's neighbour row."""
@@ -199,12 +214,10 @@ class WindowCohorts(Cohorts):
         a, T = a_ba[ev], t_ba[ev]
         prev = np.where(first, -1, pos[up])[ev]
         nb = hood.nb[a]
-        width = end - start + 1
-        p = np.searchsorted(a_ba * width + (t_ba - start), nb * width + (T - start)[:, None]) - 1
-        pc = np.maximum(p, 0)
-        dep = np.where((p >= 0) & (a_ba[pc] == nb), pos[pc], -1)
+        last = self._last_before(nb, T, (start, end), a_ba, t_ba, head, cnt)
+        dep = np.where(last >= 0, pos[last], -1)
         # levels; from here on, samples are numbered in level order (``lv``: event → level)
-        order, bounds = levels(T, prev, dep)
+        order, bounds, self._levels = levels(T, prev, dep, self._levels)
         lv = np.empty(S, dtype=np.int64)
         lv[order] = np.arange(S)
         own = np.where(prev >= 0, n + lv[np.maximum(prev, 0)], a)[order]
