@@ -48,7 +48,7 @@ class SecondOrderWindowCohorts(WindowCohorts, SecondOrderCohorts):
     def _level(self, c0: int, c1: int, w: _Window) -> None:
         a, T, own, around, ok_all, deg, reads1, reads2 = w.head()
         AX, AV, AU = w.AX, w.AV, w.AU
-        sim, net, law, d = self.sim, self.net, self.law2, self.dims
+        net, law, d = self.net, self.law2, self.dims
         n = self.n
         M, t = a[c0:c1], T[c0:c1]
         A = own[c0:c1]
@@ -96,11 +96,16 @@ class SecondOrderWindowCohorts(WindowCohorts, SecondOrderCohorts):
             esj, rj = net.pay[2 * c][src], net.pay[2 * c + 1][src]
             u[:, c], e[:, c] = law.inputs2_at(t, s[:, c], r[:, c], vi[:, c], es[c], rok, esj, rj)
         u = self.guarded_at(t, u)
-        fine = np.isfinite(u).all(axis=1) & np.isfinite(pos).all(axis=1)
-        fine &= np.isfinite(vi).all(axis=1)
-        w.good[c0:c1] = fine & (np.abs(pos).max(axis=1) <= sim.blowup)
         w.U[c0:c1], w.E[c0:c1] = u, e
         AX[n + c0 : n + c1], AV[n + c0 : n + c1], AU[n + c0 : n + c1] = pos, vi, u
+
+    def _verdicts(self, w: _Window) -> np.ndarray:
+        """Each sample's verdict: its inputs, position and velocity finite, its position within
+        ``log.blowup``."""
+        pos, vel = w.AX[self.n :], w.AV[self.n :]
+        fine = np.isfinite(w.U).all(axis=1) & np.isfinite(pos).all(axis=1)
+        fine &= np.isfinite(vel).all(axis=1)
+        return fine & (np.abs(pos).max(axis=1) <= self.sim.blowup)
 
     def _commit(self, w: _Window, agents: np.ndarray, at: np.ndarray) -> None:
         n, dyn = self.n, self.dyn2

@@ -253,6 +253,7 @@ class WindowCohorts(Cohorts):
                     w.reads1 = self._reads(net, rlink, at, cell, w.ok.shape, inclusive=False)
         for c0, c1 in zip(bounds[:-1], bounds[1:], strict=True):
             self._level(c0, c1, w)
+        w.good = self._verdicts(w)  # (a sample's state and input are final once it has run)
         self._close(w, end, (a_ba, t_ba, k_ba, head, cnt, lv_ba, pos), order, msgs)
 
     # the dynamics' part (single integrators here; vector2_async: second order) --------------
@@ -300,7 +301,7 @@ class WindowCohorts(Cohorts):
         phase 2 — :meth:`Cohorts._step`'s operations, each member at its own instant."""
         a, T, own, around, ok_all, deg, reads1, reads2 = w.head()
         AX, AU, since_own, since = w.AX, w.AU, w.since_own, w.since
-        sim, net, law = self.sim, self.net, self.wlaw
+        net, law = self.net, self.wlaw
         n = self.n
         M, t = a[c0:c1], T[c0:c1]
         A = own[c0:c1]
@@ -331,11 +332,15 @@ class WindowCohorts(Cohorts):
             esj = net.pay[1][reads2[0][c0:c1]]
         else:
             rok, esj = np.zeros((m, 0), dtype=bool), np.zeros((m, 0))
-        u = self.guarded_at(t, law.inputs_at(t, s, es, count, rok, esj))
-        fine = np.isfinite(u) & (np.abs(xi) <= sim.blowup)  # (NaN fails ≤)
-        w.good[c0:c1] = fine if self._finite_blowup else fine & np.isfinite(xi)
-        w.U[c0:c1] = u
-        AX[n + c0 : n + c1], AU[n + c0 : n + c1] = xi, u
+        w.U[c0:c1] = self.guarded_at(t, law.inputs_at(t, s, es, count, rok, esj))
+        AX[n + c0 : n + c1], AU[n + c0 : n + c1] = xi, w.U[c0:c1]
+
+    def _verdicts(self, w: _Window) -> np.ndarray:
+        """Each sample's verdict, once its level has run: its input finite and its state within
+        ``log.blowup`` (and finite)."""
+        xi = w.AX[self.n :]
+        fine = np.isfinite(w.U) & (np.abs(xi) <= self.sim.blowup)  # (NaN fails ≤)
+        return fine if self._finite_blowup else fine & np.isfinite(xi)
 
     def _close(self, w: _Window, end: int, by_agent, order: np.ndarray, msgs) -> None:
         """The window's end: the samples up to a divergence (if one) committed, the messages
