@@ -280,3 +280,30 @@ def test_the_levels_are_the_longest_chains_of_dependencies(seed):
     for guess in (right, right + 1, np.roll(right, 1), right[:-1]):
         o, b, p = levels(T, prev, dep, guess)
         assert np.array_equal(o, order) and b == bounds and p.tolist() == want
+
+
+@pytest.mark.parametrize(("jitter", "samples"), [(4.5e-4, 2**14), (3e-4, 7), (1e-9, 2**14)])
+def test_a_neighbours_last_sample_is_found_without_a_search(monkeypatch, jitter, samples):
+    """With a jitter below h/2 each neighbour's last sample before an instant is worked out
+    from the nominal instants with one look (``WindowCohorts._last_before``): here against a
+    binary search of the window's samples, in every window (t0 clamps act: offsets below the
+    jitter; windows shorter than a period too), and the run against the agents engine's."""
+    monkeypatch.setattr(vector_async.WindowCohorts, "WINDOW_SAMPLES", samples)
+    worked_out = vector_async.WindowCohorts._last_before
+    looks = []
+
+    def checked(self, nb, T, span, a_ba, t_ba, head, cnt):
+        got = worked_out(self, nb, T, span, a_ba, t_ba, head, cnt)
+        width = span[1] - span[0] + 1
+        q = nb * width + (T - span[0])[:, None]
+        p = np.searchsorted(a_ba * width + (t_ba - span[0]), q) - 1
+        pc = np.maximum(p, 0)
+        assert np.array_equal(got, np.where((p >= 0) & (a_ba[pc] == nb), p, -1))
+        looks.append(int((got >= 0).sum()))
+        return got
+
+    monkeypatch.setattr(vector_async.WindowCohorts, "_last_before", checked)
+    sampling = {"period": 1e-3, "offsets": "random", "jitter": jitter}
+    sc = make_scenario(**_sections(sampling=sampling, protocol={"law": "linear", "k": 3.0}))
+    assert assert_same_results(sc).metrics["status"] == "ok"
+    assert len(looks) >= 20 and sum(looks) > 0  # (every log row ends a window)

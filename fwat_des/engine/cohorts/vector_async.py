@@ -65,6 +65,7 @@ class WindowCohorts(Cohorts):
     rank: np.ndarray
     samples_before: int
     k_next: np.ndarray
+    k_first: np.ndarray
     clocks: Clocks
     _finite_blowup: bool
     net: WindowNetwork
@@ -150,18 +151,34 @@ class WindowCohorts(Cohorts):
         cols = clocks.columns(k0, max(k0, k1) + 1)  # (and each agent's next one)
         due = (np.arange(k0, k0 + cols.shape[1]) >= k_next[:, None]) & (cols <= end)
         cnt = due.sum(axis=1)
-        self.k_next = k_next + cnt
+        self.k_first, self.k_next = k_next, k_next + cnt  # (each agent's first in the window)
         self.nxt = np.where(self.nxt <= end, cols[np.arange(self.n), self.k_next - k0], nxt)
         return np.repeat(np.arange(self.n, dtype=np.int64), cnt), cols[due]
 
     def _last_before(self, nb, T, span, a_ba, t_ba, head, cnt) -> np.ndarray:
         """Per sample (instants ``T``, event order) and neighbour slot (agents ``nb``): the
         neighbour's last sample in the window before the instant (its index by agent), −1 if
-        none. Without jitter an agent's samples are its first one's + k·h: no search."""
+        none. Without jitter an agent's samples are its first one's + k·h: no search; with a
+        jitter J below h/2, sample g of agent j lies within J of its nominal instant
+        ``base_j + g·h`` (a clamp to t0 only moves it up to t0 ≤ base_j), so the nominal
+        instants leave one sample in doubt, the first g whose ``base_j + g·h + J`` is not
+        before the instant: one look at it."""
+        h = self.h
         if not self.jittered:
             first = np.where(cnt > 0, t_ba[np.minimum(head, len(t_ba) - 1)], _LATE)
-            k = (T[:, None] - first[nb] - 1) // self.h  # (the last k with first + k·h < T)
+            k = (T[:, None] - first[nb] - 1) // h  # (the last k with first + k·h < T)
             return np.where(k >= 0, head[nb] + k, -1)
+        J = self.clocks.jitter_ns
+        if 2 * J < h:
+            Tq = T[:, None]
+            g = np.maximum(-((self.clocks.bases[nb] + J - Tq) // h), 0)  # ⌈(T − J − base)/h⌉
+            local = g - self.k_first[nb]  # (its index among the agent's samples in the window)
+            c = cnt[nb]
+            inside = (local >= 0) & (local < c)
+            at = head[nb] + np.clip(local, 0, np.maximum(c - 1, 0))
+            before = inside & (t_ba[np.minimum(at, len(t_ba) - 1)] < Tq)
+            last = np.clip(local, 0, c) - 1 + before
+            return np.where(last >= 0, head[nb] + last, -1)
         start, end = span
         width = end - start + 1
         p = np.searchsorted(a_ba * width + (t_ba - start), nb * width + (T - start)[:, None]) - 1
