@@ -198,9 +198,11 @@ def test_stream_bank_hands_out_what_each_stream_would(raw, vectorised, block, mo
     """Rows asked for 0–3 draws at a time, in random subsets, get exactly the values a
     BufferedDraws on ``stream(seed, kind, *ids)`` hands out, whatever the block size — also
     when the bank steps the uniform streams itself (``uniform=True``, which it does from
-    ``PCG_ROWS_FROM`` rows on: here from any number)."""
+    ``PCG_ROWS_FROM`` rows on: here from any number), and when a refill draws its rows into
+    several tiles (two rows a tile here)."""
     ids = np.array([[0, 1], [5, 7], [999, 3], [0, 0], [2**31, 17]])
     monkeypatch.setattr(streams_module, "PCG_ROWS_FROM", 0 if vectorised else 10**9)
+    monkeypatch.setattr(streams_module, "_TILE", 2)
     bank = StreamBank(3, "loss", ids, raw, block=block, uniform=vectorised)
     assert (bank._pcg is not None) == vectorised
 

@@ -179,6 +179,9 @@ def streams(seed: int, kind: str, ids) -> list[np.random.Generator]:
 #: (after 8.6 s) vs 0.9 s. The values are the same either way (tests/test_randomness.py).
 PCG_ROWS_FROM = 2**15
 
+#: rows drawn into one tile before it is copied across to the bank's values × rows layout
+_TILE = 128
+
 
 class StreamBank:
     """The buffered draws of many streams of one kind (``stream(seed, kind, *ids[r])`` for
@@ -229,15 +232,20 @@ class StreamBank:
             into = buf[keep:] if pcg is not None and whole else None
             if pcg is not None:  # every row at once: (p, rows), as the buffer is laid out
                 drawn = pcg.doubles(same, p, out=into)
-            else:
-                fresh = np.empty((len(same), p))
-                for k, r in enumerate(same.tolist()):
-                    rng = rngs[r]
-                    if rng is None:  # the row's generator: stream(seed, kind, *ids[r]), cheaply
-                        assert self._words is not None, "a row's generator: not stepped"
-                        rng = rngs[r] = _generator(self._words[r])
-                    self._raw(rng, fresh[k])
-                drawn = fresh.T
+            else:  # each row's draws into a small tile, the tiles copied across (a transposing
+                # copy of every row at once walks memory a value a cache line: 5× slower)
+                drawn = np.empty((p, len(same)))
+                tile = np.empty((min(_TILE, len(same)), p))
+                rows_all = same.tolist()
+                for r0 in range(0, len(rows_all), _TILE):
+                    part = rows_all[r0 : r0 + _TILE]
+                    for k, r in enumerate(part):
+                        rng = rngs[r]
+                        if rng is None:  # the row's generator: stream(seed, kind, *ids[r])
+                            assert self._words is not None, "a row's generator: not stepped"
+                            rng = rngs[r] = _generator(self._words[r])
+                        self._raw(rng, tile[k])
+                    drawn[:, r0 : r0 + len(part)] = tile[: len(part)].T
             if self._scale is not None:  # (element-wise)
                 drawn = self._scale(drawn)
             if drawn is not into:  # (drawn in place and not scaled: there already)
