@@ -284,12 +284,13 @@ def _coupling_sums(es, r, ok, esj, rj) -> tuple[np.ndarray, np.ndarray]:
     row's usable neighbours (``ok``), added neighbour by neighbour as ``input2`` adds them. A
     neighbour not heard from adds 0.0, which leaves every partial sum as it is (none is −0.0:
     the first addition to 0.0 gives +0.0 or a non-zero), and its terms are never read."""
-    terms = np.stack([es[:, None] - esj, (es * r)[:, None] - esj * rj], axis=2)
-    terms = np.where(ok[:, :, None], terms, 0.0)
-    total = np.zeros((len(es), 2))
-    for k in range(ok.shape[1]):  # (both sums at once: each its own additions, in order)
-        total += terms[:, k]
-    return total[:, 0], total[:, 1]
+    t1 = np.where(ok, es[:, None] - esj, 0.0)
+    t2 = np.where(ok, (es * r)[:, None] - esj * rj, 0.0)
+    s1, s2 = np.zeros(len(es)), np.zeros(len(es))
+    for k in range(ok.shape[1]):
+        s1 += t1[:, k]
+        s2 += t2[:, k]
+    return s1, s2
 
 
 # ------------------------------------------------------------------------------------------

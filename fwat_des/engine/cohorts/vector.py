@@ -92,11 +92,10 @@ class _Members:
 
 
 def in_order_sums(rel: np.ndarray) -> np.ndarray:
-    """Each row's terms (agents × neighbour slots, or agents × slots × quantities: each quantity
-    its own sum) added one by one, in neighbour order, to 0.0, as ``agent.py`` adds them. A pad
-    or skipped term must be 0.0: x + 0.0 == x for every partial sum (none is −0.0: the first
-    addition to 0.0 gives +0.0 or a non-zero)."""
-    total = np.zeros((len(rel), *rel.shape[2:]))
+    """Each row's terms (agents × neighbour slots) added one by one, in neighbour order, to
+    0.0, as ``agent.py`` adds them. A pad or skipped term must be 0.0: x + 0.0 == x for every
+    partial sum (none is −0.0: the first addition to 0.0 gives +0.0 or a non-zero)."""
+    total = np.zeros(len(rel))
     for c in range(rel.shape[1]):
         total += rel[:, c]
     return total

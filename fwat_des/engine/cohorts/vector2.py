@@ -70,21 +70,19 @@ class SecondOrderCohorts(Cohorts):
             draws = self.noise_bank.take(M, 2 * d * count)
             col = np.cumsum(ok, axis=1) - 1 if self.by_messages else np.arange(k)[None, :]
             col = np.broadcast_to(col, (m, k))
-        # pads and unusable messages are set to 0.0, which adds nothing (a pad, the agent itself,
-        # measures 0.0 anyway when sensing is exact and the states finite)
-        if draws is None:  # every measurement in one array: one mask, one addition a neighbour
-            pairs = [(c, which, own) for c in range(d) for which, own in ((0, xi), (1, vi))]
-            rel = np.stack([rel_of(c, which, own) for c, which, own in pairs], axis=2)
-            total = in_order_sums(np.where(ok[:, :, None], rel, 0.0))
-            s, r = total[:, 0::2], total[:, 1::2]
-            return s, r, [exps(s[:, c]) for c in range(d)]
+        # a pad (the agent itself) measures exactly 0.0 when sensing is exact and the states
+        # finite; otherwise pads and unusable messages are set to 0.0, which adds nothing
+        exact_pads = not self.by_messages and draws is None
         s, r = np.zeros((m, d)), np.zeros((m, d))
         for c in range(d):
             for which, (own, sums) in enumerate(((xi, s), (vi, r))):
                 rel = rel_of(c, which, own)
-                at = np.clip((2 * c + which) * count[:, None] + col, 0, draws.shape[1] - 1)
-                rel = rel + self.noise * np.take_along_axis(draws, at, axis=1)
-                sums[:, c] = in_order_sums(np.where(ok, rel, 0.0))
+                if draws is not None:
+                    at = np.clip((2 * c + which) * count[:, None] + col, 0, draws.shape[1] - 1)
+                    rel = rel + self.noise * np.take_along_axis(draws, at, axis=1)
+                if not (exact_pads and np.isfinite(rel).all()):
+                    rel = np.where(ok, rel, 0.0)
+                sums[:, c] = in_order_sums(rel)
         return s, r, [exps(s[:, c]) for c in range(d)]
 
     def _step(self, t: int, M: np.ndarray) -> None:
