@@ -27,6 +27,8 @@ if TYPE_CHECKING:
 
 #: jitter draws taken from each agent's stream at a time (the values do not depend on it)
 JITTER_BLOCK = 256
+#: instants an agent's process holds as Python ints at a time
+_AT_ONCE = 16
 
 
 def sample_times(sim: Simulation, i: int) -> Iterator[int]:
@@ -87,14 +89,18 @@ class Clocks:
         return chain.from_iterable(self._rows(i))  # (no Python call a sample)
 
     def _rows(self, i: int) -> Iterator[list[int]]:
-        """Agent i's instants a block at a time, up to the end."""
+        """Agent i's instants up to the end, a few at a time (as Python ints: a list of a
+        block's 256 held by each of 10⁵ agents' processes would be 0.9 GB)."""
         j = 0
         while True:
             row = self._take(j)[i]
-            if row[-1] > self.end:  # (increasing)
-                yield row[: int(np.searchsorted(row, self.end, side="right"))].tolist()
+            last = row[-1] > self.end  # (increasing)
+            if last:
+                row = row[: int(np.searchsorted(row, self.end, side="right"))]
+            for c0 in range(0, len(row), _AT_ONCE):
+                yield row[c0 : c0 + _AT_ONCE].tolist()
+            if last:
                 return
-            yield row.tolist()
             j += 1
 
     # the jittered blocks ------------------------------------------------------------------
