@@ -183,3 +183,18 @@ def test_input_many_is_input_agent_by_agent(name):
         got = law.input_many(t_ns, sums, rels, received)
         assert len(got) == 9
         assert [repr(v) for v in got] == [repr(v) for v in want]  # bit for bit, inf and NaN too
+
+
+def test_exps_are_the_scalar_exp_of_each_value():
+    """The vector forms' e^y is the scalar laws' ``exp`` of each value, bit for bit: ordinary
+    values (the fast path), and arrays with values past the overflow bound, inf and NaN
+    (which give inf, as ``exp`` does for anything not below ``EXP_MAX``) and −inf (0)."""
+    from fwat_des.model.law_base import EXP_MAX, exp, exps
+
+    rng = np.random.default_rng(3)
+    plain = rng.normal(0.0, 30.0, 500)
+    odd = np.concatenate([plain, [EXP_MAX, 710.0, 1e300, math.inf, -math.inf, math.nan, -800.0]])
+    for values in (plain, odd, plain[:0]):
+        got = exps(values)
+        assert got.tolist() == [exp(v) for v in values.tolist()] and got.dtype == np.float64
+    assert exps(odd)[-7:].tolist() == [math.inf] * 4 + [0.0, math.inf, math.exp(-800.0)]

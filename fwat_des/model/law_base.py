@@ -55,7 +55,10 @@ def exp(y: float) -> float:
 def exps(values: np.ndarray) -> np.ndarray:
     """:func:`exp` of each value: the same numbers as the scalar law computes (``np.exp`` may
     differ from ``math.exp`` in the last bit)."""
-    big = ~(values < EXP_MAX)  # as exp(): NaN too (the scalar law never sees one)
+    fine = values < EXP_MAX
+    if fine.all():  # (the usual case: no mask to apply)
+        return np.fromiter(map(math.exp, values.tolist()), float, len(values))
+    big = ~fine  # as exp(): NaN too (the scalar law never sees one)
     out = np.fromiter(map(math.exp, np.where(big, 0.0, values).tolist()), float, len(values))
     out[big] = math.inf
     return out
