@@ -107,11 +107,15 @@ def test_offsets_and_jitter_sample_times(make):
     assert [next(iter(sample_times(sim, i))) for i in range(4)] == [0, 100_000, 200_000, 900_000]
 
 
-def test_each_agents_instants_come_from_its_own_streams(make):
+def test_each_agents_instants_come_from_its_own_streams(make, monkeypatch):
     """The clocks work every agent's instants out together, a block of samples at a time, and
     let a block go once every agent has read it: agent i's instants are still those of its own
-    ``offset`` and ``jitter`` streams, written out here draw by draw, over several blocks."""
+    ``offset`` and ``jitter`` streams, written out here draw by draw, over several blocks (the
+    offset streams made three at a time here: a batch boundary among the four agents)."""
+    from fwat_des.engine import clocks
     from fwat_des.engine.clocks import JITTER_BLOCK
+
+    monkeypatch.setattr(clocks, "_SEEDED_AT_ONCE", 3)
 
     h, jit = 1_000_000, 300_000
     sc = make(

@@ -29,6 +29,8 @@ if TYPE_CHECKING:
 JITTER_BLOCK = 256
 #: instants an agent's process holds as Python ints at a time
 _AT_ONCE = 16
+#: offset streams made at a time
+_SEEDED_AT_ONCE = 4096
 
 
 def sample_times(sim: Simulation, i: int) -> Iterator[int]:
@@ -42,8 +44,12 @@ def first_instants(sc: Scenario, h: int, t0: int) -> np.ndarray:
     n, offsets = sc.agents.n, sc.sampling.offsets
     if offsets == "zero":
         return np.full(n, t0, dtype=np.int64)
-    if offsets == "random":
-        drawn = [int(g.integers(0, h)) for g in streams(sc.seed, "offset", np.arange(n))]
+    if offsets == "random":  # (the streams made a few thousand at a time: 776 bytes each)
+        drawn = [
+            int(g.integers(0, h))
+            for c0 in range(0, n, _SEEDED_AT_ONCE)
+            for g in streams(sc.seed, "offset", np.arange(c0, min(n, c0 + _SEEDED_AT_ONCE)))
+        ]
         return t0 + np.minimum(np.array(drawn, dtype=np.int64), h - 1)
     return t0 + np.array([to_ns(o) for o in offsets], dtype=np.int64)
 
