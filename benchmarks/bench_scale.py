@@ -124,7 +124,7 @@ def bench_s2(n: int, samples: int) -> list[dict]:
         row(
             "S2",
             f"peak RSS per agent at n = {n}, {samples} samples (less states table, imports)",
-            f"{per / 1024:.1f} KB (peak {got['peak'] / 2**20:.0f} MB)",
+            f"{per / 1024:.1f} KB ({per:.0f} B; peak {got['peak'] / 2**20:.0f} MB)",
             "≤ 4 KB",
             per <= 4096,
         )

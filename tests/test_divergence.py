@@ -174,17 +174,17 @@ def test_nan_in_a_neighbours_message_ends_the_run_as_diverged(make, monkeypatch,
             return (_Corrupting(pay, cur) if t_ns >= at else pay), cur
 
         monkeypatch.setattr(schedule_fronts.ScheduledNetwork, "sending", corrupt_sending)
-    else:  # the vector engine's broadcast(links, seq, t, (x, e^s)); synchronous: scheduled
-        vcls = schedule_fronts.ScheduledVectorNetwork
-        orig_v = vcls.broadcast
+    else:  # the vector engine's broadcast_from(rows, links, seq, t, (x, e^s)), one payload
+        vcls = schedule_fronts.ScheduledVectorNetwork  # a sender; synchronous: scheduled
+        orig_v = vcls.broadcast_from
 
-        def corrupt(self, links, seq, t_ns, pay):
+        def corrupt(self, rows, links, seq, t_ns, pay):
             x, e = pay
             if t_ns >= at:  # s = NaN: its message carries e^NaN, inf as exp() says
-                e = np.where(self.src[links] == 0, np.inf, e)
-            return orig_v(self, links, seq, t_ns, (x, e))
+                e = np.where(np.arange(len(e)) == 0, np.inf, e)
+            return orig_v(self, rows, links, seq, t_ns, (x, e))
 
-        monkeypatch.setattr(vcls, "broadcast", corrupt)
+        monkeypatch.setattr(vcls, "broadcast_from", corrupt)
     sc = make(
         {
             "agents.n": 6,

@@ -23,7 +23,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import fwat_des as fd
-from fwat_des.engine.cohorts import network_vec, schedule_fronts
+from fwat_des.engine.cohorts import network_vec, schedule
 from fwat_des.engine.simulation import Simulation
 from fwat_des.model.engines import VECTOR_MIN_AGENTS, choose_engine, scalar_runs, vector_runs
 from fwat_des.model.laws import make_law
@@ -218,23 +218,26 @@ def test_the_cases_run_both_of_the_scalar_engines_steps():
     "case", ["example1-delay-loss-drop", "switching-ge-overrides-max-age", "diverges-delay-loss"]
 )
 def test_short_blocks_give_the_same_results(monkeypatch, case, most):
-    """The scalar engine's network worked out 16 instants at a time, or one (many more block
-    edges, messages arriving in a later block than they were sent in): still the agents
-    engine's."""
-    monkeypatch.setattr(schedule_fronts.ScheduledNetwork, "BLOCK_MESSAGES", 1)
-    if most is not None:
-        monkeypatch.setattr(schedule_fronts.ScheduledNetwork, "BLOCK_MESSAGES_MAX", most)
-        blocks = []
-        block = schedule_fronts.ScheduledNetwork._block
+    """The scalar and vector engines' network worked out 16 instants at a time, or one (many
+    more block edges, messages arriving blocks after they were sent, their payloads carried
+    from block to block): still the agents engine's."""
+    monkeypatch.setattr(schedule.Schedule, "BLOCK_MESSAGES", 1)
+    blocks: list[tuple[str, int]] = []
+    block = schedule.Schedule._block
 
-        def spy(self):
-            block(self)
-            blocks.append(self.k1 - self.k0)
+    def spy(self):
+        block(self)
+        blocks.append((type(self).__name__, self.k1 - self.k0))
 
-        monkeypatch.setattr(schedule_fronts.ScheduledNetwork, "_block", spy)
-    assert_same_results(make_scenario(**CASES[case]))
+    monkeypatch.setattr(schedule.Schedule, "_block", spy)
     if most is not None:
-        assert blocks and set(blocks) == {1}
+        monkeypatch.setattr(schedule.Schedule, "BLOCK_MESSAGES_MAX", most)
+    sc = make_scenario(**CASES[case])
+    assert_same_results(sc)
+    fronts = {name for name, _ in blocks}
+    assert fronts == {"ScheduledNetwork", "ScheduledVectorNetwork"}, fronts
+    if most is not None:
+        assert {size for _, size in blocks} == {1}
 
 
 def test_wide_arrival_spread_takes_the_one_by_one_path(monkeypatch):
@@ -374,3 +377,31 @@ def test_vector_engine_runs_are_reproducible():
     a, b = fd.simulate(sc, engine="vector"), fd.simulate(sc, engine="vector")
     pd.testing.assert_frame_equal(a.messages, b.messages, check_exact=True)
     assert np.array_equal(a.states.x.to_numpy(), b.states.x.to_numpy())
+
+
+@pytest.mark.parametrize("engine", ["vector", "scalar"])
+def test_a_synchronous_runs_followers_resume_at_every_instant_of_their_clocks(monkeypatch, engine):
+    """In a synchronous run agents 0 … n − 2 only wait (the last agent steps them all), so no
+    table would show a follower that missed an instant or sampled past the end: each one's
+    resumes are checked against its clock's instants directly."""
+    from fwat_des.engine.cohorts import base
+
+    resumes: list[list[int]] = []
+    waiting = base._waiting
+
+    def spy(following):
+        mine: list[int] = []
+        resumes.append(mine)
+        for ev in waiting(following):
+            yield ev
+            mine.append(ev.env.now)
+
+    monkeypatch.setattr(base, "_waiting", spy)
+    sc = make_scenario(**CASES["example1-delay-loss-drop"])
+    sim = Simulation(sc, engine=engine)
+    sim.run()
+    n = sc.agents.n
+    assert sim.synchronous and len(resumes) == n - 1
+    want = list(range(sim.t0_ns, sim.end_ns + 1, sim.h_ns))
+    assert len(want) > 100 and all(list(sim.clocks.times(i)) == want for i in range(n))
+    assert all(got == want for got in resumes)

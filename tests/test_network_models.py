@@ -319,3 +319,38 @@ def test_the_link_index_numbers_links_as_their_sorted_pairs():
     with pytest.raises(ValueError, match="sorted"):
         LinkIndex(np.array(pairs[::-1], dtype=np.int64), n)
     assert LinkIndex(np.zeros((0, 2), dtype=np.int64), n).ids([0], [1]).tolist() == [-1]
+    keys = np.array([i * n + j for i, j in pairs], dtype=np.int64)
+    given = LinkIndex(np.array(pairs, dtype=np.int64), n, keys)
+    src, dst = [p[0] for p in pairs], [p[1] for p in pairs]
+    assert given.keys is keys and given.ids(src, dst).tolist() == list(range(len(pairs)))
+    with pytest.raises(ValueError, match="keys"):
+        LinkIndex(np.array(pairs, dtype=np.int64), n, keys[:-1])
+
+
+@pytest.mark.parametrize("growth", [1.0, 1.25, 3.0])
+def test_the_messages_in_flight_are_kept_in_order_through_growth_and_removal(growth, monkeypatch):
+    """The scheduled network's in-flight columns (buffers with room to grow) against a list of
+    rows: random blocks of rows written after them, random masks taken out, in any order; a
+    buffer that must grow at every write (growth 1.0) keeps the rows it had."""
+    from fwat_des.engine.cohorts.schedule import InFlight
+
+    monkeypatch.setattr(InFlight, "GROWTH", growth)
+    rng = np.random.default_rng(11)
+    fl, want = InFlight(), []
+    next_row = 0
+    for _ in range(200):
+        if rng.random() < 0.5:
+            k = int(rng.integers(0, 40))
+            rows = [[next_row + r, 10 * (next_row + r), -(next_row + r), r] for r in range(k)]
+            next_row += k
+            for c, col in enumerate(fl.grow(k)):
+                col[:] = [row[c] for row in rows]
+            want += rows
+        else:
+            mask = rng.random(len(want)) < 0.7
+            fl.keep(mask)
+            want = [row for row, m in zip(want, mask, strict=True) if m]
+        got = np.column_stack(fl.cols) if want else np.zeros((0, 4), dtype=np.int64)
+        assert got.tolist() == want
+        assert [fl[c].tolist() for c in range(4)] == [[row[c] for row in want] for c in range(4)]
+        assert fl.m == len(want) and all(len(b) >= fl.m for b in fl._bufs)

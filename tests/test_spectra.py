@@ -390,12 +390,47 @@ def test_neighbour_lists_and_link_numbering_come_from_the_same_keys():
             want[a].append(b)
             want[b].append(a)
         adj = _adjacency(edges, n)
+        assert adj._rows is None  # (made when first read)
+        assert adj.degrees().tolist() == [len(row) for row in want] and len(adj) == n
+        src, dst = adj.pairs()
+        assert adj._rows is None  # (not made for the arrays)
         assert adj == [sorted(row) for row in want]
-        src, dst = neighbour_pairs(adj)  # (the lists' own arrays) as of plain lists
-        plain = neighbour_pairs([list(row) for row in adj])
-        assert np.array_equal(src, plain[0]) and np.array_equal(dst, plain[1])
+        assert list(adj) == [adj[i] for i in range(n)] == [sorted(row) for row in want]
+        assert adj[1:3] == [sorted(row) for row in want[1:3]]
+        plain = neighbour_pairs([list(row) for row in adj])  # the lists' own arrays, as of
+        assert np.array_equal(src, plain[0]) and np.array_equal(dst, plain[1])  # plain lists
     graphs = {"a": frozenset({(0, 1), (1, 2)}), "b": frozenset({(0, 1), (2, 3)}), "c": frozenset()}
     topo = type("Topo", (), {"n": 4, "graphs": graphs, "used_graphs": ["a", "c", "b"]})()
     got = directed_pairs(topo).tolist()
     want_pairs = {p for g in graphs.values() for a, b in g for p in ((a, b), (b, a))}
     assert got == [list(p) for p in sorted(want_pairs)]
+
+
+def test_the_vector_engine_never_makes_the_neighbour_lists(monkeypatch):
+    """A synchronous vector run and a windowed one read a topology's neighbour lists only as
+    arrays (at 10⁵ agents the lists are 136 bytes an agent); the agents engine reads the
+    lists."""
+    from conftest import make_scenario
+
+    import fwat_des as fd
+    from fwat_des.engine import simulation
+
+    kept = []
+    original = simulation.build_result
+
+    def spy(sim, wall):
+        kept.append(sim.topology)
+        return original(sim, wall)
+
+    monkeypatch.setattr(simulation, "build_result", spy)
+    graphs = {"g": {"generator": "random_regular", "d": 4, "seed": 3}}
+    for sampling, engine in (({}, "vector"), ({"offsets": "random"}, "vector"), ({}, "agents")):
+        sc = make_scenario(
+            agents={"n": 30, "x0": {"uniform": [0, 1]}},
+            topology={"graphs": graphs, "schedule": [[0.0, "g"]]},
+            sampling={"period": 1e-3, **sampling},
+            time={"tf": 0.05},
+        )
+        fd.simulate(sc, engine=engine)
+        made = [adj._rows is not None for adj in kept[-1]._adj.values()]
+        assert made == [engine == "agents"], (sampling, engine)

@@ -7,7 +7,7 @@ import bisect
 import itertools
 import random
 import time
-from collections.abc import Set
+from collections.abc import Sequence, Set
 from dataclasses import dataclass
 from functools import cached_property
 from typing import TYPE_CHECKING
@@ -228,22 +228,23 @@ class Topology:
         self.starts = [s.start_ns for s in segs]
         self._adj = {name: _adjacency(edges, n) for name, edges in self.graphs.items()}
         self.empty_intervals_ns = empties
-        self._last: tuple[int, int, list[list[int]]] = (0, 0, [])  # (an empty span)
+        # (an empty span, never matched)
+        self._last = (0, 0, NeighbourLists(np.zeros(0, dtype=np.int64), 0))
 
     @cached_property
     def _no_edges(self) -> NeighbourLists:
         """Every agent's empty neighbour list (an empty interval's), made when first asked
         for (64 bytes an agent)."""
-        return NeighbourLists(([] for _ in range(self.n)), np.zeros(0, dtype=np.int64), self.n)
+        return NeighbourLists(np.zeros(0, dtype=np.int64), self.n)
 
     def segment_index(self, t_ns: int) -> int:
         return max(bisect.bisect_right(self.starts, t_ns) - 1, 0)
 
-    def neighbours_of_segment(self, k: int) -> list[list[int]]:
+    def neighbours_of_segment(self, k: int) -> NeighbourLists:
         seg = self.segments[k]
         return self._no_edges if seg.empty or seg.graph is None else self._adj[seg.graph]
 
-    def neighbours(self, t_ns: int) -> list[list[int]]:
+    def neighbours(self, t_ns: int) -> NeighbourLists:
         # every agent asks at every sample: remember the segment of the last answer
         lo, hi, adj = self._last
         if lo <= t_ns < hi:
@@ -291,7 +292,9 @@ class Topology:
 
     def max_degree(self) -> int:
         """The largest number of neighbours any agent has in any of the schedule's graphs."""
-        return max((len(row) for g in self.used_graphs for row in self._adj[g]), default=0)
+        return max(
+            (int(self._adj[g].degrees().max(initial=0)) for g in self.used_graphs), default=0
+        )
 
     def lambda_max(self) -> float:
         """The largest λmax over the schedule's graphs."""
@@ -333,29 +336,62 @@ def _union(intervals: list[tuple[int, int]]) -> list[tuple[int, int]]:
     return out
 
 
-class NeighbourLists(list):
-    """A graph's sorted neighbour lists (agent i's is ``self[i]``) that also know their links
-    as arrays: :meth:`pairs` (the engines' numbering starts from them; converting 6·10⁵ list
-    entries back to an array costs 0.15 s at 10⁵ agents)."""
+class NeighbourLists(Sequence):
+    """A graph's sorted neighbour lists (agent i's is ``self[i]``, a list of ints), cut from
+    the sorted keys ``i·n + j`` of both directions when first read, and the links and degrees
+    as arrays (:meth:`pairs`, :meth:`degrees`: the vector engines read only these, so at 10⁵
+    agents the lists, 136 bytes an agent, are never made for them)."""
 
-    __slots__ = ("_keys", "_n")
+    __slots__ = ("_keys", "_n", "_rows")
 
-    def __init__(self, rows, keys: np.ndarray, n: int):
-        super().__init__(rows)
+    def __init__(self, keys: np.ndarray, n: int):
         self._keys, self._n = keys, n
+        self._rows: list[list[int]] | None = None
+
+    @property
+    def rows(self) -> list[list[int]]:
+        """The lists (their entries one int object per agent, not one per link: 170 bytes an
+        agent at d = 6)."""
+        if self._rows is None:
+            n, keys = self._n, self._keys
+            cuts = np.searchsorted(keys, np.arange(n + 1, dtype=np.int64) * n).tolist()
+            dst = list(map(list(range(n)).__getitem__, pair_arrays(keys, n)[1].tolist()))
+            self._rows = [dst[a:b] for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
+        return self._rows
+
+    def __getitem__(self, i):
+        return self.rows[i]
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __iter__(self):
+        return iter(self.rows)
+
+    def __eq__(self, other) -> bool:
+        if isinstance(other, NeighbourLists):
+            other = other.rows
+        return isinstance(other, list) and self.rows == other
+
+    # unhashable, as a list
+    __hash__ = None  # type: ignore[assignment]
+
+    def __repr__(self) -> str:
+        return repr(self.rows)
 
     def pairs(self) -> tuple[np.ndarray, np.ndarray]:
         """Every (agent, neighbour) in the lists' order, as the arrays of both."""
         return pair_arrays(self._keys, self._n)
 
+    def degrees(self) -> np.ndarray:
+        """Every agent's number of neighbours (int64)."""
+        n = self._n
+        return np.diff(np.searchsorted(self._keys, np.arange(n + 1, dtype=np.int64) * n))
+
 
 def _adjacency(edges: Set[Edge], n: int) -> NeighbourLists:
-    """The sorted neighbour lists, cut from the sorted keys ``i·n + j`` of both directions
-    (their entries one int object per agent, not one per link: 170 bytes an agent at d = 6)."""
-    keys = directed_keys(edges, n)
-    cuts = np.searchsorted(keys, np.arange(n + 1, dtype=np.int64) * n).tolist()
-    dst = list(map(list(range(n)).__getitem__, pair_arrays(keys, n)[1].tolist()))
-    return NeighbourLists((dst[a:b] for a, b in zip(cuts[:-1], cuts[1:], strict=True)), keys, n)
+    """The sorted neighbour lists of ``edges``."""
+    return NeighbourLists(directed_keys(edges, n), n)
 
 
 def _schedule_steps(sc: Scenario, t0: int, end: int) -> list[tuple[int, str]]:

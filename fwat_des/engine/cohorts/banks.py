@@ -7,6 +7,7 @@ networks draw from them: :mod:`.schedule` (a synchronous run, worked out ahead) 
 
 from __future__ import annotations
 
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -90,9 +91,12 @@ class LinkIndex:
 
     __slots__ = ("keys", "n")
 
-    def __init__(self, pairs: np.ndarray, n: int):
+    def __init__(self, pairs: np.ndarray, n: int, keys: np.ndarray | None = None):
+        """``keys``: the pairs' keys, if the caller has them (held, not copied)."""
         self.n = max(int(n), 1)
-        self.keys = pairs[:, 0] * self.n + pairs[:, 1]
+        self.keys = pairs[:, 0] * self.n + pairs[:, 1] if keys is None else keys
+        if len(self.keys) != len(pairs):
+            raise ValueError("the keys must be the pairs'")
         if len(self.keys) > 1 and not (np.diff(self.keys) > 0).all():
             raise ValueError("the links must be given sorted by (i, j), each once")
 
@@ -173,12 +177,13 @@ class LinkBanks:
     """Every directed link of the schedule's graphs, numbered, with its delay and loss models
     (banks of its streams' draws, :class:`fwat_des.model.streams.StreamBank`) and its outages."""
 
-    def __init__(self, sc: Scenario, pairs: Any, samples_per_agent: int):
-        """``pairs``: the directed links ``(i, j)``, sorted (:func:`.schedule.directed_pairs`)."""
+    def __init__(self, sc: Scenario, pairs: Any, samples_per_agent: int, keys=None):
+        """``pairs``: the directed links ``(i, j)``, sorted (:func:`.schedule.directed_pairs`);
+        ``keys``: their keys i·n + j, if the caller has them (:class:`LinkIndex`)."""
         self.n_links = L = len(pairs)
         arr = np.asarray(pairs, dtype=np.int64).reshape(L, 2)
-        self.src, self.dst = arr[:, 0].copy(), arr[:, 1].copy()
-        self.index = LinkIndex(arr, sc.agents.n)
+        self.src = arr[:, 0].copy()
+        self.index = LinkIndex(arr, sc.agents.n, keys)
         net = sc.network
         # outages: (start, end, links or None for all)
         self.outages = [
@@ -188,6 +193,11 @@ class LinkBanks:
         ]
         self._setup_delays(sc.seed, arr, self._groups(net, 0), samples_per_agent)
         self._setup_losses(sc.seed, arr, self._groups(net, 1), samples_per_agent)
+
+    @cached_property
+    def dst(self) -> np.ndarray:
+        """Each link's receiver (asked for by the message log only: not held otherwise)."""
+        return self.index.keys % self.index.n
 
     # models: links grouped by their (shared) spec object -----------------------------------
     def _groups(self, net: Any, which: int) -> list[tuple[Any, np.ndarray]]:

@@ -188,6 +188,11 @@ class VectorNetwork(LinkBanks):
             ints, floats = np.compress(keep, ints, axis=0), np.compress(keep, floats, axis=0)
         self.chunks.append(_Chunk(t_ns, ints, floats))
 
+    def broadcast_from(self, rows, links, seq, t_ns: int, pay) -> None:
+        """:meth:`broadcast`, with ``seq`` and the payload columns ``pay`` one entry per sender
+        (``rows``: each link's sender's)."""
+        self.broadcast(links, seq[rows], t_ns, [p[rows] for p in pay])
+
     def deliver(self, t_ns: int, *, inclusive: bool = True) -> None:
         """Every message arriving before (or at) ``t_ns``, in arrival order per link."""
         parts: list[tuple[_Chunk, np.ndarray | None]] = []

@@ -27,6 +27,7 @@ one pass per phase, with no list per agent.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 from ...model.clock import NS_PER_S
@@ -85,7 +86,7 @@ class ScalarCohorts(Joining):
         self.dyn = SingleIntegrator(initial, t0_ns)
         return self.dyn
 
-    def step(self, t: int, members: list[int]) -> None:
+    def step(self, t: int, members: Sequence[int]) -> None:
         sim, net, law = self.sim, self.network, self.law
         adj = sim.topology.neighbours(t)
         dyn = self.dyn
@@ -148,7 +149,7 @@ class ScalarCohorts(Joining):
             tk[i] = t
             u[i] = ui
 
-    def step_fwat(self, t: int, members: list[int]) -> None:
+    def step_fwat(self, t: int, members: Sequence[int]) -> None:
         """:meth:`step` for ``fwat`` with exact, noiseless sensing in a synchronous run (every
         agent a member; no ``max_age``): the same operations on the same numbers, with the
         loops of :meth:`step`, ``FwAT.input`` and ``Simulation.guarded`` fused into one pass per

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -56,7 +57,7 @@ class Schedule:
     The engines' side of it, the payloads and what each receiver holds, is a front end's:
     :class:`ScheduledNetwork` (the scalar engine's, in lists) or :class:`ScheduledVectorNetwork`
     (the vector engine's, in arrays). A front end applies the block's *hold changes*
-    (``upd_link``, ``upd_sent``, ``upd_id``: link ℓ now holds message ``id``, sent then) up to
+    (``upd_link``, ``upd_sent``: link ℓ now holds the message sent on it then) up to
     ``upd_end[r]`` before read ``r`` of the block: ``r = 2·b`` is phase 1 of the block's instant
     b (arrivals strictly before it), ``2·b + 1`` its phase 2 (arrivals up to it).
     """
@@ -76,7 +77,9 @@ class Schedule:
         self.instants = len(range(t0_ns, end_ns + 1, h_ns))
         self.sends = sends  # whether agents send at all (the law's messages, or sensing)
         # every directed link of the used graphs, numbered: its models, streams, outages
-        self.banks = LinkBanks(sc, directed_pairs(topology), self.instants)
+        keys = directed_link_keys(topology)
+        pairs = np.column_stack(pair_arrays(keys, sc.agents.n))
+        self.banks = LinkBanks(sc, pairs, self.instants, keys=keys)
         self.link_id = self.banks.index
         self.n_links = L = self.banks.n_links
         self.newest_sent = np.full(L, NEVER, dtype=np.int64)  # per link, ever delivered
@@ -86,14 +89,14 @@ class Schedule:
         self.log = VectorMessageLog(sc.log.messages, self._expected_messages() if sends else 0)
         self._sends: dict[int, np.ndarray] = {}  # id(neighbour lists) -> links in send order
         # messages in flight not yet arrived: arrival, send time, link, id
-        self.fl: tuple[np.ndarray, ...] = (NO_IDS, NO_IDS, NO_IDS, NO_IDS)
+        self.fl = InFlight()
         self.next_id = 0
         # the current block: instants [k0, k1), its messages, its arrivals' statuses
         self.k0 = self.k1 = 0
         self.block_lost: np.ndarray | None = None  # (instants, links) of the block's messages
         self.block_first_id = 0
         self.verdicts = (NO_IDS, NO_IDS, np.zeros(0, dtype=bool))  # ids, arrivals, delivered
-        self.upd_link = self.upd_sent = self.upd_id = NO_IDS
+        self.upd_link = self.upd_sent = NO_IDS
         self.upd_end: list[int] = []
         self.applied = 0
         self.cur_t = -1  # the instant of the last call, and its first read
@@ -106,15 +109,20 @@ class Schedule:
             first = max(0, -((t0 - seg.start_ns) // h))
             last = min(self.instants, -((t0 - seg.stop_ns) // h))
             if last > first:
-                total += (last - first) * sum(map(len, topo.neighbours_of_segment(k)))
+                total += (last - first) * int(degrees(topo.neighbours_of_segment(k)).sum())
         return total
 
     # a front end's part -------------------------------------------------------------------
     def _instant(self, k: int) -> None:
         """Instant k begins (after its block is worked out)."""
 
+    def _carry(self) -> np.ndarray:
+        """What a front end keeps of the messages in flight as a block begins, before it sends
+        (given to :meth:`_prepare`): here their ids."""
+        return self.fl[3]
+
     def _prepare(self, carried: np.ndarray) -> None:
-        """The block's hold changes are ready; ``carried``: the ids in flight at its start."""
+        """The block's hold changes are ready; ``carried``: :meth:`_carry`'s, at its start."""
 
     def _apply(self, upto: int) -> None:
         """Apply the hold changes up to ``upto``."""
@@ -140,7 +148,7 @@ class Schedule:
             if down.any():
                 msg_id = self.fl[3][down]
                 self.log.settle(msg_id if self.log.record else None, LINK_DOWN, len(msg_id))
-                self.fl = tuple(a[~down] for a in self.fl)
+                self.fl.keep(~down)
 
     def finish(self, t_ns: int) -> None:
         """The run stopped at ``t_ns``: only the instants up to it sent; arrivals up to it are
@@ -192,20 +200,20 @@ class Schedule:
         self.k0, self.k1 = k0, k1
         B = k1 - k0
         t = t0 + h * np.arange(k0, k1, dtype=np.int64)
-        carried = self.fl[3]
+        carried = self._carry()
         self.block_first_id = self.next_id
         self.block_lost = self._send(links, k0, t) if len(links) else None
         ids, arr, sent, link, delivered = self._arrive(self.fl[0] <= int(t[-1]))
         self.verdicts = (ids, arr, delivered)
         # (each array gone once used: at 10⁵ agents the block's were the run's peak of memory)
         sent, link = sent[delivered], link[delivered]
-        self._hold_changes(arr[delivered], sent, link, ids[delivered], B)
+        self._hold_changes(arr[delivered], sent, link, B)
         del ids, arr, sent, link, delivered
         self._prepare(carried)
 
-    def _hold_changes(self, a, s, lk, mid, B: int) -> None:
+    def _hold_changes(self, a, s, lk, B: int) -> None:
         """The block's hold changes from its delivered messages (arrivals ``a``, send times
-        ``s``, links ``lk``, ids ``mid``): each, for the reads from the first instant at or
+        ``s``, links ``lk``): each, for the reads from the first instant at or
         after its arrival (phase 1 only if it arrived strictly before that instant); of a
         link's changes due by the same read, only the last (its newest) is kept. ``_arrive``
         gives the due messages by link, in send order on each, so the changes of one link
@@ -229,7 +237,7 @@ class Schedule:
         # (windows < 2·BLOCK_MAX: a stable sort of int16 keys is a radix sort)
         by_window = np.argsort(window.astype(np.int16), kind="stable")
         order = np.flatnonzero(last)[by_window]
-        self.upd_link, self.upd_sent, self.upd_id = lk[order], s[order], mid[order]
+        self.upd_link, self.upd_sent = lk[order], s[order]
         self.upd_end = np.searchsorted(window[by_window], np.arange(2 * B), side="right").tolist()
         self.applied = 0
 
@@ -260,19 +268,23 @@ class Schedule:
                 arrives.ravel(),
                 np.where(lost.ravel(), np.int8(LOST), np.int8(IN_FLIGHT)),
             )
-        # the messages not lost joined to those in flight, a column at a time (at 10⁵ agents
-        # a block's full-size temporaries were the run's peak of memory)
-        kept = np.flatnonzero(~lost.ravel())
-        cols = [arrives.ravel()[kept], None, None, None]
+        # the messages not lost written after those in flight, a column at a time (at 10⁵
+        # agents a block's full-size temporaries were the run's peak of memory)
+        sent = ~lost.ravel()
+        arr, at_t, on_link, ids = self.fl.grow(m - n_lost)
+        np.compress(sent, arrives.ravel(), out=arr)
         del arrives
-        at, on = np.divmod(kept, A)  # each kept message's instant and link, in the block
-        cols[1], cols[2], cols[3] = t[at], links[on], kept + first_id
-        del kept, at, on
-        fl, self.fl = list(self.fl), ()
-        for c in range(4):
-            fl[c] = np.concatenate([fl[c], cols[c]])
-            cols[c] = None
-        self.fl = tuple(fl)
+        kept = np.flatnonzero(sent)
+        del sent
+        if B == 1:  # (one instant a block from BLOCK_MESSAGES_MAX messages an instant on)
+            at_t.fill(t[0])
+            np.take(links, kept, out=on_link)
+        else:
+            at, on = np.divmod(kept, A)  # each kept message's instant and link, in the block
+            np.take(t, at, out=at_t)
+            np.take(links, on, out=on_link)
+            del at, on
+        np.add(kept, first_id, out=ids)
         return lost
 
     def _unsend(self, k: int) -> None:
@@ -290,8 +302,7 @@ class Schedule:
         if log.record:
             log.size -= m
         self.next_id = cut
-        kept = self.fl[3] < cut
-        self.fl = tuple(a[kept] for a in self.fl)
+        self.fl.keep(self.fl[3] < cut)
         ids, arr, delivered = self.verdicts
         kept = ids < cut
         self.verdicts = (ids[kept], arr[kept], delivered[kept])
@@ -307,13 +318,9 @@ class Schedule:
             return NO_IDS, NO_IDS, NO_IDS, NO_IDS, np.zeros(0, dtype=bool)
         by_link = sel[np.argsort(self.fl[2][sel], kind="stable")]
         del sel
-        arr, sent, link, ids = (a[by_link] for a in self.fl)
+        arr, sent, link, ids = (a[by_link] for a in self.fl.cols)
         del by_link
-        stay = ~due
-        fl, self.fl = list(self.fl), ()
-        for c in range(4):  # (a column at a time: see _send)
-            fl[c] = fl[c][stay]
-        self.fl = tuple(fl)
+        self.fl.keep(~due)
         delivered, last = arrival_order(link, sent, arr, self.newest_sent[link], by_link=True)
         held = np.flatnonzero(last)
         self.newest_sent[link[held]] = sent[held]
@@ -327,26 +334,76 @@ class Schedule:
             self.log.settle(ids if self.log.record else None, new, len(ids))
 
 
-def directed_pairs(topology) -> np.ndarray:
-    """Every directed link of the graphs the schedule uses, sorted, as rows ``(i, j)`` of an
-    int64 array: the links' numbering. (Sorted and made unique in numpy, as the keys
-    ``i·n + j``: a set of 6·10⁵ tuples and its sort took 3 s at 10⁵ agents.)"""
+class InFlight:
+    """The messages in flight, as four int64 columns (arrival, send time, link, id), in buffers
+    with room to grow: a block's messages are written after them and its arrivals taken out in
+    place, so that the same memory serves block after block (at 10⁵ agents, new columns of
+    changing sizes twice a block left the C allocator's heap with holes no later array fitted:
+    0.3 KB an agent of the run's peak)."""
+
+    __slots__ = ("_bufs", "m")
+
+    #: a buffer grows to this times what it must hold
+    GROWTH = 1.25
+
+    def __init__(self):
+        self._bufs = [np.zeros(0, dtype=np.int64) for _ in range(4)]
+        self.m = 0
+
+    def __getitem__(self, c: int) -> np.ndarray:
+        """Column ``c`` (a view, until the next change)."""
+        return self._bufs[c][: self.m]
+
+    @property
+    def cols(self) -> list[np.ndarray]:
+        return [b[: self.m] for b in self._bufs]
+
+    def grow(self, k: int) -> list[np.ndarray]:
+        """Room for ``k`` more messages, after those in flight: the four columns' new rows,
+        to be written."""
+        m = self.m
+        if m + k > len(self._bufs[0]):
+            cap = int(self.GROWTH * (m + k))
+            for c, old in enumerate(self._bufs):  # (a column at a time)
+                new = np.empty(cap, dtype=np.int64)
+                new[:m] = old[:m]
+                self._bufs[c] = new
+                del old
+        self.m = m + k
+        return [b[m : m + k] for b in self._bufs]
+
+    def keep(self, which: np.ndarray) -> None:
+        """Only the messages ``which`` (a mask) stay, in their order."""
+        k = int(np.count_nonzero(which))
+        for b in self._bufs:
+            b[:k] = b[: self.m][which]
+        self.m = k
+
+
+def directed_link_keys(topology) -> np.ndarray:
+    """Every directed link of the graphs the schedule uses as its key ``i·n + j``, sorted: the
+    links' numbering. (Sorted and made unique in numpy: a set of 6·10⁵ tuples and its sort took
+    3 s at 10⁵ agents; for one graph, its cached :func:`directed_keys` themselves.)"""
     n = max(topology.n, 1)
     graphs = [topology.graphs[g] for g in topology.used_graphs]
     keys = [directed_keys(edges, n) for edges in graphs if edges]
     if not keys:
-        return np.zeros((0, 2), dtype=np.int64)
-    k = keys[0] if len(keys) == 1 else np.unique(np.concatenate(keys))
-    return np.column_stack(pair_arrays(k, n))
+        return NO_IDS
+    return keys[0] if len(keys) == 1 else np.unique(np.concatenate(keys))
 
 
-def neighbour_pairs(adj: list[list[int]]) -> tuple[np.ndarray, np.ndarray]:
+def directed_pairs(topology) -> np.ndarray:
+    """:func:`directed_link_keys` as rows ``(i, j)`` of an int64 array."""
+    return np.column_stack(pair_arrays(directed_link_keys(topology), max(topology.n, 1)))
+
+
+def neighbour_pairs(adj: Sequence[list[int]]) -> tuple[np.ndarray, np.ndarray]:
     """The links ``(i, j)`` of neighbour lists, in their order (sender, then neighbour), as
     the arrays of their senders and receivers (a topology's lists know them:
     :class:`~fwat_des.model.graphs.NeighbourLists`)."""
     if isinstance(adj, NeighbourLists):
         return adj.pairs()
-    deg = np.fromiter(map(len, adj), dtype=np.int64, count=len(adj))
+    deg = degrees(adj)
     src = np.repeat(np.arange(len(adj), dtype=np.int64), deg)
     dst = np.fromiter(itertools.chain.from_iterable(adj), dtype=np.int64, count=int(deg.sum()))
     return src, dst
@@ -356,3 +413,11 @@ def verdicts_of(arrived):
     """``(ids, arrivals, delivered)`` of :meth:`Schedule._arrive`'s answer."""
     ids, arr, _sent, _link, delivered = arrived
     return ids, arr, delivered
+
+
+def degrees(adj: Sequence[list[int]]) -> np.ndarray:
+    """Every agent's number of neighbours in neighbour lists (int64; a topology's lists know
+    them without being read)."""
+    if isinstance(adj, NeighbourLists):
+        return adj.degrees()
+    return np.fromiter(map(len, adj), dtype=np.int64, count=len(adj))

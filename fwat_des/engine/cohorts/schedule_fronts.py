@@ -126,7 +126,8 @@ class ScheduledNetwork(Schedule):
 class ScheduledVectorNetwork(Schedule):
     """The vector engine's front end (:mod:`fwat_des.engine.cohorts.vector`):
     :class:`fwat_des.engine.cohorts.network_vec.VectorNetwork`'s calls and arrays (``index``,
-    ``held_pay``, :meth:`usable`), with the block's payloads in arrays, one row per message."""
+    ``held_pay``, :meth:`usable`), with the payloads in arrays, one row per sender and instant
+    (the same payload goes to each of a sender's neighbours)."""
 
     def __init__(self, sc, topology, t0_ns, h_ns, end_ns, *, sends: bool, width: int = 2):
         super().__init__(sc, topology, t0_ns, h_ns, end_ns, sends=sends)
@@ -137,11 +138,12 @@ class ScheduledVectorNetwork(Schedule):
         self.held_sent = np.zeros(L, dtype=np.int64)
         # per link, the held payload: ``width`` numbers (the engine's columns, e.g. x and e^s)
         self.held_pay = [np.zeros(L) for _ in range(width)]
-        # the block's payloads, one row per message: first those in flight at its start
-        # (``_carried``, their ids in order), then its own, in send order
+        # the payloads a message still in flight or about to be held may carry, one row per
+        # (instant k, sender i), keyed k·n + i: first those of the messages in flight at the
+        # block's start (``_keys``, sorted), then the block's own, n rows an instant
         self._pay = [np.zeros(0) for _ in range(width)]
-        self._carried = NO_IDS
-        self._first = 0  # the block's first message id
+        self._keys = NO_IDS
+        self._own = 0  # the key of the block's first own row
         self._rows = NO_IDS  # the hold changes' payload rows
         self._width = 0
 
@@ -152,17 +154,21 @@ class ScheduledVectorNetwork(Schedule):
         if t_ns != self.cur_t:
             self._at(t_ns)
 
-    def broadcast(self, links, seq, t_ns: int, pay) -> None:
-        """Messages on ``links`` (the instant's, in send order) sent at ``t_ns``, carrying the
-        payload columns ``pay`` (one entry per link in each): kept for their reads."""
+    def broadcast_from(self, rows, links, seq, t_ns: int, pay) -> None:
+        """Every agent sends at ``t_ns`` on ``links`` (the instant's, in send order; ``rows``:
+        each one's sender) the payload columns ``pay`` (one entry per agent in each): kept
+        for their reads, once per sender. (``seq``: the block's log has them already.)"""
         if t_ns != self.cur_t:
             self._at(t_ns)
-        A = self._width
-        if len(links) != A:
-            raise RuntimeError(f"{len(links)} messages sent at {t_ns} ns, the block has {A}")
-        r = len(self._carried) + (self.rp0 // 2) * A
+        A, n = self._width, self.n
+        if len(links) != A or len(pay[0]) != n:
+            raise RuntimeError(
+                f"{len(links)} messages from {len(pay[0])} agents sent at {t_ns} ns, the block has "
+                f"{A} from {n}"
+            )
+        r = len(self._keys) + (self.rp0 // 2) * n
         for col, values in zip(self._pay, pay, strict=True):
-            col[r : r + A] = values
+            col[r : r + n] = values
 
     def deliver(self, t_ns: int, *, inclusive: bool = True) -> None:
         """The hold changes due by the read at ``t_ns`` (phase 2; phase 1 if not inclusive)."""
@@ -177,26 +183,38 @@ class ScheduledVectorNetwork(Schedule):
             ok &= (t_ns - self.held_sent[links]) <= self.max_age_ns
         return ok
 
+    def _key(self, sent: np.ndarray, links: np.ndarray) -> np.ndarray:
+        """The payload keys k·n + i of messages sent at ``sent`` (ns) on ``links``."""
+        key = sent - self.t0
+        key //= self.h
+        key *= self.n
+        key += self.src[links]
+        return key
+
+    def _row(self, keys: np.ndarray, carried: np.ndarray, C: int) -> np.ndarray:
+        """The rows of payload ``keys`` in the store of a block whose own rows start at key
+        ``self._own`` after its ``C`` carried ones (``carried``, sorted)."""
+        own = self._own
+        return np.where(keys >= own, C + keys - own, np.searchsorted(carried, keys))
+
+    def _carry(self) -> np.ndarray:
+        """The keys of the messages in flight, each once, sorted (a sender's payload of one
+        instant rides on all its messages then)."""
+        return np.unique(self._key(self.fl[1], self.fl[2]))
+
     def _prepare(self, carried: np.ndarray) -> None:
-        carried = np.sort(carried)
-        C, first = len(carried), self.block_first_id
+        C = len(carried)
         # the carried messages' payloads, from the previous block's rows
-        prev_first, prev_carried = self._first, self._carried
-        rows = np.where(
-            carried >= prev_first,
-            len(prev_carried) + carried - prev_first,
-            np.searchsorted(prev_carried, carried),
-        )
+        rows = self._row(carried, self._keys, len(self._keys))
         self._width = A = 0 if self.block_lost is None else self.block_lost.shape[1]
-        size = C + (self.k1 - self.k0) * A
+        size = C + ((self.k1 - self.k0) * self.n if A else 0)
         old, self._pay = self._pay, []
-        while old:  # a column at a time, each old one gone once taken (10⁵ agents: 90 B each)
+        while old:  # a column at a time, each old one gone once taken
             col = np.empty(size)
             np.take(old.pop(0), rows, out=col[:C])  # (no temporary of the carried payloads)
             self._pay.append(col)
-        self._carried, self._first = carried, first
-        ids = self.upd_id
-        self._rows = np.where(ids >= first, C + ids - first, np.searchsorted(carried, ids))
+        self._keys, self._own = carried, self.k0 * self.n
+        self._rows = self._row(self._key(self.upd_sent, self.upd_link), carried, C)
 
     def _apply(self, upto: int) -> None:
         lo = self.applied

@@ -28,6 +28,8 @@ instead of a few Python calls per message.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from functools import cached_property
 from typing import TYPE_CHECKING, cast
 
 import numpy as np
@@ -38,7 +40,7 @@ from ...model.streams import StreamBank
 from .banks import bank_block
 from .base import Joining
 from .network_vec import VectorNetwork
-from .schedule import directed_pairs, neighbour_pairs
+from .schedule import degrees, directed_pairs, neighbour_pairs
 from .schedule_fronts import ScheduledVectorNetwork
 
 if TYPE_CHECKING:
@@ -51,25 +53,37 @@ class _Neighbourhood:
     the agent itself, so a pad's exact relative state is 0), ``ok`` (real neighbours), the
     links out of and into each agent, and the send order (agent, then neighbour)."""
 
-    def __init__(self, adj: list[list[int]], net: VectorNetwork | ScheduledVectorNetwork):
+    def __init__(self, adj: Sequence[list[int]], net: VectorNetwork | ScheduledVectorNetwork):
         n = len(adj)
         self.n = n
-        self.deg = np.array([len(a) for a in adj], dtype=np.int64)
+        self.deg = degrees(adj)
         self.dmax = k = int(self.deg.max()) if n else 0
         self.nb = np.repeat(np.arange(n, dtype=np.int64)[:, None], k, axis=1)
-        self.out_link = np.full((n, k), -1, dtype=np.int64)
         self.in_link = np.full((n, k), -1, dtype=np.int64)
         # each agent's neighbours in its row, in their order (column c: its c-th neighbour)
         src, dst = neighbour_pairs(adj)
-        col = np.arange(len(src), dtype=np.int64) - np.repeat(
-            np.cumsum(self.deg) - self.deg, self.deg
-        )
+        col = self._columns()
         self.nb[src, col] = dst
-        self.out_link[src, col] = net.index.require(src, dst)
         self.in_link[src, col] = net.index.require(dst, src)
         self.ok = np.arange(k)[None, :] < self.deg[:, None]
         self._all = np.arange(n, dtype=np.int64)
-        self._full = _Members(self, None)
+        # every agent's sends (np.nonzero(ok)'s order: agent, then neighbour): their senders
+        # and links
+        self._full = _Members(self, None, src, net.index.require(src, dst))
+
+    def _columns(self) -> np.ndarray:
+        """Each send's column in its sender's row (the c-th neighbour's: c), in send order."""
+        deg = self.deg
+        return np.arange(int(deg.sum()), dtype=np.int64) - np.repeat(np.cumsum(deg) - deg, deg)
+
+    @cached_property
+    def out_link(self) -> np.ndarray:
+        """The links out of each agent (agents × max degree, −1 in the pads): for cohorts of
+        some agents only (the whole cohort's are its send order's)."""
+        full = self._full
+        out = np.full(self.nb.shape, -1, dtype=np.int64)
+        out[full.send_row, self._columns()] = full.send_link
+        return out
 
     def of(self, members: np.ndarray) -> _Members:
         """The arrays restricted to ``members`` (in their order)."""
@@ -81,14 +95,20 @@ class _Neighbourhood:
 class _Members:
     """A cohort's rows of a :class:`_Neighbourhood` (the whole arrays for every agent)."""
 
-    def __init__(self, hood: _Neighbourhood, M: np.ndarray | None):
+    def __init__(self, hood: _Neighbourhood, M: np.ndarray | None, send_row=None, send_link=None):
+        """``M``: the members (None: every agent, whose sends ``send_row``, ``send_link``
+        are given)."""
+
         def rows(a: np.ndarray) -> np.ndarray:
             return a if M is None else a[M]
 
         self.nb, self.ok, self.deg = rows(hood.nb), rows(hood.ok), rows(hood.deg)
         self.in_link = rows(hood.in_link)
-        self.send_row, send_col = np.nonzero(self.ok)  # member order, then neighbour order
-        self.send_link = rows(hood.out_link)[self.send_row, send_col]
+        if M is None:
+            self.send_row, self.send_link = send_row, send_link
+        else:
+            self.send_row, send_col = np.nonzero(self.ok)  # member order, then neighbour order
+            self.send_link = hood.out_link[M][self.send_row, send_col]
 
 
 def in_order_sums(rel: np.ndarray) -> np.ndarray:
@@ -195,7 +215,7 @@ class Cohorts(Joining):
             hood = self._hoods[id(adj)] = _Neighbourhood(adj, self.network)
         return hood
 
-    def step(self, t_ns: int, members: list[int]) -> None:
+    def step(self, t_ns: int, members: Sequence[int]) -> None:
         if members is self.everyone:
             M = self._everyone
         else:
@@ -225,9 +245,8 @@ class Cohorts(Joining):
         s, es = self.summed(rel, ok, M, count)
         # phase 1: send ----------------------------------------------------------------
         if self.sends and len(g.send_row):
-            r = g.send_row
-            e = es[r] if es is not None else np.zeros(len(r))
-            net.broadcast(g.send_link, self.seq[M][r], t, (xi[r], e))
+            e = es if es is not None else np.zeros(m)
+            net.broadcast_from(g.send_row, g.send_link, self.seq[M], t, (xi, e))
         self.seq[M] += 1
         # phase 2: read what is held, compute, hold ---------------------------------------
         if law.sends and k:

@@ -113,13 +113,12 @@ class SecondOrderCohorts(Cohorts):
         s, r, es = self.summed2(M, ok, count, xi, vi, rel_of)
         # phase 1: send --------------------------------------------------------------------
         if self.sends and len(g.send_row):
-            rows = g.send_row
             pay = []
             for c in range(d):
-                pay += [es[c][rows], r[rows, c]]
+                pay += [es[c], r[:, c]]
             if self.by_messages:
-                pay += [xi[rows, c] for c in range(d)] + [vi[rows, c] for c in range(d)]
-            net.broadcast(g.send_link, self.seq[M][rows], t, pay)
+                pay += [xi[:, c] for c in range(d)] + [vi[:, c] for c in range(d)]
+            net.broadcast_from(g.send_row, g.send_link, self.seq[M], t, pay)
         self.seq[M] += 1
         # phase 2: read what is held, compute, hold ---------------------------------------
         if k:
