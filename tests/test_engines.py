@@ -389,10 +389,10 @@ def test_a_synchronous_runs_followers_resume_at_every_instant_of_their_clocks(mo
     resumes: list[list[int]] = []
     waiting = base._waiting
 
-    def spy(following):
+    def spy(times, samples, new_sample):
         mine: list[int] = []
         resumes.append(mine)
-        for ev in waiting(following):
+        for ev in waiting(times, samples, new_sample):
             yield ev
             mine.append(ev.env.now)
 

@@ -354,3 +354,20 @@ def test_the_messages_in_flight_are_kept_in_order_through_growth_and_removal(gro
         assert got.tolist() == want
         assert [fl[c].tolist() for c in range(4)] == [[row[c] for row in want] for c in range(4)]
         assert fl.m == len(want) and all(len(b) >= fl.m for b in fl._bufs)
+
+
+def test_the_carried_payload_keys_are_each_key_once_sorted_in_any_order():
+    """The vector front end's keys (instant·n + sender) of the messages in flight at a block's
+    start: each once, sorted — from the send order's sorted keys (the usual case) and, were
+    they ever out of order, from any order — against Python's set."""
+    from types import SimpleNamespace
+
+    from fwat_des.engine.cohorts.schedule_fronts import ScheduledVectorNetwork
+
+    rng = np.random.default_rng(5)
+    for size in (0, 1, 2, 50, 3000):
+        keys = np.sort(rng.integers(0, 40, size))
+        for given in (keys, rng.permutation(keys)):
+            stub = SimpleNamespace(fl=(None, given, None), _key=lambda sent, links: sent.copy())
+            got = ScheduledVectorNetwork._carry(stub)
+            assert got.tolist() == sorted(set(given.tolist()))

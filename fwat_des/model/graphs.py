@@ -228,8 +228,7 @@ class Topology:
         self.starts = [s.start_ns for s in segs]
         self._adj = {name: _adjacency(edges, n) for name, edges in self.graphs.items()}
         self.empty_intervals_ns = empties
-        # (an empty span, never matched)
-        self._last = (0, 0, NeighbourLists(np.zeros(0, dtype=np.int64), 0))
+        self._last: tuple[int, int, list[list[int]]] = (0, 0, [])  # (an empty span)
 
     @cached_property
     def _no_edges(self) -> NeighbourLists:
@@ -240,11 +239,20 @@ class Topology:
     def segment_index(self, t_ns: int) -> int:
         return max(bisect.bisect_right(self.starts, t_ns) - 1, 0)
 
-    def neighbours_of_segment(self, k: int) -> NeighbourLists:
+    def links_of_segment(self, k: int) -> NeighbourLists:
+        """Segment k's graph as its neighbour lists' arrays (:class:`NeighbourLists`: the
+        lists themselves are made only if read)."""
         seg = self.segments[k]
         return self._no_edges if seg.empty or seg.graph is None else self._adj[seg.graph]
 
-    def neighbours(self, t_ns: int) -> NeighbourLists:
+    def links(self, t_ns: int) -> NeighbourLists:
+        """:meth:`links_of_segment` of the segment in force at ``t_ns``."""
+        return self.links_of_segment(self.segment_index(t_ns))
+
+    def neighbours_of_segment(self, k: int) -> list[list[int]]:
+        return self.links_of_segment(k).rows
+
+    def neighbours(self, t_ns: int) -> list[list[int]]:
         # every agent asks at every sample: remember the segment of the last answer
         lo, hi, adj = self._last
         if lo <= t_ns < hi:

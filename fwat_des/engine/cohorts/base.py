@@ -29,7 +29,6 @@ class AgentCalls(NamedTuple):
     snapshot: Callable
     sound: Callable
     new_sample: Callable
-    following: Callable
 
 
 class CohortAgent:
@@ -59,7 +58,7 @@ class CohortAgent:
         if not sim.synchronous:
             return _joining(i, times, calls.sample, calls.samples, calls.join)
         if i < len(calls.everyone) - 1:
-            return _waiting(calls.following)
+            return _waiting(times, calls.samples, calls.new_sample)
         return _stepping(sim, times, calls)
 
 
@@ -79,16 +78,15 @@ def _joining(i, times, sample, samples, join) -> Generator[Event, Any, None]:
         join(t, i)
 
 
-def _waiting(following) -> Generator[Event, Any, None]:
-    """Synchronous, agents 0 … n − 2: every agent samples at every instant (its clock's, read
-    from the run's: :meth:`Joining.agent_calls`); the first to ask for an instant's sample
-    event makes it, and their resumes at it do nothing (the last agent steps them all). Two
-    locals: at 10⁵ agents the clock's iterator and instant in each frame were 80 bytes an
-    agent."""
-    ev = following(None)
-    while ev is not None:
+def _waiting(times, samples, new_sample) -> Generator[Event, Any, None]:
+    """Synchronous, agents 0 … n − 2: every agent samples at every instant; the first to ask
+    for an instant's sample event makes it, and their resumes at it do nothing (the last
+    agent steps them all)."""
+    for t in times:
+        ev = samples.get(t)
+        if ev is None:
+            ev = samples[t] = new_sample(t)
         yield ev
-        ev = following(ev)
 
 
 def _stepping(sim, times, calls: AgentCalls) -> Generator[Event, Any, None]:
@@ -145,31 +143,8 @@ class Joining:
                 *(sim.sample, sim.samples, self.join, self.step, self.everyone),
                 *(sim.rows_by_step, sim.log_row, sim.dynamics.snapshot, sim.sound_row),
                 sim.sample_event,
-                self._following(),
             )
         return self._calls
-
-    def _following(self) -> Callable:
-        """A synchronous run's sample events in turn, as each agent's clock has them
-        (:meth:`fwat_des.engine.clocks.Clocks.times`: every agent's instants are t0, t0 + h, …
-        up to the end): given None, the first instant's; given an instant's (the caller
-        resumed at it, now), the next one's; None past the end. Made by the first agent to
-        ask."""
-        sim = self.sim
-        clocks, env, samples, new_sample = sim.clocks, sim.env, sim.samples, sim.sample_event
-        first = int(clocks.bases[0]) if clocks.n else 0
-        h, end = clocks.h, clocks.end
-
-        def following(ev) -> Event | None:
-            t = first if ev is None else int(env.now) + h
-            if t > end:
-                return None
-            ev = samples.get(t)
-            if ev is None:
-                ev = samples[t] = new_sample(t)
-            return ev
-
-        return following
 
     def step(self, t_ns: int, members: Sequence[int]) -> None:
         raise NotImplementedError

@@ -109,7 +109,7 @@ class Schedule:
             first = max(0, -((t0 - seg.start_ns) // h))
             last = min(self.instants, -((t0 - seg.stop_ns) // h))
             if last > first:
-                total += (last - first) * int(degrees(topo.neighbours_of_segment(k)).sum())
+                total += (last - first) * int(degrees(topo.links_of_segment(k)).sum())
         return total
 
     # a front end's part -------------------------------------------------------------------
@@ -192,7 +192,7 @@ class Schedule:
         t_first = t0 + k0 * h
         seg_k = topo.segment_index(t_first)
         stop = topo.segments[seg_k].stop_ns
-        links = self._send_order(topo.neighbours_of_segment(seg_k)) if self.sends else NO_IDS
+        links = self._send_order(topo.links_of_segment(seg_k)) if self.sends else NO_IDS
         per = max(len(links), 1)
         least = max(1, min(self.BLOCK_MIN, self.BLOCK_MESSAGES_MAX // per))
         size = max(least, min(self.BLOCK_MAX, self.BLOCK_MESSAGES // per))

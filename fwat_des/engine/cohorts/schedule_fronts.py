@@ -199,8 +199,16 @@ class ScheduledVectorNetwork(Schedule):
 
     def _carry(self) -> np.ndarray:
         """The keys of the messages in flight, each once, sorted (a sender's payload of one
-        instant rides on all its messages then)."""
-        return np.unique(self._key(self.fl[1], self.fl[2]))
+        instant rides on all its messages then). The messages are in send order (instant,
+        then sender), so their keys come sorted; not relied on: a sort if they do not.
+        (``np.unique`` hashes: 0.3 s for the 8·10⁵ keys of a block at 10⁵ agents, against
+        10 ms here.)"""
+        keys = self._key(self.fl[1], self.fl[2])
+        if len(keys) > 1 and not (keys[1:] >= keys[:-1]).all():
+            keys.sort()
+        first = np.ones(len(keys), dtype=bool)
+        np.not_equal(keys[1:], keys[:-1], out=first[1:])
+        return keys[first]
 
     def _prepare(self, carried: np.ndarray) -> None:
         C = len(carried)

@@ -209,7 +209,7 @@ class Cohorts(Joining):
         return self.dyn
 
     def hood(self, t_ns: int) -> _Neighbourhood:
-        adj = self.sim.topology.neighbours(t_ns)
+        adj = self.sim.topology.links(t_ns)
         hood = self._hoods.get(id(adj))
         if hood is None:
             hood = self._hoods[id(adj)] = _Neighbourhood(adj, self.network)
