@@ -127,15 +127,19 @@ def test_a_table_too_large_for_memory_is_refused_with_advice(make):
 
 class _Corrupting:
     """The scalar engine's scheduled network's payloads (a list) as seen by the senders of
-    one instant (agent 0's slot at ``cur``): agent 0's payload gets s = NaN there (and
-    e^s = inf, as ``laws.exp`` gives for NaN, if it carries one)."""
+    one instant (agent 0's slot at ``cur``): agent 0's payload gets s = NaN there — ``step``'s
+    payload (s, x) one by one, ``step_fwat``'s e^s all senders' at once, where it is inf, as
+    ``laws.exp`` gives for NaN."""
 
     def __init__(self, pay, cur):
         self.pay, self.cur = pay, cur
 
     def __setitem__(self, slot, payload):
-        if slot == self.cur:
-            payload = (float("nan"), payload[1], float("inf"))[: len(payload)]
+        if isinstance(slot, slice):
+            assert slot.start == self.cur, "step_fwat stores one instant's payloads at once"
+            payload = [float("inf"), *payload[1:]]
+        elif slot == self.cur:
+            payload = (float("nan"), *payload[1:])
         self.pay[slot] = payload
 
 

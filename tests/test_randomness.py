@@ -145,8 +145,10 @@ def test_each_agents_instants_come_from_its_own_streams(make, monkeypatch):
 # many streams at once (the vector engine): the same generators and the same draws
 
 
-@pytest.mark.parametrize("seed", [0, 1, 7, 2**40 + 3, 12345678901234567890])
+@pytest.mark.parametrize("seed", [0, 1, 7, 2**40 + 3, 12345678901234567890, 2**130 + 5])
 def test_seed_words_are_numpys_seed_sequence_state(seed):
+    """(2**130 + 5: a seed of five words, one more than the pool: the constant words mixed in
+    after the pool is filled, as the kind is.)"""
     ids = np.array([[0, 1], [5, 7], [999, 3], [0, 0], [2**31, 17], [2**32 - 1, 4]])
     words = seed_words(seed, "delay", ids)
     for w, (i, j) in zip(words, ids.tolist(), strict=True):

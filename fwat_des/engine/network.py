@@ -43,6 +43,8 @@ from ..model.links import make_link_model
 from ..scenario.schema import Scenario
 
 STATUSES = ("delivered", "lost", "stale", "link_down", "in_flight")
+#: the ``status`` column's dtype (made once: its categories' Index cost 0.3 ms a table)
+STATUS_DTYPE = pd.CategoricalDtype(pd.Index(STATUSES))
 DELIVERED, LOST, STALE, LINK_DOWN, IN_FLIGHT = range(5)
 
 
@@ -94,7 +96,7 @@ def message_frame(src, dst, seq, sent_at, arrives_at, status) -> pd.DataFrame:
         "seq": np.asarray(seq, dtype=np.int64),
         "sent_at": sent_at / NS_PER_S,
         "arrives_at": arrives,
-        "status": pd.Categorical.from_codes(status, categories=pd.Index(STATUSES), validate=False),
+        "status": pd.Categorical.from_codes(status, dtype=STATUS_DTYPE, validate=False),
     }
     return pd.DataFrame(columns, copy=False)  # (copy=True would stack same-typed columns)
 

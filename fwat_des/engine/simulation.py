@@ -282,10 +282,7 @@ class Simulation:
         every other column finite. If not, the run diverges at ``t``, naming the columns."""
         positions, blowup = self.dynamics.position_columns, self.blowup
         # a cheap test per column first (NaN fails ≤); on failure, which columns and why
-        fine = all(
-            np.abs(v).max() <= blowup if c in positions else np.isfinite(v).all()
-            for c, v in snap.items()
-        )
+        fine = all(_sound(v, blowup if c in positions else None) for c, v in snap.items())
         if fine:
             return True
         bad = [c for c, v in snap.items() if not np.all(np.isfinite(v))]
@@ -404,6 +401,21 @@ def build_result(sim: Simulation, wall: float) -> Result:
     metrics["eta_bound"] = finite_or_none(1.0 / lam2**2) if lam2 else None
     metrics["wall_time_s"] = time.perf_counter() - wall
     return Result(states, messages, events_df, metrics, sc)
+
+
+#: a log row's column of at most this many values is checked in Python (numpy's reductions
+#: cost microseconds a call: 15 µs for a row of four agents, against 1 µs)
+SMALL_ROW = 32
+
+
+def _sound(v: np.ndarray, bound: float | None) -> bool:
+    """Whether every value of ``v`` is within ±``bound`` (None: finite); NaN is neither."""
+    if v.size > SMALL_ROW:
+        return bool(np.abs(v).max() <= bound if bound is not None else np.isfinite(v).all())
+    values = v.ravel().tolist()
+    if bound is None:
+        return all(-math.inf < a < math.inf for a in values)
+    return all(-bound <= a <= bound for a in values)
 
 
 def _fmt(value: Any) -> str:

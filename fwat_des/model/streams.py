@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import zlib
 from array import array
+from typing import Any
 
 import numpy as np
 from numpy.random.bit_generator import ISeedSequence
-from numpy.typing import NDArray
 
 from .pcg import PCG64Rows
 
@@ -93,15 +93,8 @@ def _words(n: int) -> list[int]:
     return out
 
 
-def _entropy_columns(seed: int, kind: int, ids: np.ndarray) -> list[np.ndarray]:
-    """The assembled entropy of ``SeedSequence(seed, spawn_key=(kind, *row))`` for every row
-    of ``ids``, as one uint32 column per word (each id must fit one word)."""
-    run = _words(seed)
-    run += [0] * (4 - len(run))  # a spawn key pads the run entropy to the pool size
-    m = ids.shape[0]
-    cols = [np.full(m, w, dtype=np.uint32) for w in (*run, kind)]
-    cols += [np.ascontiguousarray(ids[:, c], dtype=np.uint32) for c in range(ids.shape[1])]
-    return cols
+#: a word of the mixing: every row's (an int) or one per row (a uint32 column)
+_Word = Any  # (int | a uint32 array: numpy's stubs lose the dtype in this mixed arithmetic)
 
 
 def seed_words(seed: int, kind: str, ids) -> np.ndarray:
@@ -109,24 +102,40 @@ def seed_words(seed: int, kind: str, ids) -> np.ndarray:
     row of ``ids`` — the words PCG64 is seeded from — shape (rows, 4).
 
     NumPy's ``SeedSequence`` mixing (a fixed sequence of 32-bit hashes) is run on columns, one
-    numpy operation for all streams at once. ``tests/test_randomness.py`` checks the result
-    against NumPy bit for bit.
+    numpy operation for all streams at once. The entropy's first words, the seed's and the
+    kind's, are the same for every row: their part of the mixing is done once, on Python
+    ints (two thirds of the hashes, and at a few dozen streams most of the time: numpy's cost
+    is per call there). ``tests/test_randomness.py`` checks the result against NumPy bit for
+    bit.
     """
     ids = np.asarray(ids, dtype=np.int64).reshape(len(ids), -1)
     if ids.size and (ids.min() < 0 or ids.max() > _MASK32):
         raise ValueError("stream ids must fit in 32 bits")
-    entropy = _entropy_columns(seed, KINDS[kind], ids)
+    run = _words(seed)
+    run += [0] * (4 - len(run))  # a spawn key pads the run entropy to the pool size
+    # the entropy: the run's words and the kind (ints, every row's), then one column per id
+    entropy: list[_Word] = [*run, KINDS[kind]]
+    entropy += [np.ascontiguousarray(ids[:, c], dtype=np.uint32) for c in range(ids.shape[1])]
     const = _INIT_A
 
-    def hashmix(value: NDArray[np.uint32]) -> NDArray[np.uint32]:
+    def hashmix(value: _Word) -> _Word:
         nonlocal const
+        if isinstance(value, int):
+            value ^= const
+            const = (const * _MULT_A) & _MASK32
+            value = (value * const) & _MASK32
+            return value ^ (value >> 16)
         value = value ^ np.uint32(const)
         const = (const * _MULT_A) & _MASK32
         value = value * np.uint32(const)
         return value ^ (value >> np.uint32(16))
 
-    def mix(x: NDArray[np.uint32], y: NDArray[np.uint32]) -> NDArray[np.uint32]:
-        r = np.uint32(_MIX_L) * x - np.uint32(_MIX_R) * y
+    def mix(x: _Word, y: _Word) -> _Word:  # (y an int only where x is one: rows' words last)
+        if isinstance(y, int):
+            r = (_MIX_L * x - _MIX_R * y) & _MASK32
+            return r ^ (r >> 16)
+        lx = np.uint32((_MIX_L * x) & _MASK32) if isinstance(x, int) else np.uint32(_MIX_L) * x
+        r = lx - np.uint32(_MIX_R) * y
         return r ^ (r >> np.uint32(16))
 
     pool = [hashmix(entropy[i]) for i in range(4)]
@@ -138,10 +147,12 @@ def seed_words(seed: int, kind: str, ids) -> np.ndarray:
         for dst in range(4):
             pool[dst] = mix(pool[dst], hashmix(word))
     # generate_state(4, uint64): eight uint32 words cycling over the pool, paired little-endian
+    m = len(ids)
+    columns = [np.full(m, p, dtype=np.uint32) if isinstance(p, int) else p for p in pool]
     const = _INIT_B
-    out = np.empty((len(ids), 8), dtype=np.uint32)
+    out = np.empty((m, 8), dtype=np.uint32)
     for k in range(8):
-        value = pool[k % 4] ^ np.uint32(const)
+        value = columns[k % 4] ^ np.uint32(const)
         const = (const * _MULT_B) & _MASK32
         value = value * np.uint32(const)
         out[:, k] = value ^ (value >> np.uint32(16))

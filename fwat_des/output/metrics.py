@@ -49,7 +49,8 @@ def consensus_values(states: pd.DataFrame, scenario: Scenario | None = None) -> 
 def _consensus(states: pd.DataFrame, scenario: Scenario | None) -> np.ndarray:
     """:func:`consensus_values`' columns c0[, c1] as one array (rows × coordinates)."""
     cols = ["hx", "hy"] if "hx" in states.columns else ["x"]
-    values = states[cols].to_numpy(dtype=float)
+    # (column by column: a frame's states[cols] took 1.3 ms even for a 1000-row table)
+    values = np.column_stack([states[c].to_numpy(dtype=float) for c in cols])
     if scenario is not None and scenario.agents.offsets is not None:
         offsets = np.asarray(scenario.agents.offsets, dtype=float)
         values = values - offsets.reshape(len(offsets), -1)[states["agent"].to_numpy()]

@@ -153,32 +153,33 @@ class ScalarCohorts(Joining):
         """:meth:`step` for ``fwat`` with exact, noiseless sensing in a synchronous run (every
         agent a member; no ``max_age``): the same operations on the same numbers, with the
         loops of :meth:`step`, ``FwAT.input`` and ``Simulation.guarded`` fused into one pass per
-        phase. A message carries e^{s_i} besides s_i and x_i, computed once by its sender, as
-        the receivers' ``exp(s_j)`` would be; nothing in it can raise. (``seq`` is not counted:
-        the scheduled network numbers a message by its instant.)"""
+        phase. A message's payload is e^{s_i} alone (the one number its receivers read of
+        it), computed once by its sender as their ``exp(s_j)`` would be; nothing in it can
+        raise; the instant's payloads are stored at once. (``seq`` is not counted: the
+        scheduled network numbers a message by its instant.)"""
         sim, law = self.sim, self.law
         adj = sim.topology.neighbours(t)
         dyn = self.dyn
         x, u, tk = dyn.x, dyn.u, dyn.t
         net = self._scheduled
-        # phase 1: sense (exact), send (s_i, x_i, e^{s_i}) ----------------------------------
+        # phase 1: sense (exact), send e^{s_i} ----------------------------------------------
         pay, cur = net.sending(t)
         xt = [x[j] + u[j] * ((t - tk[j]) / NS_PER_S) for j in members]
+        exp, inf = math.exp, math.inf
         es = []
         for i in members:
             xi = xt[i]
             s = 0.0
             for j in adj[i]:
                 s += xt[j] - xi
-            e = math.exp(s) if s < EXP_MAX else math.inf  # laws.exp, inline
-            es.append(e)
-            pay[cur + i] = (s, xi, e)
+            es.append(exp(s) if s < EXP_MAX else inf)  # laws.exp, inline
+        pay[cur : cur + self.n] = es
         # phase 2: u_i = g Σ (e^{s_i} − e^{s_j}) over the messages held, guards, checks --------
         held, ins = net.holding(adj, t)
         frozen = t >= law.tf_ns or t >= sim.freeze_ns
         g = 0.0 if frozen else law.gain(t)
         limit = sim.input_limit
-        inf, max_abs = math.inf, self.max_abs
+        max_abs = self.max_abs
         bound = sim.blowup  # (finite, so NaN and ±inf fail −bound ≤ x ≤ bound too)
         for i in members:
             ui = 0.0
@@ -187,9 +188,9 @@ class ScalarCohorts(Joining):
                 total = 0.0
                 heard = False
                 for link in ins[i]:
-                    p = held[link]
-                    if p is not None:
-                        total += ei - p[2]
+                    ej = held[link]
+                    if ej is not None:
+                        total += ei - ej
                         heard = True
                 if heard:
                     ui = g * total
