@@ -82,7 +82,7 @@ def test_what_is_derived_goes_with_the_scenario():
 def test_directed_pairs_are_every_used_graphs_links_sorted():
     """The links' numbering of the vector engines: both directions of every edge of every
     graph the schedule uses (not the unused one), once each, sorted."""
-    from fwat_des.engine.cohorts.schedule import directed_pairs
+    from fwat_des.engine.cohorts.banks import directed_pairs
 
     topology = {
         "graphs": {

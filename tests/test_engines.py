@@ -13,6 +13,7 @@ network, ``network.py``) or ``cohort.py``/``network_vec.py``; the lock-step orac
 from __future__ import annotations
 
 import copy
+import itertools
 from typing import Any
 
 import numpy as np
@@ -211,6 +212,67 @@ def test_the_cases_run_both_of_the_scalar_engines_steps():
     plain = ["switching-ge-overrides-max-age", "local-noise", "pt-linear", "random-offsets-jitter"]
     plain += ["messages-sensing-noise-lognormal-pal", "finite-time-delay-loss"]
     assert {c: step(c) for c in plain} == dict.fromkeys(plain, "step")
+
+
+@pytest.mark.parametrize("engine", ["scalar", "vector"])
+@pytest.mark.parametrize("case", ["example1-ideal", "diverges", "ideal-no-log-short-blocks"])
+def test_an_ideal_networks_blocks_are_the_general_ones(monkeypatch, engine, case):
+    """With zero delays, no loss and no outage a block's messages are delivered as they are
+    sent (``Schedule._deliver_as_sent``, no fates, no messages in flight): each block's hold
+    changes read by read, its arrivals' verdicts and the whole results are those of the
+    general block (``_send``, ``_arrive``, ``_hold_changes``) on the same run, where the
+    scalar engine's ``step_fwat`` reads the held payloads, not the senders' own — through
+    topology switches that drop (Example 1), a divergence that unsends a block's last
+    instants, and one-instant blocks without a message table."""
+    from fwat_des.engine.cohorts.banks import LinkBanks
+
+    sc = make_scenario(
+        **(CASES[case] if case in CASES else {"log": {"messages": False}, "time": {"tf": 1.0}})
+    )
+    if case == "ideal-no-log-short-blocks":
+        monkeypatch.setattr(schedule.Schedule, "BLOCK_MESSAGES", 1)
+        monkeypatch.setattr(schedule.Schedule, "BLOCK_MESSAGES_MAX", 1)
+    runs: dict[bool, tuple[list[Any], fd.Result]] = {}
+    prepare = schedule.Schedule._block
+
+    def spy(self):
+        prepare(self)
+        ends = [0, *self.upd_end]
+        by_read = [
+            sorted(zip(self.upd_link[a:b].tolist(), self.upd_sent[a:b].tolist(), strict=True))
+            for a, b in itertools.pairwise(ends)
+        ]
+        ids, arr, delivered = self.verdicts
+        order = np.argsort(ids)
+        blocks.append((by_read, ids[order].tolist(), arr[order].tolist(), delivered.tolist()))
+
+    monkeypatch.setattr(schedule.Schedule, "_block", spy)
+    deliver = schedule.Schedule._deliver_as_sent
+    taken: list[bool] = []
+
+    def spy_deliver(self, *args):
+        taken.append(True)
+        return deliver(self, *args)
+
+    monkeypatch.setattr(schedule.Schedule, "_deliver_as_sent", spy_deliver)
+    for ideal in (True, False):
+        blocks: list[Any] = []
+        taken.clear()
+        with monkeypatch.context() as m:
+            if not ideal:
+                m.setattr(LinkBanks, "ideal", property(lambda self: False))
+            res = fd.simulate(sc, engine=engine)
+        assert bool(taken) == ideal
+        runs[ideal] = (blocks, res)
+    (fast, a), (general, b) = runs[True], runs[False]
+    assert fast == general and len(fast) > (case != "diverges")  # (that one stops in its first)
+    pd.testing.assert_frame_equal(a.states, b.states, check_exact=True)
+    pd.testing.assert_frame_equal(a.messages, b.messages, check_exact=True)
+    drop = ("wall_time_s",)
+    assert {k: v for k, v in a.metrics.items() if k not in drop} == {
+        k: v for k, v in b.metrics.items() if k not in drop
+    }
+    assert (a.metrics["status"] == "diverged") == (case == "diverges")
 
 
 @pytest.mark.parametrize("most", [None, 1])  # 16 instants a block; one (as at 10⁵ agents)

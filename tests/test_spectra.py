@@ -381,7 +381,7 @@ def test_an_edge_set_behaves_as_the_frozenset_of_its_tuples():
 def test_neighbour_lists_and_link_numbering_come_from_the_same_keys():
     """Topology's neighbour lists (sorted, by agent) and the cohort engines' numbering of the
     directed links (sorted pairs, unique over the used graphs) against plain loops."""
-    from fwat_des.engine.cohorts.schedule import directed_pairs, neighbour_pairs
+    from fwat_des.engine.cohorts.banks import directed_pairs, neighbour_pairs
     from fwat_des.model.graphs import _adjacency
 
     for n, edges in _graphs_with_isolated_agents(200, 6):

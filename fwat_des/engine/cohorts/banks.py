@@ -7,12 +7,16 @@ networks draw from them: :mod:`.schedule` (a synchronous run, worked out ahead) 
 
 from __future__ import annotations
 
+import itertools
+from collections.abc import Sequence
 from functools import cached_property
 from typing import Any
 
 import numpy as np
 
 from ...model.clock import NS_PER_S
+from ...model.edges import directed_keys, pair_arrays
+from ...model.graphs import NeighbourLists
 from ...model.links import (
     DELAYS,
     LOSSES,
@@ -178,7 +182,7 @@ class LinkBanks:
     (banks of its streams' draws, :class:`fwat_des.model.streams.StreamBank`) and its outages."""
 
     def __init__(self, sc: Scenario, pairs: Any, samples_per_agent: int, keys=None):
-        """``pairs``: the directed links ``(i, j)``, sorted (:func:`.schedule.directed_pairs`);
+        """``pairs``: the directed links ``(i, j)``, sorted (:func:`directed_pairs`);
         ``keys``: their keys i·n + j, if the caller has them (:class:`LinkIndex`)."""
         self.n_links = L = len(pairs)
         arr = np.asarray(pairs, dtype=np.int64).reshape(L, 2)
@@ -193,6 +197,13 @@ class LinkBanks:
         ]
         self._setup_delays(sc.seed, arr, self._groups(net, 0), samples_per_agent)
         self._setup_losses(sc.seed, arr, self._groups(net, 1), samples_per_agent)
+
+    @property
+    def ideal(self) -> bool:
+        """Whether every message arrives the instant it is sent and none is lost: zero
+        constant delays, no loss model, no outage (the paper's faithful form)."""
+        drawn = self.delay_groups or self.delay_models or self.loss_models or self.outages
+        return not (drawn or self.bern_groups or self.ge_groups or self.delay_const.any())
 
     @cached_property
     def dst(self) -> np.ndarray:
@@ -368,3 +379,43 @@ class LinkBanks:
             on = slice(None) if jammed is None else np.isin(links, jammed)
             lost[np.ix_(during, np.arange(len(links))[on])] = True
         return d, lost
+
+
+# the links of a topology's graphs --------------------------------------------------------
+
+
+def directed_link_keys(topology) -> np.ndarray:
+    """Every directed link of the graphs the schedule uses as its key ``i·n + j``, sorted: the
+    links' numbering. (Sorted and made unique in numpy: a set of 6·10⁵ tuples and its sort took
+    3 s at 10⁵ agents; for one graph, its cached :func:`directed_keys` themselves.)"""
+    n = max(topology.n, 1)
+    graphs = [topology.graphs[g] for g in topology.used_graphs]
+    keys = [directed_keys(edges, n) for edges in graphs if edges]
+    if not keys:
+        return np.zeros(0, dtype=np.int64)
+    return keys[0] if len(keys) == 1 else np.unique(np.concatenate(keys))
+
+
+def directed_pairs(topology) -> np.ndarray:
+    """:func:`directed_link_keys` as rows ``(i, j)`` of an int64 array."""
+    return np.column_stack(pair_arrays(directed_link_keys(topology), max(topology.n, 1)))
+
+
+def neighbour_pairs(adj: Sequence[list[int]]) -> tuple[np.ndarray, np.ndarray]:
+    """The links ``(i, j)`` of neighbour lists, in their order (sender, then neighbour), as
+    the arrays of their senders and receivers (a topology's lists know them:
+    :class:`~fwat_des.model.graphs.NeighbourLists`)."""
+    if isinstance(adj, NeighbourLists):
+        return adj.pairs()
+    deg = degrees(adj)
+    src = np.repeat(np.arange(len(adj), dtype=np.int64), deg)
+    dst = np.fromiter(itertools.chain.from_iterable(adj), dtype=np.int64, count=int(deg.sum()))
+    return src, dst
+
+
+def degrees(adj: Sequence[list[int]]) -> np.ndarray:
+    """Every agent's number of neighbours in neighbour lists (int64; a topology's lists know
+    them without being read)."""
+    if isinstance(adj, NeighbourLists):
+        return adj.degrees()
+    return np.fromiter(map(len, adj), dtype=np.int64, count=len(adj))

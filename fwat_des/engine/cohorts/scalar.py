@@ -78,6 +78,9 @@ class ScalarCohorts(Joining):
             and math.isinf(sc.network.max_age)
         ):
             self._scheduled = scheduled
+            # an ideal network's receivers hold each neighbour's message of the instant at its
+            # phase 2: step_fwat reads it from the senders' payloads, not from held ones
+            scheduled.track_held = not scheduled.ideal
             # this run's step, bound once: no dispatch per instant (mypy refuses assigning
             # to a method, which is what is meant here)
             self.step = self.step_fwat  # type: ignore[method-assign]
@@ -155,8 +158,10 @@ class ScalarCohorts(Joining):
         loops of :meth:`step`, ``FwAT.input`` and ``Simulation.guarded`` fused into one pass per
         phase. A message's payload is e^{s_i} alone (the one number its receivers read of
         it), computed once by its sender as their ``exp(s_j)`` would be; nothing in it can
-        raise; the instant's payloads are stored at once. (``seq`` is not counted: the
-        scheduled network numbers a message by its instant.)"""
+        raise; the instant's payloads are stored at once. On an ideal network (zero delays,
+        no loss, no outage) each receiver holds its neighbours' messages of the instant at
+        phase 2, so it reads them from the senders' payloads themselves. (``seq`` is not
+        counted: the scheduled network numbers a message by its instant.)"""
         sim, law = self.sim, self.law
         adj = sim.topology.neighbours(t)
         dyn = self.dyn
@@ -175,7 +180,10 @@ class ScalarCohorts(Joining):
             es.append(exp(s) if s < EXP_MAX else inf)  # laws.exp, inline
         pay[cur : cur + self.n] = es
         # phase 2: u_i = g Σ (e^{s_i} − e^{s_j}) over the messages held, guards, checks --------
-        held, ins = net.holding(adj, t)
+        if net.ideal:  # (the payloads just sent are the ones held now: read them there)
+            held, ins = es, adj
+        else:
+            held, ins = net.holding(adj, t)
         frozen = t >= law.tf_ns or t >= sim.freeze_ns
         g = 0.0 if frozen else law.gain(t)
         limit = sim.input_limit

@@ -29,21 +29,22 @@ The semantics are :mod:`fwat_des.engine.network`'s, message by message (read its
    message, what is in flight is dropped (``link_down``) or left to arrive.
 4. **end of run** (:meth:`Schedule.finish`): a run that stops early (divergence) never sent the
    block's later messages, and its messages arriving after the stop are in flight.
+
+On an ideal network (zero delays, no loss, no outage: the paper's faithful form) every message
+arrives as it is sent and is delivered, so a block skips the fates, the messages in flight and
+the sorts (:meth:`Schedule._deliver_as_sent`; the same blocks, ``tests/test_engines.py``).
 """
 
 from __future__ import annotations
 
-import itertools
 import math
-from collections.abc import Sequence
 
 import numpy as np
 
 from ...model.clock import to_ns
-from ...model.edges import directed_keys, pair_arrays
-from ...model.graphs import NeighbourLists
+from ...model.edges import pair_arrays
 from ..network import DELIVERED, IN_FLIGHT, LINK_DOWN, LOST, STALE, message_counts
-from .banks import LinkBanks
+from .banks import LinkBanks, degrees, directed_link_keys, neighbour_pairs
 from .network_vec import VectorMessageLog, arrival_order
 
 NEVER = -(2**62)
@@ -81,6 +82,7 @@ class Schedule:
         pairs = np.column_stack(pair_arrays(keys, sc.agents.n))
         self.banks = LinkBanks(sc, pairs, self.instants, keys=keys)
         self.link_id = self.banks.index
+        self.ideal = self.banks.ideal  # (then a block's messages are delivered as sent)
         self.n_links = L = self.banks.n_links
         self.newest_sent = np.full(L, NEVER, dtype=np.int64)  # per link, ever delivered
         self.drop_on_removal = sc.network.on_link_removed == "drop"
@@ -202,6 +204,10 @@ class Schedule:
         t = t0 + h * np.arange(k0, k1, dtype=np.int64)
         carried = self._carry()
         self.block_first_id = self.next_id
+        if self.ideal:
+            self._deliver_as_sent(links, k0, t)
+            self._prepare(carried)
+            return
         self.block_lost = self._send(links, k0, t) if len(links) else None
         ids, arr, sent, link, delivered = self._arrive(self.fl[0] <= int(t[-1]))
         self.verdicts = (ids, arr, delivered)
@@ -210,6 +216,36 @@ class Schedule:
         self._hold_changes(arr[delivered], sent, link, B)
         del ids, arr, sent, link, delivered
         self._prepare(carried)
+
+    def _deliver_as_sent(self, links: np.ndarray, k0: int, t: np.ndarray) -> None:
+        """The block of an ideal network (:attr:`LinkBanks.ideal`): what :meth:`_send`,
+        :meth:`_arrive` and :meth:`_hold_changes` work out for it, without the fates, the
+        messages in flight or the sorts. Each message arrives as it is sent, newer than any
+        before it on its link: it is delivered, and held from its instant's phase 2 (read
+        2·b + 1) until the next instant's."""
+        B, A = len(t), len(links)
+        m = B * A
+        first_id = self.next_id
+        self.next_id += m
+        log = self.log
+        log.count(m, 0)
+        sent = np.repeat(t, A)
+        if log.record:
+            log.new(
+                np.tile(self.banks.src[links], B),
+                np.tile(self.banks.dst[links], B),
+                np.repeat(np.arange(k0, k0 + B, dtype=np.int64), A),
+                sent,
+                sent,
+                np.full(m, IN_FLIGHT, dtype=np.int8),
+            )
+        self.block_lost = np.zeros((B, A), dtype=bool) if A else None
+        self.verdicts = (np.arange(first_id, first_id + m), sent, np.ones(m, dtype=bool))
+        if A:
+            self.newest_sent[links] = t[-1]
+        self.upd_link, self.upd_sent = np.tile(links, B), sent
+        self.upd_end = np.repeat(np.arange(B + 1) * A, 2)[1:-1].tolist()
+        self.applied = 0
 
     def _hold_changes(self, a, s, lk, B: int) -> None:
         """The block's hold changes from its delivered messages (arrivals ``a``, send times
@@ -380,44 +416,7 @@ class InFlight:
         self.m = k
 
 
-def directed_link_keys(topology) -> np.ndarray:
-    """Every directed link of the graphs the schedule uses as its key ``i·n + j``, sorted: the
-    links' numbering. (Sorted and made unique in numpy: a set of 6·10⁵ tuples and its sort took
-    3 s at 10⁵ agents; for one graph, its cached :func:`directed_keys` themselves.)"""
-    n = max(topology.n, 1)
-    graphs = [topology.graphs[g] for g in topology.used_graphs]
-    keys = [directed_keys(edges, n) for edges in graphs if edges]
-    if not keys:
-        return NO_IDS
-    return keys[0] if len(keys) == 1 else np.unique(np.concatenate(keys))
-
-
-def directed_pairs(topology) -> np.ndarray:
-    """:func:`directed_link_keys` as rows ``(i, j)`` of an int64 array."""
-    return np.column_stack(pair_arrays(directed_link_keys(topology), max(topology.n, 1)))
-
-
-def neighbour_pairs(adj: Sequence[list[int]]) -> tuple[np.ndarray, np.ndarray]:
-    """The links ``(i, j)`` of neighbour lists, in their order (sender, then neighbour), as
-    the arrays of their senders and receivers (a topology's lists know them:
-    :class:`~fwat_des.model.graphs.NeighbourLists`)."""
-    if isinstance(adj, NeighbourLists):
-        return adj.pairs()
-    deg = degrees(adj)
-    src = np.repeat(np.arange(len(adj), dtype=np.int64), deg)
-    dst = np.fromiter(itertools.chain.from_iterable(adj), dtype=np.int64, count=int(deg.sum()))
-    return src, dst
-
-
 def verdicts_of(arrived):
     """``(ids, arrivals, delivered)`` of :meth:`Schedule._arrive`'s answer."""
     ids, arr, _sent, _link, delivered = arrived
     return ids, arr, delivered
-
-
-def degrees(adj: Sequence[list[int]]) -> np.ndarray:
-    """Every agent's number of neighbours in neighbour lists (int64; a topology's lists know
-    them without being read)."""
-    if isinstance(adj, NeighbourLists):
-        return adj.degrees()
-    return np.fromiter(map(len, adj), dtype=np.int64, count=len(adj))

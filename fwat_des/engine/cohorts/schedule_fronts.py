@@ -11,7 +11,8 @@ from typing import Any
 
 import numpy as np
 
-from .schedule import NO_IDS, Schedule, neighbour_pairs
+from .banks import neighbour_pairs
+from .schedule import NO_IDS, Schedule
 
 
 class ScheduledNetwork(Schedule):
@@ -23,6 +24,9 @@ class ScheduledNetwork(Schedule):
     def __init__(self, sc, topology, t0_ns: int, h_ns: int, end_ns: int, *, sends: bool):
         super().__init__(sc, topology, t0_ns, h_ns, end_ns, sends=sends)
         self.held: list[Any] = [None] * self.n_links  # per link: the held payload, or None
+        # whether the held payloads are kept (not for a caller that reads them otherwise:
+        # ScalarCohorts.step_fwat on an ideal network)
+        self.track_held = True
         self.held_k: list[int] = [0] * self.n_links  # per link: the held message's send instant
         # the payloads sent at instants pay_base, pay_base + 1, ..., n slots per instant (by
         # sender), kept while a message sent then may still be read; the current instant's
@@ -99,6 +103,8 @@ class ScheduledNetwork(Schedule):
             del self.pay[: (keep - self.pay_base) * n]
             self.pay_base = keep
         self.pay.extend([None] * ((self.k1 - self.k0) * n))
+        if not self.track_held:
+            return
         slots = (uk - self.pay_base) * n + self.banks.src[self.upd_link]
         # (pairs: a slice of them applied in 60 % of the time of two lists read by index)
         self._changes = list(zip(self.upd_link.tolist(), slots.tolist(), strict=True))
@@ -107,6 +113,8 @@ class ScheduledNetwork(Schedule):
 
     def _apply(self, upto: int) -> None:
         held, pay, first = self.held, self.pay, self.applied
+        if not self.track_held:
+            first = upto
         if self.max_age_ns == math.inf:  # (the held messages' ages are never asked)
             for link, slot in self._changes[first:upto]:
                 held[link] = pay[slot]

@@ -37,10 +37,9 @@ import numpy as np
 from ...model.dynamics import SingleIntegratorArrays
 from ...model.laws import exps
 from ...model.streams import StreamBank
-from .banks import bank_block
+from .banks import bank_block, degrees, directed_pairs, neighbour_pairs
 from .base import Joining
 from .network_vec import VectorNetwork
-from .schedule import degrees, directed_pairs, neighbour_pairs
 from .schedule_fronts import ScheduledVectorNetwork
 
 if TYPE_CHECKING:
