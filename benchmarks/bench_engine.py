@@ -119,15 +119,26 @@ def bench_p3(sizes, samples, repeats):
     agent-sample, every n running ``samples`` samples per agent (total cost linear in n means
     flat µs per agent-sample). The sizes from 100 on flat within ±30 % of their median, n = 10
     within 2× of it. Small runs repeat more (up to 10⁶ agent-samples), runs of 10⁷ agent-samples
-    or more once."""
-    per = {}
+    or more once; the small runs' repeats are spread over rounds before, between and after the
+    long ones, so that every size is timed across the same spell of a shared machine (its
+    speed drifts by tens of per cent over the minutes a long run takes)."""
+    scenarios, reps = {}, {}
     for n in sizes:
-        sc = p1_scenario(n, samples, messages=False)
+        scenarios[n] = p1_scenario(n, samples, messages=False)
         fd.simulate(p1_scenario(n, 10, messages=False))  # warm up: first-call imports
         agent_samples = n * samples
-        reps = 1 if agent_samples >= 10**7 else max(repeats, 1_000_000 // agent_samples)
-        e = statistics.median(engine_seconds(sc) for _ in range(min(25, reps)))
-        per[n] = 1e6 * e / agent_samples
+        reps[n] = 1 if agent_samples >= 10**7 else min(25, max(repeats, 10**6 // agent_samples))
+    long = [n for n in sizes if n * samples >= 10**7]
+    rounds = len(long) + 1
+    seconds: dict[int, list[float]] = {n: [] for n in sizes}
+    for r in range(rounds):
+        for n in sizes:
+            if n not in long:  # (this round's share of its repeats)
+                k = reps[n] * (r + 1) // rounds - reps[n] * r // rounds
+                seconds[n] += [engine_seconds(scenarios[n]) for _ in range(k)]
+        if r < len(long):
+            seconds[long[r]].append(engine_seconds(scenarios[long[r]]))
+    per = {n: 1e6 * statistics.median(seconds[n]) / (n * samples) for n in sizes}
     large = [v for n, v in per.items() if n >= 100]
     mid = statistics.median(large)
     spread = max(max(large) / mid - 1, 1 - min(large) / mid)
