@@ -229,8 +229,10 @@ class Cohorts(Joining):
         hood = self.hood(t)
         g = hood.of(M)
         m, k = len(M), hood.dmax
+        # (everyone: a slice, not an index array — the same elements, cheaper to take)
+        at = slice(None) if M is self._everyone else M
         xt = self.dyn.values(t)
-        xi = xt[M]
+        xi = xt[at]
         # phase 1: sense ---------------------------------------------------------------
         if self.by_messages:
             net.deliver(t, inclusive=False)
@@ -245,8 +247,8 @@ class Cohorts(Joining):
         # phase 1: send ----------------------------------------------------------------
         if self.sends and len(g.send_row):
             e = es if es is not None else np.zeros(m)
-            net.broadcast_from(g.send_row, g.send_link, self.seq[M], t, (xi, e))
-        self.seq[M] += 1
+            net.broadcast_from(g.send_row, g.send_link, self.seq[at], t, (xi, e))
+        self.seq[at] += 1
         # phase 2: read what is held, compute, hold ---------------------------------------
         if law.sends and k:
             net.deliver(t, inclusive=True)
@@ -255,11 +257,12 @@ class Cohorts(Joining):
         else:
             rok, esj = np.zeros((m, 0), dtype=bool), np.zeros((m, 0))
         u = self.guarded(t, law.inputs(t, s, es, count, rok, esj))
-        good = np.isfinite(u) & np.isfinite(xi) & (np.abs(xi) <= sim.blowup)
+        # (blowup is finite: NaN and ±inf states fail |x| ≤ blowup too)
+        good = np.isfinite(u) & (np.abs(xi) <= sim.blowup)
         if not good.all():
             b = int(np.argmin(good))
             i = int(M[b])
             sim.diverge_agent(t, i, float(xi[b]), float(u[b]), self.dyn.u[i], int(self.dyn.t[i]))
-            M, u, xi = M[good], u[good], xi[good]
-        self.max_abs[M] = np.maximum(self.max_abs[M], np.abs(u))
-        self.dyn.commit_many(M, t, xi, u)
+            at, u, xi = M[good], u[good], xi[good]
+        self.max_abs[at] = np.maximum(self.max_abs[at], np.abs(u))
+        self.dyn.commit_many(at, t, xi, u)
