@@ -81,8 +81,11 @@ class SingleIntegratorArrays(_SingleIntegratorColumns):
     def values(self, t_ns: int) -> np.ndarray:
         return self.x + self.u * ((t_ns - self.t) / NS_PER_S)
 
-    def commit_many(self, agents: np.ndarray, t_ns: int, x: np.ndarray, u: np.ndarray) -> None:
-        """Agents ``agents`` are at ``x`` at ``t_ns`` (from :meth:`values`) and hold ``u``."""
+    def commit_many(
+        self, agents: np.ndarray | slice, t_ns: int, x: np.ndarray, u: np.ndarray
+    ) -> None:
+        """Agents ``agents`` (indices, or a slice) are at ``x`` at ``t_ns`` (from
+        :meth:`values`) and hold ``u``."""
         self.x[agents] = x
         self.t[agents] = t_ns
         self.u[agents] = u
