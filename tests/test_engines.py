@@ -97,6 +97,14 @@ CASES: dict[str, dict[str, Any]] = {
         "protocol": {"law": "pal", "eta": 1.0},
     },
     "local-noise": {"sensing": {"mode": "local", "noise": 0.01}, "time": {"tf": 1.0}},
+    # an ideal network (zero delay, no loss): its blocks are delivered as sent, read through
+    # the held payloads by the scalar engine's general step
+    "ideal-messages-sensing-noise-pal": {
+        "sensing": {"mode": "messages", "noise": 0.01},
+        "protocol": {"law": "pal", "eta": 1.0},
+        "time": {"tf": 1.0},
+    },
+    "ideal-max-age": {"network": {"max_age": 0.004}, "time": {"tf": 1.0}},
     "pt-linear": {"protocol": {"law": "pt-linear", "kappa": 2.0}, "time": {"tf": 1.0}},
     "linear-constant-delay-loss": {
         "protocol": {"law": "linear", "k": 2.0},
@@ -215,7 +223,10 @@ def test_the_cases_run_both_of_the_scalar_engines_steps():
 
 
 @pytest.mark.parametrize("engine", ["scalar", "vector"])
-@pytest.mark.parametrize("case", ["example1-ideal", "diverges", "ideal-no-log-short-blocks"])
+@pytest.mark.parametrize(
+    "case",
+    ["example1-ideal", "diverges", "ideal-no-log-short-blocks", "ideal-messages-sensing-noise-pal"],
+)
 def test_an_ideal_networks_blocks_are_the_general_ones(monkeypatch, engine, case):
     """With zero delays, no loss and no outage a block's messages are delivered as they are
     sent (``Schedule._deliver_as_sent``, no fates, no messages in flight): each block's hold
@@ -223,7 +234,8 @@ def test_an_ideal_networks_blocks_are_the_general_ones(monkeypatch, engine, case
     general block (``_send``, ``_arrive``, ``_hold_changes``) on the same run, where the
     scalar engine's ``step_fwat`` reads the held payloads, not the senders' own — through
     topology switches that drop (Example 1), a divergence that unsends a block's last
-    instants, and one-instant blocks without a message table."""
+    instants, one-instant blocks without a message table, and sensing by messages (both
+    phases' reads through the held payloads, on either block)."""
     from fwat_des.engine.cohorts.banks import LinkBanks
 
     sc = make_scenario(
