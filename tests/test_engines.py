@@ -245,10 +245,10 @@ def test_an_ideal_networks_blocks_are_the_general_ones(monkeypatch, engine, case
         monkeypatch.setattr(schedule.Schedule, "BLOCK_MESSAGES", 1)
         monkeypatch.setattr(schedule.Schedule, "BLOCK_MESSAGES_MAX", 1)
     runs: dict[bool, tuple[list[Any], fd.Result]] = {}
-    prepare = schedule.Schedule._block
+    block = schedule.Schedule._block
 
     def spy(self):
-        prepare(self)
+        block(self)
         ends = [0, *self.upd_end]
         by_read = [
             sorted(zip(self.upd_link[a:b].tolist(), self.upd_sent[a:b].tolist(), strict=True))

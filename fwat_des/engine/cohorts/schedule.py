@@ -231,14 +231,7 @@ class Schedule:
         log.count(m, 0)
         sent = np.repeat(t, A)
         if log.record:
-            log.new(
-                np.tile(self.banks.src[links], B),
-                np.tile(self.banks.dst[links], B),
-                np.repeat(np.arange(k0, k0 + B, dtype=np.int64), A),
-                sent,
-                sent,
-                np.full(m, IN_FLIGHT, dtype=np.int8),
-            )
+            self._log_rows(links, k0, t, sent, sent, np.full(m, IN_FLIGHT, dtype=np.int8))
         self.block_lost = np.zeros((B, A), dtype=bool) if A else None
         self.verdicts = (np.arange(first_id, first_id + m), sent, np.ones(m, dtype=bool))
         if A:
@@ -296,14 +289,8 @@ class Schedule:
         n_lost = int(np.count_nonzero(lost))
         log.count(m, n_lost)
         if log.record:
-            log.new(
-                np.tile(self.banks.src[links], B),
-                np.tile(self.banks.dst[links], B),
-                np.repeat(np.arange(k0, k0 + B, dtype=np.int64), A),
-                np.repeat(t, A),
-                arrives.ravel(),
-                np.where(lost.ravel(), np.int8(LOST), np.int8(IN_FLIGHT)),
-            )
+            status = np.where(lost.ravel(), np.int8(LOST), np.int8(IN_FLIGHT))
+            self._log_rows(links, k0, t, np.repeat(t, A), arrives.ravel(), status)
         # the messages not lost written after those in flight, a column at a time (at 10⁵
         # agents a block's full-size temporaries were the run's peak of memory)
         sent = ~lost.ravel()
@@ -322,6 +309,19 @@ class Schedule:
             del at, on
         np.add(kept, first_id, out=ids)
         return lost
+
+    def _log_rows(self, links, k0: int, t, sent, arrives, status) -> None:
+        """The message log's rows of a block's messages on ``links`` at instants ``t``, in
+        send order (instant, sender, neighbour): their send and arrival times, statuses."""
+        B, A = len(t), len(links)
+        self.log.new(
+            np.tile(self.banks.src[links], B),
+            np.tile(self.banks.dst[links], B),
+            np.repeat(np.arange(k0, k0 + B, dtype=np.int64), A),
+            sent,
+            arrives,
+            status,
+        )
 
     def _unsend(self, k: int) -> None:
         """The block's messages from instant ``k`` on were never sent (the run stopped)."""

@@ -112,9 +112,10 @@ class ScheduledNetwork(Schedule):
             self._uk = uk.tolist()
 
     def _apply(self, upto: int) -> None:
-        held, pay, first = self.held, self.pay, self.applied
         if not self.track_held:
-            first = upto
+            self.applied = upto
+            return
+        held, pay, first = self.held, self.pay, self.applied
         if self.max_age_ns == math.inf:  # (the held messages' ages are never asked)
             for link, slot in self._changes[first:upto]:
                 held[link] = pay[slot]
