@@ -11,6 +11,7 @@ from conftest import BASE, make_scenario
 
 import fwat_des as fd
 from fwat_des.engine.clocks import sample_times
+from fwat_des.engine.cohorts.banks import directed_link_keys
 from fwat_des.engine.network import Network
 from fwat_des.engine.simulation import Simulation
 from fwat_des.model import streams as streams_module
@@ -158,6 +159,37 @@ def test_seed_words_are_numpys_seed_sequence_state(seed):
     for i in range(4):
         ref = np.random.SeedSequence(seed, spawn_key=(KINDS["noise"], i))
         np.testing.assert_array_equal(one[i], ref.generate_state(4, np.uint64))
+
+
+@pytest.mark.parametrize("kind", ["delay", "loss"])
+def test_link_streams_hand_out_each_links_own_stream(kind):
+    """The agents engine's links seeded together: each generator draws what ``stream`` of
+    its link draws, for a link among the keys and outside them; nothing is seeded before
+    the first link asks."""
+    n, seed = 50, 2**40 + 3
+    pairs = [(0, 1), (1, 0), (3, 49), (49, 3), (7, 8), (8, 7)]
+    keys = np.array(sorted(i * n + j for i, j in pairs), dtype=np.int64)
+    banked = streams_module.LinkStreams(seed, kind, keys, n)
+    assert banked._words is None
+    for i, j in [*pairs, (2, 5), (49, 48)]:  # (the last two: not among the keys)
+        got = banked.get(i, j).random(7)
+        np.testing.assert_array_equal(got, stream(seed, kind, i, j).random(7))
+    assert banked._words is not None and len(banked._words) == len(keys)
+
+
+def test_a_networks_links_draw_the_same_fates_seeded_together_or_one_by_one():
+    sc = make_scenario(
+        network={
+            "delay": {"model": "uniform", "low": 0.0, "high": 0.002},
+            "loss": {"model": "bernoulli", "p": 0.3},
+        }
+    )
+    topology = Simulation(sc).topology
+    together, alone = Network(sc, directed_link_keys(topology)), Network(sc)
+    assert together.streams is not None and alone.streams is None
+    for i, j in [(0, 1), (1, 0), (2, 3), (3, 2)]:
+        a, b = together.link(i, j), alone.link(i, j)
+        assert [a.fate() for _ in range(300)] == [b.fate() for _ in range(300)]
 
 
 @pytest.mark.parametrize("chunk", [None, 5])

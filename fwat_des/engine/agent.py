@@ -118,7 +118,7 @@ class Agent(SampledAgent):
             held = self.network.held_all(i, nbrs, t, inclusive=False)
             rel = [msg[1] - xi for msg in held]
         else:
-            rel = [value(j, t) - xi for j in nbrs]
+            rel = [xj - xi for xj in self.dynamics.values(nbrs, t)]
         if self.noise_draws is not None:
             rel = self.noisy(rel)
         s = 0.0

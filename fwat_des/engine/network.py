@@ -40,6 +40,7 @@ import pandas as pd
 
 from ..model.clock import NS_PER_S, to_ns
 from ..model.links import make_link_model
+from ..model.streams import LinkStreams
 from ..scenario.schema import Scenario
 
 STATUSES = ("delivered", "lost", "stale", "link_down", "in_flight")
@@ -132,6 +133,9 @@ def outages_ns(sc: Scenario) -> dict[tuple[int, int] | None, list[tuple[int, int
 #: messages whose fates (delay, loss) a link draws at a time
 FATE_BLOCK = 256
 
+#: a link's ``due`` with nothing in flight: later than any instant of a run
+NOTHING_DUE = 2**62
+
 
 class Link:
     """One directed link src → dst: its models, its messages in flight, the held message."""
@@ -145,6 +149,7 @@ class Link:
         "fates",
         "next_fate",
         "pending",
+        "due",
         "held_sent",
         "held",
         "newest_sent",
@@ -159,6 +164,7 @@ class Link:
         self.fates = array("q")  # the next messages' fates (:meth:`fate`), from next_fate on
         self.next_fate = 0
         self.pending: list[tuple[int, int, Any, int]] = []  # (arrives, sent, payload, id)
+        self.due = NOTHING_DUE  # the first pending message's arrival (a read's one test)
         self.held: Any = None  # payload of the held (newest delivered) message, or None
         self.held_sent = 0
         self.newest_sent = -(2**62)  # send time of the newest message ever delivered
@@ -176,41 +182,57 @@ class Link:
         return self.fates[k]
 
     def deliver_until(self, t_ns: int, log: MessageLog, *, inclusive: bool = True) -> None:
-        """Process, in arrival order, the messages arriving before (or at) ``t_ns``.
-
-        ``pending`` is kept sorted by (arrival, send time), so the due messages are a prefix.
-        """
-        pending = self.pending
+        """Process, in arrival order, the messages arriving before (or at) ``t_ns``: a prefix
+        of ``pending``."""
         limit = t_ns if inclusive else t_ns - 1
-        if not pending or pending[0][0] > limit:
+        if self.due > limit:
             return
+        pending = self.pending
         if pending[-1][0] <= limit:
             due, self.pending = pending, []
+            self.due = NOTHING_DUE
         else:
             k = 1
             while pending[k][0] <= limit:
                 k += 1
             due, self.pending = pending[:k], pending[k:]
-        counts, rows = log.counts, log.rows
+            self.due = pending[k][0]
+        rows, delivered = log.rows, 0
         for _arrives, sent, payload, msg_id in due:
             if sent > self.newest_sent:
                 self.newest_sent = sent
                 self.held_sent = sent
                 self.held = payload
                 new = DELIVERED
+                delivered += 1
             else:
                 new = STALE
-            counts[IN_FLIGHT] -= 1  # MessageLog.set_status, inline: once per message
-            counts[new] += 1
             if msg_id >= 0:
                 rows[msg_id] = new
+        counts, arrived = log.counts, len(due)  # MessageLog.set_status of each, counted once
+        counts[IN_FLIGHT] -= arrived
+        counts[DELIVERED] += delivered
+        counts[STALE] += arrived - delivered
+
+    def drop_pending(self) -> list[tuple[int, int, Any, int]]:
+        """Forget the messages in flight (the link is down); returns them."""
+        dropped, self.pending, self.due = self.pending, [], NOTHING_DUE
+        return dropped
 
 
 class Network:
     """All directed links of the scenario, created on first use."""
 
-    def __init__(self, sc: Scenario):
+    def __init__(self, sc: Scenario, link_keys: np.ndarray | None = None):
+        """``link_keys``: the run's directed links as sorted keys ``i·n + j``
+        (:func:`~fwat_des.engine.cohorts.banks.directed_link_keys`), whose streams are then
+        seeded together (:class:`~fwat_des.model.streams.LinkStreams`)."""
         self.seed = sc.seed
+        self.streams = (
+            None
+            if link_keys is None
+            else {k: LinkStreams(sc.seed, k, link_keys, sc.agents.n) for k in ("delay", "loss")}
+        )
         self.net = sc.network
         self.overrides = {(lk.src, lk.dst): lk for lk in sc.network.links}
         self.drop_on_removal = sc.network.on_link_removed == "drop"
@@ -221,36 +243,37 @@ class Network:
         # when nothing reads a link between the two phases of an instant (module docstring)
         self.deliver_at_send = sc.sensing.mode != "messages"
         self.links: dict[tuple[int, int], Link] = {}
-        # inbox[i][j] is the link j → i
-        self.inbox: list[dict[int, Link]] = [{} for _ in range(sc.agents.n)]
-        # _out[i]: (the neighbour list i last broadcast to, its links i → j in that order)
+        # _out[i]: (the neighbour list i last broadcast to, its links i → j in that order);
+        # _in[i]: (the neighbour list i last read from, its links j → i in that order)
         self._out: list[tuple[list[int], list[Link]] | None] = [None] * sc.agents.n
+        self._in: list[tuple[list[int], list[Link]] | None] = [None] * sc.agents.n
 
     def link(self, src: int, dst: int) -> Link:
         link = self.links.get((src, dst))
         if link is None:
             dspec, lspec = link_specs(self.net, self.overrides.get((src, dst)))
-            delay = make_link_model("delay", dspec, self.seed, src, dst)
-            loss = make_link_model("loss", lspec, self.seed, src, dst)
+            streams = self.streams or {}
+            delay = make_link_model("delay", dspec, self.seed, src, dst, streams.get("delay"))
+            loss = make_link_model("loss", lspec, self.seed, src, dst, streams.get("loss"))
             jams = self.outages.get(None, []) + self.outages.get((src, dst), [])
             link = Link(src, dst, delay, loss, jams)
             self.links[(src, dst)] = link
-            self.inbox[dst][src] = link
         return link
 
     def broadcast(self, src: int, dsts: list[int], seq: int, t_ns: int, payload: Any) -> None:
         """Agent ``src`` sends ``payload`` to each of its current neighbours ``dsts``, in order:
         each message's fate is drawn, it is logged, and unless lost it joins its link's
-        ``pending`` list, sorted by (arrival, send time)."""
+        ``pending`` list."""
         # the links of one neighbour list, found once: topology keeps one list per graph
         out = self._out[src]
         if out is None or out[0] is not dsts:
-            out = (dsts, [self.links.get((src, d)) or self.link(src, d) for d in dsts])
+            out = (dsts, [self.link(src, d) for d in dsts])
             self._out[src] = out
         log = self.log
         counts, rows = log.counts, log.rows if log.record else None
         at_send = self.deliver_at_send
         log.sent += len(dsts)
+        in_flight = 0  # (counted here, added once)
         for link in out[1]:
             k = link.next_fate  # link.fate(), inline
             fates = link.fates
@@ -259,8 +282,11 @@ class Network:
             else:
                 link.next_fate = k + 1
                 fate = fates[k]
+            if fate > 0 and not link.outages:  # (the usual message: none of the cases below)
+                status = IN_FLIGHT
+                arrives = t_ns + fate
             # the fate is drawn even in an outage: the streams never shift
-            if fate < 0 or (link.outages and any(a <= t_ns < b for a, b in link.outages)):
+            elif fate < 0 or (link.outages and any(a <= t_ns < b for a, b in link.outages)):
                 status = LOST
                 arrives = t_ns + (~fate if fate < 0 else fate)
             elif fate == 0 and at_send and not link.pending:
@@ -271,19 +297,27 @@ class Network:
             else:
                 status = IN_FLIGHT
                 arrives = t_ns + fate
-            counts[status] += 1
+            msg_id = -1
             if rows is not None:  # the log's row; the status is its last field
                 rows.extend((src, link.dst, seq, t_ns, arrives, status))
+                msg_id = len(rows) - 1
             if status != IN_FLIGHT:
+                counts[status] += 1
                 continue
-            msg = (arrives, t_ns, payload, len(rows) - 1 if rows is not None else -1)
+            in_flight += 1
+            msg = (arrives, t_ns, payload, msg_id)
             pending = link.pending
-            # sends on a link are strictly increasing in time, so a message arriving no
-            # earlier than the last goes last
-            if not pending or pending[-1][0] <= arrives:
+            # pending is kept sorted by (arrival, send time); sends on a link are strictly
+            # increasing in time, so a message arriving no earlier than the last goes last
+            if not pending:
+                pending.append(msg)
+                link.due = arrives
+            elif pending[-1][0] <= arrives:
                 pending.append(msg)
             else:
                 insort(pending, msg, key=_arrival_order)
+                link.due = pending[0][0]
+        counts[IN_FLIGHT] += in_flight
 
     def broadcast_many(self, srcs, adj, seq, t_ns: int, payloads) -> None:
         """:meth:`broadcast` of each of ``srcs`` with neighbours, in order: ``adj[i]``,
@@ -299,19 +333,21 @@ class Network:
             [p[field] for p in self.held_all(i, adj[i], t_ns, inclusive=inclusive)] for i in dsts
         ]
 
-    def held_all(self, dst: int, srcs, t_ns: int, *, inclusive: bool = True) -> list[Any]:
+    def held_all(self, dst: int, srcs: list[int], t_ns: int, *, inclusive: bool = True) -> list:
         """The payloads ``dst`` holds from each of ``srcs`` at ``t_ns``, in order, skipping
         those it holds none from (never heard, or heard longer ago than ``max_age``)."""
-        inbox, max_age = self.inbox[dst], self.max_age_ns
+        # the links of one neighbour list, found once (made if none was sent on yet: a link
+        # draws nothing until it sends, so making it early changes no number)
+        got = self._in[dst]
+        if got is None or got[0] is not srcs:
+            got = (srcs, [self.link(src, dst) for src in srcs])
+            self._in[dst] = got
         limit = t_ns if inclusive else t_ns - 1
+        max_age, log = self.max_age_ns, self.log
         out = []
-        for src in srcs:
-            link = inbox.get(src)
-            if link is None:
-                continue
-            pending = link.pending
-            if pending and pending[0][0] <= limit:
-                link.deliver_until(t_ns, self.log, inclusive=inclusive)
+        for link in got[1]:
+            if link.due <= limit:
+                link.deliver_until(limit, log)
             held = link.held
             if held is not None and t_ns - link.held_sent <= max_age:
                 out.append(held)
@@ -330,9 +366,8 @@ class Network:
             link.deliver_until(t_ns, self.log, inclusive=False)
             link.held = None  # the receiver forgets its neighbour's message
             if self.drop_on_removal and link.pending:
-                for _a, _s, _p, msg_id in link.pending:
+                for _a, _s, _p, msg_id in link.drop_pending():
                     self.log.set_status(msg_id, IN_FLIGHT, LINK_DOWN)
-                link.pending = []
 
     def finish(self, t_ns: int) -> None:
         """Deliver what arrives by ``t_ns``; whatever is still travelling stays in flight."""

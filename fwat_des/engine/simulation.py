@@ -76,6 +76,7 @@ from .agent import Agent, SampledAgent, SecondOrderAgent
 from .clocks import Clocks
 from .cohorts import scalar
 from .cohorts import vector as cohort
+from .cohorts.banks import directed_link_keys
 from .cohorts.base import CohortAgent
 from .cohorts.network_async import WindowNetwork
 from .cohorts.network_vec import VectorNetwork
@@ -149,7 +150,7 @@ class Simulation:
             self.dynamics = self.cohorts.dynamics(initial_states_of(sc), self.t0_ns)
             self.agents = [CohortAgent(self, i) for i in range(sc.agents.n)]
         else:
-            self.network = Network(sc)
+            self.network = Network(sc, directed_link_keys(self.topology))
             self.dynamics = make_dynamics(sc, initial_states_of(sc), self.t0_ns)
             agent_class: type[SampledAgent] = Agent if self.law.order == 1 else SecondOrderAgent
             self.agents = [agent_class(self, i) for i in range(sc.agents.n)]

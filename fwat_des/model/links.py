@@ -28,7 +28,7 @@ from .link_scipy import ScipyDelay
 from .link_trace import TraceDelay, TraceLoss
 from .params import Duration, NonNegFloat, Params, PosDuration, Probability
 from .plugins import PluginError, Registry
-from .streams import BufferedDraws, stream
+from .streams import BufferedDraws, LinkStreams, stream
 
 
 class ConstantParams(Params):
@@ -235,11 +235,16 @@ def register_loss_model(cls: S | None = None, *, replace: bool = False) -> Any:
     return add if cls is None else add(cls)
 
 
-def make_link_model(kind: str, spec: Any, seed: int, src: int, dst: int) -> Any:
+def make_link_model(
+    kind: str, spec: Any, seed: int, src: int, dst: int, streams: LinkStreams | None = None
+) -> Any:
     """The model of ``spec`` (a scenario's delay or loss table) for link ``src`` → ``dst``,
-    drawing from the link's own stream."""
+    drawing from the link's own stream (from ``streams``, the run's links' streams of this
+    kind seeded together, if given: the same stream)."""
     cls = (DELAYS if kind == "delay" else LOSSES)[spec.model]
-    rng = stream(seed, kind, src, dst) if cls.uses_rng else None
+    rng = None
+    if cls.uses_rng:
+        rng = stream(seed, kind, src, dst) if streams is None else streams.get(src, dst)
     return cls(spec.params(), rng, link=(src, dst))
 
 

@@ -182,6 +182,32 @@ def streams(seed: int, kind: str, ids) -> list[np.random.Generator]:
     return [_generator(w) for w in seed_words(seed, kind, ids)]
 
 
+class LinkStreams:
+    """``stream(seed, kind, i, j)`` for each directed link of ``keys`` (the sorted keys
+    ``i·n + j`` of a run's links), handed out one link at a time — for links made on first
+    use (the agents engine's, :class:`fwat_des.engine.network.Network`) — and seeded together
+    when the first is asked for: ≈ 4 µs a generator against ≈ 50 for :func:`stream`'s own
+    SeedSequence and PCG64 (0.6 s of the 12 000 streams of a 1000-agent 6-regular network).
+    A link outside ``keys`` gets :func:`stream`'s generator: the same numbers either way."""
+
+    __slots__ = ("seed", "kind", "keys", "n", "_words")
+
+    def __init__(self, seed: int, kind: str, keys: np.ndarray, n: int):
+        self.seed, self.kind, self.n = seed, kind, max(int(n), 1)
+        self.keys = keys
+        self._words: np.ndarray | None = None
+
+    def get(self, i: int, j: int) -> np.random.Generator:
+        keys, key = self.keys, i * self.n + j
+        row = int(np.searchsorted(keys, key))
+        if row == len(keys) or keys[row] != key:
+            return stream(self.seed, self.kind, i, j)
+        if self._words is None:
+            pairs = np.column_stack([keys // self.n, keys % self.n])
+            self._words = seed_words(self.seed, self.kind, pairs)
+        return _generator(self._words[row])
+
+
 #: from this many rows on, a bank of uniform draws steps the streams itself (PCG64Rows, about
 #: 15 numpy operations a value over every row) rather than through a Generator per row (5 µs
 #: and 776 bytes each to create, a Python call a row at every refill). Measured here, a

@@ -35,6 +35,7 @@ from ...model.dynamics import SingleIntegrator
 from ...model.laws import EXP_MAX, FwAT
 from ..agent import noise_draws
 from ..network import Network
+from .banks import directed_link_keys
 from .base import Joining
 from .schedule_fronts import ScheduledNetwork
 
@@ -63,7 +64,7 @@ class ScalarCohorts(Joining):
             )
             self.network = scheduled
         else:
-            self.network = Network(sc)
+            self.network = Network(sc, directed_link_keys(sim.topology))
         self.noise = sc.sensing.noise
         self.noise_draws = [noise_draws(sc, i) for i in range(n)] if self.noise > 0 else None
         self.seq = [0] * n
