@@ -56,7 +56,12 @@ DELIVERED, LOST, STALE, LINK_DOWN, IN_FLIGHT = range(5)
 class MessageLog:
     """Every message sent, as rows ``(src, dst, seq, sent_at, arrives_at, status)`` of one flat
     integer array; or, with ``record=False``, only the counts. A message's id is the index of
-    its status in ``rows``: its status changes in place."""
+    its status in ``rows``: its status changes in place.
+
+    Counted as they happen: the messages sent, lost, stale and dropped with their link (the
+    rare fates); the delivered and those in flight are worked out when the run ends
+    (:meth:`Network.counts`: every message is one of the five), so that a delivery — the
+    usual fate, at almost every read — counts nothing."""
 
     WIDTH = 6
 
@@ -66,8 +71,8 @@ class MessageLog:
         self.sent = 0
         self.rows = array("q")
 
-    def set_status(self, msg_id: int, old: int, new: int) -> None:
-        self.counts[old] -= 1
+    def set_status(self, msg_id: int, new: int) -> None:
+        """A message in flight gets the status ``new`` (stale or link_down)."""
         self.counts[new] += 1
         if msg_id >= 0:
             self.rows[msg_id] = new
@@ -197,22 +202,16 @@ class Link:
                 k += 1
             due, self.pending = pending[:k], pending[k:]
             self.due = pending[k][0]
-        rows, delivered = log.rows, 0
+        rows = log.rows
         for _arrives, sent, payload, msg_id in due:
             if sent > self.newest_sent:
                 self.newest_sent = sent
                 self.held_sent = sent
                 self.held = payload
-                new = DELIVERED
-                delivered += 1
+                if msg_id >= 0:
+                    rows[msg_id] = DELIVERED
             else:
-                new = STALE
-            if msg_id >= 0:
-                rows[msg_id] = new
-        counts, arrived = log.counts, len(due)  # MessageLog.set_status of each, counted once
-        counts[IN_FLIGHT] -= arrived
-        counts[DELIVERED] += delivered
-        counts[STALE] += arrived - delivered
+                log.set_status(msg_id, STALE)
 
     def drop_pending(self) -> list[tuple[int, int, Any, int]]:
         """Forget the messages in flight (the link is down); returns them."""
@@ -273,7 +272,6 @@ class Network:
         counts, rows = log.counts, log.rows if log.record else None
         at_send = self.deliver_at_send
         log.sent += len(dsts)
-        in_flight = 0  # (counted here, added once)
         for link in out[1]:
             k = link.next_fate  # link.fate(), inline
             fates = link.fates
@@ -301,10 +299,10 @@ class Network:
             if rows is not None:  # the log's row; the status is its last field
                 rows.extend((src, link.dst, seq, t_ns, arrives, status))
                 msg_id = len(rows) - 1
+            if status == LOST:
+                counts[LOST] += 1
             if status != IN_FLIGHT:
-                counts[status] += 1
                 continue
-            in_flight += 1
             msg = (arrives, t_ns, payload, msg_id)
             pending = link.pending
             # pending is kept sorted by (arrival, send time); sends on a link are strictly
@@ -317,7 +315,6 @@ class Network:
             else:
                 insort(pending, msg, key=_arrival_order)
                 link.due = pending[0][0]
-        counts[IN_FLIGHT] += in_flight
 
     def broadcast_many(self, srcs, adj, seq, t_ns: int, payloads) -> None:
         """:meth:`broadcast` of each of ``srcs`` with neighbours, in order: ``adj[i]``,
@@ -367,7 +364,7 @@ class Network:
             link.held = None  # the receiver forgets its neighbour's message
             if self.drop_on_removal and link.pending:
                 for _a, _s, _p, msg_id in link.drop_pending():
-                    self.log.set_status(msg_id, IN_FLIGHT, LINK_DOWN)
+                    self.log.set_status(msg_id, LINK_DOWN)
 
     def finish(self, t_ns: int) -> None:
         """Deliver what arrives by ``t_ns``; whatever is still travelling stays in flight."""
@@ -375,7 +372,13 @@ class Network:
             link.deliver_until(t_ns, self.log, inclusive=True)
 
     def counts(self) -> dict[str, int]:
-        return message_counts(self.log)
+        """The message metrics, after :meth:`finish`: what is still pending is in flight, and
+        every other message not lost, stale or dropped was delivered."""
+        log = self.log
+        c = log.counts
+        c[IN_FLIGHT] = sum(len(link.pending) for link in self.links.values())
+        c[DELIVERED] = log.sent - c[LOST] - c[STALE] - c[LINK_DOWN] - c[IN_FLIGHT]
+        return message_counts(log)
 
 
 def message_counts(log) -> dict[str, int]:
