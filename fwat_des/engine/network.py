@@ -7,16 +7,17 @@ The life of one message, all in this file:
    losses) and a loss decision (Gilbert–Elliott advances once per message). A message sent
    in one of the link's *outages* (``network.outages``, ``network.links.*.outages``: a loss
    burst with p = 1) is lost whatever the draw. A lost message is logged ``lost``; otherwise
-   it goes into the link's ``pending`` list stamped with ``arrives_at = sent_at + delay`` —
-   data, not a SimPy event.
-2. **arrival** is processed lazily, in arrival order, whenever the receiver reads the link
-   (:meth:`Link.deliver_until`), when the link is removed, or when the run ends. A message
-   newer (by send time) than everything delivered before on this link becomes the held one
+   it joins its receiver's queue of arrivals (:class:`Arrivals`, a heap by arrival, then send
+   time) stamped with ``arrives_at = sent_at + delay`` — data, not a SimPy event.
+2. **arrival** is processed lazily, in arrival order, whenever the receiver reads its
+   neighbours (:meth:`Arrivals.deliver_until`: every arrival due at the receiver then, on any
+   of its links), when a link is removed, or when the run ends. A message newer (by send
+   time) than everything delivered before on its link becomes the link's held one
    (``delivered``); an older one is discarded (``stale``).
 3. **link removed** while the message is in flight (:meth:`Network.remove_edge`): arrivals
    before the removal instant are delivered first, the receiver forgets the held message, and
-   what is still in flight is dropped (``link_down``) or, with ``on_link_removed = "deliver"``,
-   left to arrive.
+   what is still in flight on the link is dropped (``link_down``) or, with
+   ``on_link_removed = "deliver"``, left to arrive.
 4. **end of run** (:meth:`Network.finish`): arrivals up to the stop time are delivered; the
    rest are ``in_flight``.
 
@@ -25,14 +26,14 @@ Timing of same-instant messages: a message arriving exactly at a sample instant 
 in phase 2): phase-1 reads see arrivals strictly before now, phase-2 reads arrivals up to now.
 Only sensing by messages reads in phase 1; otherwise a zero-delay message on a link with
 nothing in flight is delivered as it is sent — the same held message, status and time, without
-a trip through ``pending`` (the ideal network of the paper's examples).
+a trip through the queue (the ideal network of the paper's examples).
 """
 
 from __future__ import annotations
 
 import math
 from array import array
-from bisect import insort
+from heapq import heapify, heappop, heappush
 from typing import Any
 
 import numpy as np
@@ -111,10 +112,6 @@ def message_frame(src, dst, seq, sent_at, arrives_at, status) -> pd.DataFrame:
 # links
 
 
-def _arrival_order(m: tuple) -> tuple[int, int]:
-    return m[0], m[1]
-
-
 def link_specs(net, override) -> tuple[Any, Any]:
     """A directed link's (delay, loss) specs: its ``[[network.links]]`` override's, else the
     ``[network]`` defaults."""
@@ -138,12 +135,33 @@ def outages_ns(sc: Scenario) -> dict[tuple[int, int] | None, list[tuple[int, int
 #: messages whose fates (delay, loss) a link draws at a time
 FATE_BLOCK = 256
 
-#: a link's ``due`` with nothing in flight: later than any instant of a run
-NOTHING_DUE = 2**62
+
+class Arrivals(list):
+    """One receiver's messages in flight, on all its links: a heap of
+    ``(arrives, sent, src, link, payload, id)`` by arrival, then send time, then sender (on
+    one link, sends are strictly increasing in time: no two of its messages tie, and the
+    sender orders those of different links, so the tuples never compare further)."""
+
+    __slots__ = ()
+
+    def deliver_until(self, limit: int, log: MessageLog) -> None:
+        """Process, in arrival order, the messages arriving by ``limit`` (inclusive)."""
+        rows = log.rows
+        while self and self[0][0] <= limit:
+            _arrives, sent, _src, link, payload, msg_id = heappop(self)
+            link.in_flight -= 1
+            if sent > link.newest_sent:
+                link.newest_sent = sent
+                link.held_sent = sent
+                link.held = payload
+                if msg_id >= 0:
+                    rows[msg_id] = DELIVERED
+            else:
+                log.set_status(msg_id, STALE)
 
 
 class Link:
-    """One directed link src → dst: its models, its messages in flight, the held message."""
+    """One directed link src → dst: its models, its receiver's arrivals, the held message."""
 
     __slots__ = (
         "src",
@@ -153,14 +171,14 @@ class Link:
         "outages",
         "fates",
         "next_fate",
-        "pending",
-        "due",
+        "arrivals",
+        "in_flight",
         "held_sent",
         "held",
         "newest_sent",
     )
 
-    def __init__(self, src: int, dst: int, delay, loss, outages=()):
+    def __init__(self, src: int, dst: int, delay, loss, arrivals: Arrivals, outages=()):
         self.src = src
         self.dst = dst
         self.delay = delay
@@ -168,8 +186,8 @@ class Link:
         self.outages = tuple(outages)  # [start, end) in ns: every message sent is lost
         self.fates = array("q")  # the next messages' fates (:meth:`fate`), from next_fate on
         self.next_fate = 0
-        self.pending: list[tuple[int, int, Any, int]] = []  # (arrives, sent, payload, id)
-        self.due = NOTHING_DUE  # the first pending message's arrival (a read's one test)
+        self.arrivals = arrivals  # the receiver's (shared by its links)
+        self.in_flight = 0  # of this link's messages, how many are in flight
         self.held: Any = None  # payload of the held (newest delivered) message, or None
         self.held_sent = 0
         self.newest_sent = -(2**62)  # send time of the newest message ever delivered
@@ -186,36 +204,14 @@ class Link:
         self.next_fate = k + 1
         return self.fates[k]
 
-    def deliver_until(self, t_ns: int, log: MessageLog, *, inclusive: bool = True) -> None:
-        """Process, in arrival order, the messages arriving before (or at) ``t_ns``: a prefix
-        of ``pending``."""
-        limit = t_ns if inclusive else t_ns - 1
-        if self.due > limit:
-            return
-        pending = self.pending
-        if pending[-1][0] <= limit:
-            due, self.pending = pending, []
-            self.due = NOTHING_DUE
-        else:
-            k = 1
-            while pending[k][0] <= limit:
-                k += 1
-            due, self.pending = pending[:k], pending[k:]
-            self.due = pending[k][0]
-        rows = log.rows
-        for _arrives, sent, payload, msg_id in due:
-            if sent > self.newest_sent:
-                self.newest_sent = sent
-                self.held_sent = sent
-                self.held = payload
-                if msg_id >= 0:
-                    rows[msg_id] = DELIVERED
-            else:
-                log.set_status(msg_id, STALE)
-
-    def drop_pending(self) -> list[tuple[int, int, Any, int]]:
-        """Forget the messages in flight (the link is down); returns them."""
-        dropped, self.pending, self.due = self.pending, [], NOTHING_DUE
+    def drop_in_flight(self) -> list[tuple]:
+        """Take this link's messages out of its receiver's arrivals (the link is down);
+        returns them."""
+        queue = self.arrivals
+        dropped = [m for m in queue if m[3] is self]
+        queue[:] = [m for m in queue if m[3] is not self]
+        heapify(queue)
+        self.in_flight = 0
         return dropped
 
 
@@ -242,6 +238,7 @@ class Network:
         # when nothing reads a link between the two phases of an instant (module docstring)
         self.deliver_at_send = sc.sensing.mode != "messages"
         self.links: dict[tuple[int, int], Link] = {}
+        self.arrivals = [Arrivals() for _ in range(sc.agents.n)]  # per receiver
         # _out[i]: (the neighbour list i last broadcast to, its links i → j in that order);
         # _in[i]: (the neighbour list i last read from, its links j → i in that order)
         self._out: list[tuple[list[int], list[Link]] | None] = [None] * sc.agents.n
@@ -255,14 +252,14 @@ class Network:
             delay = make_link_model("delay", dspec, self.seed, src, dst, streams.get("delay"))
             loss = make_link_model("loss", lspec, self.seed, src, dst, streams.get("loss"))
             jams = self.outages.get(None, []) + self.outages.get((src, dst), [])
-            link = Link(src, dst, delay, loss, jams)
+            link = Link(src, dst, delay, loss, self.arrivals[dst], jams)
             self.links[(src, dst)] = link
         return link
 
     def broadcast(self, src: int, dsts: list[int], seq: int, t_ns: int, payload: Any) -> None:
         """Agent ``src`` sends ``payload`` to each of its current neighbours ``dsts``, in order:
-        each message's fate is drawn, it is logged, and unless lost it joins its link's
-        ``pending`` list."""
+        each message's fate is drawn, it is logged, and unless lost it joins its receiver's
+        arrivals."""
         # the links of one neighbour list, found once: topology keeps one list per graph
         out = self._out[src]
         if out is None or out[0] is not dsts:
@@ -287,7 +284,7 @@ class Network:
             elif fate < 0 or (link.outages and any(a <= t_ns < b for a, b in link.outages)):
                 status = LOST
                 arrives = t_ns + (~fate if fate < 0 else fate)
-            elif fate == 0 and at_send and not link.pending:
+            elif fate == 0 and at_send and not link.in_flight:
                 status = DELIVERED  # deliver_until's, now: it is the newest ever sent
                 arrives = t_ns
                 link.newest_sent = link.held_sent = t_ns
@@ -303,18 +300,8 @@ class Network:
                 counts[LOST] += 1
             if status != IN_FLIGHT:
                 continue
-            msg = (arrives, t_ns, payload, msg_id)
-            pending = link.pending
-            # pending is kept sorted by (arrival, send time); sends on a link are strictly
-            # increasing in time, so a message arriving no earlier than the last goes last
-            if not pending:
-                pending.append(msg)
-                link.due = arrives
-            elif pending[-1][0] <= arrives:
-                pending.append(msg)
-            else:
-                insort(pending, msg, key=_arrival_order)
-                link.due = pending[0][0]
+            link.in_flight += 1
+            heappush(link.arrivals, (arrives, t_ns, src, link, payload, msg_id))
 
     def broadcast_many(self, srcs, adj, seq, t_ns: int, payloads) -> None:
         """:meth:`broadcast` of each of ``srcs`` with neighbours, in order: ``adj[i]``,
@@ -340,11 +327,12 @@ class Network:
             got = (srcs, [self.link(src, dst) for src in srcs])
             self._in[dst] = got
         limit = t_ns if inclusive else t_ns - 1
-        max_age, log = self.max_age_ns, self.log
+        arrivals = self.arrivals[dst]
+        if arrivals and arrivals[0][0] <= limit:
+            arrivals.deliver_until(limit, self.log)
+        max_age = self.max_age_ns
         out = []
         for link in got[1]:
-            if link.due <= limit:
-                link.deliver_until(limit, log)
             held = link.held
             if held is not None and t_ns - link.held_sent <= max_age:
                 out.append(held)
@@ -355,28 +343,29 @@ class Network:
             self.remove_edge(i, j, t_ns)
 
     def remove_edge(self, i: int, j: int, t_ns: int) -> None:
-        """The undirected edge {i, j} disappears at ``t_ns``."""
+        """The undirected edge {i, j} disappears at ``t_ns``: the receivers' arrivals before
+        then are delivered (on every link: no read of theirs comes earlier)."""
         for src, dst in ((i, j), (j, i)):
             link = self.links.get((src, dst))
             if link is None:
                 continue
-            link.deliver_until(t_ns, self.log, inclusive=False)
+            link.arrivals.deliver_until(t_ns - 1, self.log)
             link.held = None  # the receiver forgets its neighbour's message
-            if self.drop_on_removal and link.pending:
-                for _a, _s, _p, msg_id in link.drop_pending():
-                    self.log.set_status(msg_id, LINK_DOWN)
+            if self.drop_on_removal and link.in_flight:
+                for msg in link.drop_in_flight():
+                    self.log.set_status(msg[5], LINK_DOWN)
 
     def finish(self, t_ns: int) -> None:
         """Deliver what arrives by ``t_ns``; whatever is still travelling stays in flight."""
-        for link in self.links.values():
-            link.deliver_until(t_ns, self.log, inclusive=True)
+        for arrivals in self.arrivals:
+            arrivals.deliver_until(t_ns, self.log)
 
     def counts(self) -> dict[str, int]:
-        """The message metrics, after :meth:`finish`: what is still pending is in flight, and
-        every other message not lost, stale or dropped was delivered."""
+        """The message metrics, after :meth:`finish`: what is still in the arrivals is in
+        flight, and every other message not lost, stale or dropped was delivered."""
         log = self.log
         c = log.counts
-        c[IN_FLIGHT] = sum(len(link.pending) for link in self.links.values())
+        c[IN_FLIGHT] = sum(map(len, self.arrivals))
         c[DELIVERED] = log.sent - c[LOST] - c[STALE] - c[LINK_DOWN] - c[IN_FLIGHT]
         return message_counts(log)
 
@@ -394,4 +383,4 @@ def message_counts(log) -> dict[str, int]:
     }
 
 
-__all__ = ["Network", "Link", "MessageLog", "STATUSES"]
+__all__ = ["Network", "Link", "Arrivals", "MessageLog", "STATUSES"]
