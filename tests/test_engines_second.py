@@ -219,6 +219,23 @@ def test_engines_agree_on_random_second_order_scenarios(d):
     assert_same_results(fd.load_scenario(d, warn=False))
 
 
+def test_the_agents_engine_adds_in_order_whatever_pythons_sum_does(monkeypatch):
+    """Python's ``sum()`` of floats is compensated from 3.12 on; the vector engine adds a
+    neighbour list's terms one by one. With the agents engine's ``sum`` made compensated (any
+    Python), it still gives the vector engine's numbers: it never leans on ``sum()``."""
+    import math
+
+    from fwat_des.engine import agent
+
+    def compensated(values, start=0):
+        return math.fsum(values) + start
+
+    monkeypatch.setattr(agent, "sum", compensated, raising=False)
+    complete = {"graphs": {"k": {"generator": "complete"}}, "schedule": [[0.0, "k"]]}
+    agents = DOUBLE_AGENTS | {"n": 6, "x0": {"uniform": [0.0, 1.0]}}
+    assert_same_results(make_scenario(**case(agents=agents, topology=complete)))
+
+
 # ---------------------------------------------------------------------------------------------
 # which engine runs what
 

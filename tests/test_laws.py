@@ -185,6 +185,37 @@ def test_input_many_is_input_agent_by_agent(name):
         assert [repr(v) for v in got] == [repr(v) for v in want]  # bit for bit, inf and NaN too
 
 
+def _compensated(values, start=0):
+    """Python 3.12's ``sum`` of floats, in effect: compensated (here correctly rounded)."""
+    values = list(values)
+    return math.fsum(values) + start
+
+
+@pytest.mark.parametrize("name", ["finite-time", "fixed-time"])
+def test_laws_add_their_terms_in_order_whatever_pythons_sum_does(name, monkeypatch):
+    """The terms are added one by one to 0.0, as the engines add a neighbour list's (numpy's
+    column by column): the same numbers on every Python, though ``sum()`` of floats is
+    compensated from 3.12 on. With the laws' ``sum`` made compensated, nothing changes."""
+    from fwat_des.model import laws
+
+    monkeypatch.setattr(laws, "sum", _compensated, raising=False)
+    law = law_of(name)
+    rel = [0.1, 1e16, -1e16, 0.3, 0.7, -0.2]  # (added in order, 1e16 swallows the 0.1)
+    p = PARAMS[name]
+
+    def sig(y, a):
+        return math.copysign(abs(y) ** a, y)
+
+    total = 0.0
+    for r in rel:
+        if name == "finite-time":
+            total += sig(r, p["alpha"])
+        else:
+            total += p["a"] * sig(r, p["mu"]) + p["b"] * sig(r, p["nu"])
+    expected = p["k"] * total if name == "finite-time" else total
+    assert law.input(0, 0.0, rel, []) == expected
+
+
 def test_exps_are_the_scalar_exp_of_each_value():
     """The vector forms' e^y is the scalar laws' ``exp`` of each value, bit for bit: ordinary
     values (the fast path), and arrays with values past the overflow bound, inf and NaN

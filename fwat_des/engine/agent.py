@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, Any, cast
 
 from ..model.clock import NS_PER_S, to_ns
 from ..model.dynamics import DoubleIntegrator, SingleIntegrator
+from ..model.law_base import in_order_sum
 from ..model.streams import BufferedDraws, stream
 from .clocks import sample_times
 from .network import Network
@@ -220,8 +221,8 @@ class SecondOrderAgent(SampledAgent):
         s: list[float] = []
         r: list[float] = []
         for c in range(dims):
-            s.append(sum(self.noisy([xj[c] - xi[c] for xj, _ in pairs])))
-            r.append(sum(self.noisy([vj[c] - vi[c] for _, vj in pairs])))
+            s.append(in_order_sum(self.noisy([xj[c] - xi[c] for xj, _ in pairs])))
+            r.append(in_order_sum(self.noisy([vj[c] - vi[c] for _, vj in pairs])))
         self._s, self._r = tuple(s), tuple(r)
         if self.sends and nbrs:
             self.network.broadcast(i, nbrs, self.seq, t, (self._s, self._r, xi, vi))

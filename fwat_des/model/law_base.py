@@ -32,6 +32,7 @@ Imports: model.clock, model.params.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
 import numpy as np
@@ -50,6 +51,15 @@ EXP_MAX = 709.78
 def exp(y: float) -> float:
     """``math.exp`` that overflows to ``inf`` (as numpy does) instead of raising."""
     return math.exp(y) if y < EXP_MAX else math.inf
+
+
+def in_order_sum(values: Iterable[float]) -> float:
+    """The values added one by one, in order, to 0.0 — as every engine adds a neighbour
+    list's terms (``sum()`` of floats is compensated from Python 3.12 on: other numbers)."""
+    total = 0.0
+    for v in values:
+        total += v
+    return total
 
 
 def exps(values: np.ndarray) -> np.ndarray:

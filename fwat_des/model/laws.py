@@ -16,7 +16,16 @@ import numpy as np
 from pydantic import Field, StrictFloat
 
 from .clock import NS_PER_S, to_ns
-from .law_base import EXP_MAX, Law, SecondOrderLaw, VectorLaw, _definer, exp, exps
+from .law_base import (
+    EXP_MAX,
+    Law,
+    SecondOrderLaw,
+    VectorLaw,
+    _definer,
+    exp,
+    exps,
+    in_order_sum,
+)
 from .params import Instant, LawParams, PosFloat
 from .plugins import PluginError, Registry
 
@@ -176,7 +185,7 @@ class FiniteTime(Law):
 
     def input(self, t_ns, s, rel, received):
         alpha = self.params.alpha
-        return self.params.k * sum(_sig(r, alpha) for r in rel)
+        return self.params.k * in_order_sum(_sig(r, alpha) for r in rel)
 
 
 class FixedTime(Law):
@@ -194,7 +203,7 @@ class FixedTime(Law):
     def input(self, t_ns, s, rel, received):
         p = self.params
         a, b, mu, nu = p.a, p.b, p.mu, p.nu
-        return sum(a * _sig(r, mu) + b * _sig(r, nu) for r in rel)
+        return in_order_sum(a * _sig(r, mu) + b * _sig(r, nu) for r in rel)
 
 
 class FwATDouble(Law):

@@ -15,6 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from ..model.law_base import in_order_sum
+
 #: the round-off allowed between the lock-step oracle and the DES, in ulp of the state scale
 #: per sample: the DES sums each agent's neighbours one by one, the oracle multiplies by L,
 #: so the relative sums differ by at most (degree + 2) ulp per sample (degree 2 on the
@@ -221,13 +223,13 @@ def _per_agent_call(law: Any, order: int) -> Callable[[int, list[float], list[fl
     if order == 2:
 
         def second(t: int, rel: list[float], received: list[float]) -> float:
-            u, _ = law.input2(t, sum(rel), 0.0, 0.0, [(s, 0.0) for s in received])
+            u, _ = law.input2(t, in_order_sum(rel), 0.0, 0.0, [(s, 0.0) for s in received])
             return float(u)
 
         return second
 
     def first(t: int, rel: list[float], received: list[float]) -> float:
-        return float(law.input(t, sum(rel), rel, received))
+        return float(law.input(t, in_order_sum(rel), rel, received))
 
     return first
 
