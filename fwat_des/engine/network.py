@@ -149,7 +149,6 @@ class Arrivals(list):
         rows = log.rows
         while self and self[0][0] <= limit:
             _arrives, sent, _src, link, payload, msg_id = heappop(self)
-            link.in_flight -= 1
             if sent > link.newest_sent:
                 link.newest_sent = sent
                 link.held_sent = sent
@@ -172,7 +171,6 @@ class Link:
         "fates",
         "next_fate",
         "arrivals",
-        "in_flight",
         "held_sent",
         "held",
         "newest_sent",
@@ -187,7 +185,6 @@ class Link:
         self.fates = array("q")  # the next messages' fates (:meth:`fate`), from next_fate on
         self.next_fate = 0
         self.arrivals = arrivals  # the receiver's (shared by its links)
-        self.in_flight = 0  # of this link's messages, how many are in flight
         self.held: Any = None  # payload of the held (newest delivered) message, or None
         self.held_sent = 0
         self.newest_sent = -(2**62)  # send time of the newest message ever delivered
@@ -204,14 +201,18 @@ class Link:
         self.next_fate = k + 1
         return self.fates[k]
 
+    def has_in_flight(self) -> bool:
+        """Whether a message of this link is still in its receiver's arrivals."""
+        return any(m[3] is self for m in self.arrivals)
+
     def drop_in_flight(self) -> list[tuple]:
         """Take this link's messages out of its receiver's arrivals (the link is down);
         returns them."""
         queue = self.arrivals
         dropped = [m for m in queue if m[3] is self]
-        queue[:] = [m for m in queue if m[3] is not self]
-        heapify(queue)
-        self.in_flight = 0
+        if dropped:
+            queue[:] = [m for m in queue if m[3] is not self]
+            heapify(queue)
         return dropped
 
 
@@ -284,7 +285,7 @@ class Network:
             elif fate < 0 or (link.outages and any(a <= t_ns < b for a, b in link.outages)):
                 status = LOST
                 arrives = t_ns + (~fate if fate < 0 else fate)
-            elif fate == 0 and at_send and not link.in_flight:
+            elif fate == 0 and at_send and not link.has_in_flight():
                 status = DELIVERED  # deliver_until's, now: it is the newest ever sent
                 arrives = t_ns
                 link.newest_sent = link.held_sent = t_ns
@@ -300,7 +301,6 @@ class Network:
                 counts[LOST] += 1
             if status != IN_FLIGHT:
                 continue
-            link.in_flight += 1
             heappush(link.arrivals, (arrives, t_ns, src, link, payload, msg_id))
 
     def broadcast_many(self, srcs, adj, seq, t_ns: int, payloads) -> None:
@@ -351,7 +351,7 @@ class Network:
                 continue
             link.arrivals.deliver_until(t_ns - 1, self.log)
             link.held = None  # the receiver forgets its neighbour's message
-            if self.drop_on_removal and link.in_flight:
+            if self.drop_on_removal:
                 for msg in link.drop_in_flight():
                     self.log.set_status(msg[5], LINK_DOWN)
 
