@@ -122,9 +122,7 @@ class Agent(SampledAgent):
             rel = [xj - xi for xj in self.dynamics.values(nbrs, t)]
         if self.noise_draws is not None:
             rel = self.noisy(rel)
-        s = 0.0
-        for r in rel:
-            s += r
+        s = in_order_sum(rel)
         self._s, self._rel = s, rel
         if self.sends and nbrs:
             payload = (s, xi, t) if self.as_sent else (s, xi)
