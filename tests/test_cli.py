@@ -301,6 +301,31 @@ def test_unexpected_error_exits_1_without_traceback(small, tmp_path, capsys, mon
     assert not out.exists()
 
 
+def test_a_broken_pipe_inside_a_verb_is_an_error_and_leaves_stdout_alone(
+    small, tmp_path, capfd, monkeypatch
+):
+    """A BrokenPipeError from one of the command's own pipes (a process pool's, the figures'
+    helper's) is not stdout's reader leaving: before, the command said nothing, exited 141
+    and pointed this process's stdout at /dev/null — the rest of a notebook's (or a test
+    session's) output gone with it."""
+    import fwat_des.engine.simulation
+
+    def broken(*args, **kwargs):
+        raise BrokenPipeError(32, "Broken pipe")
+
+    monkeypatch.setattr(fwat_des.engine.simulation, "simulate", broken)
+    before = os.fstat(sys.stdout.fileno())
+    out = tmp_path / "out"
+    assert main(["run", str(small), "--out", str(out), "--no-figures"]) == 1
+    after = os.fstat(sys.stdout.fileno())
+    assert (after.st_dev, after.st_ino) == (before.st_dev, before.st_ino)
+    print("still here")
+    captured = capfd.readouterr()
+    assert "still here" in captured.out
+    assert captured.err.strip() == "error: BrokenPipeError: [Errno 32] Broken pipe"
+    assert not out.exists()
+
+
 def test_failure_while_writing_leaves_nothing(small, tmp_path, capsys, monkeypatch):
     def broken(*args, **kwargs):
         raise OSError("disk full")

@@ -14,6 +14,13 @@ EXIT_OK, EXIT_ERROR, EXIT_BAD_INPUT = 0, 1, 2
 EXIT_BROKEN_PIPE = 141
 
 
+class StdoutClosed(Exception):
+    """The reader of stdout went away (``fwat-des schema | head``) while a verb printed to it.
+
+    Raised by :func:`_out` only: a BrokenPipeError from anything else (a pipe of the sweep's
+    process pool, of the figures' helper) is an error like any other, and is reported as one."""
+
+
 class BadInput(Exception):
     """Bad input found by the CLI itself; ``errors`` as ``(path, message)`` like ScenarioError."""
 
@@ -96,7 +103,10 @@ def _write(stream: Any, text: str) -> None:
 
 
 def _out(text: str) -> None:
-    _write(sys.stdout, text)
+    try:
+        _write(sys.stdout, text)
+    except BrokenPipeError:
+        raise StdoutClosed from None
 
 
 def _err(text: str) -> None:

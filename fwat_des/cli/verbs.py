@@ -28,6 +28,7 @@ from .common import (
     EXIT_ERROR,
     EXIT_OK,
     BadInput,
+    StdoutClosed,
     _describe,
     _err,
     _out,
@@ -181,7 +182,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             for path, message in exc.errors:
                 _err(f"{path}: {message}" if path else message)
             return EXIT_BAD_INPUT
-        except BrokenPipeError:  # `fwat-des schema | head`: the reader left; say nothing
+        except StdoutClosed:  # `fwat-des schema | head`: the reader left; say nothing
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # (nor at exit)
             return EXIT_BROKEN_PIPE
         except KeyboardInterrupt as exc:
