@@ -239,10 +239,15 @@ def test_an_interrupted_overwrite_keeps_the_old_study_and_resumes_the_new(
 ):
     """Before, --overwrite deleted the old study first: Ctrl-C after one run left one row.
     Now the new study runs beside it (``.out.new``), the old one stays whole until the new
-    one is complete, and --overwrite --resume finishes the new one and swaps it in."""
+    one is complete, and --overwrite --resume finishes the new one and swaps it in.
+
+    The new study's second run hangs (``fault:hang``) until the sweep is told to stop, so the
+    interrupt always lands mid-study, however slowly this machine runs (with three slow runs
+    instead, a loaded machine could let the sweep finish before the test's signal); the
+    resume runs without fault injection, where that run is an ordinary one."""
     _, out = sweep_dir(tmp_path, finished, journal=False)
     old = pd.read_parquet(out / "runs.parquet")
-    study = write_study(tmp_path, grid={"name": ["fault:slow"]}, repeats=3)
+    study = write_study(tmp_path, grid={"name": ["fault:slow", "fault:hang"]}, repeats=1)
     env = {**os.environ, "PYTHONPATH": str(ROOT), FAULTS_ENV: "1"}
     cmd = [sys.executable, "-m", "fwat_des", "sweep", str(study), "--out", str(out)]
     proc = subprocess.Popen(
@@ -259,6 +264,7 @@ def test_an_interrupted_overwrite_keeps_the_old_study_and_resumes_the_new(
             if any(len(list((d / ".parts").glob("*.json"))) for d in (out, staged)):
                 break
             time.sleep(0.02)
+        assert proc.poll() is None, "the sweep ended before it was interrupted"
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=60)
     finally:
@@ -267,11 +273,11 @@ def test_an_interrupted_overwrite_keeps_the_old_study_and_resumes_the_new(
     pd.testing.assert_frame_equal(pd.read_parquet(out / "runs.parquet"), old)
     assert f"the old sweep in {out} is untouched" in err and str(staged) in err
     assert "--overwrite --resume" in err
-    monkeypatch.setenv(FAULTS_ENV, "1")
+    monkeypatch.delenv(FAULTS_ENV, raising=False)
     args = ["sweep", str(study), "--out", str(out), "--overwrite", "--resume", "--no-figures"]
     assert main(args) == 0
     rows = pd.read_parquet(out / "runs.parquet")
-    assert rows["name"].tolist() == ["fault:slow"] * 3 and set(rows["status"]) == {"ok"}
+    assert rows["name"].tolist() == ["fault:slow", "fault:hang"] and set(rows["status"]) == {"ok"}
     assert not staged.exists() and not (tmp_path / ".out.old").exists()
 
 
