@@ -174,4 +174,22 @@ def bench_configs(samples: int, repeats: int, keys: set[str], row, paired, floor
                 ratio <= TARGETS[key],
             )
         )
+        if key == "P13":
+            out.append(_per_message_row(run, samples, repeats, row, paired))
     return out
+
+
+def _per_message_row(run, samples: int, repeats: int, row, paired):
+    """P13-msg: the agents engine ÷ the least a per-message engine in plain Python does on P1
+    (message_floor.py), for scale: what its features cost over a bare per-message loop."""
+    from message_floor import message_floor_seconds
+
+    e, m = paired(run, lambda: message_floor_seconds(N, samples), repeats)
+    per = N * samples
+    return row(
+        "P13-msg",
+        f"the agents engine on P1 ÷ a bare per-message engine (message_floor.py), n = {N}",
+        f"{e / m:.2f}× ({1e6 * e / per:.2f} vs {1e6 * m / per:.2f} µs/agent-sample)",
+        "none (for scale)",
+        True,
+    )
