@@ -161,7 +161,9 @@ def bench_p4(repeats):
     ``ideal_example1.py`` (the same numbers, none of the engine's other work) against it."""
     from ideal_example1 import engine_final_states, final_states
 
-    sc = fd.load_scenario(ROOT / "scenarios" / "paper_example1.toml", {"time.end": 3.999})
+    # (4000 samples, the last just before tf: the metrics at tf stay empty, as warned)
+    example1 = ROOT / "scenarios" / "paper_example1.toml"
+    sc = fd.load_scenario(example1, {"time.end": 3.999}, warn=False)
     samples = 4000
     if final_states(sc) != engine_final_states(sc):
         raise RuntimeError("ideal_example1 no longer computes the engine's numbers")
