@@ -243,8 +243,8 @@ def test_an_interrupted_overwrite_keeps_the_old_study_and_resumes_the_new(
 
     The new study's second run hangs (``fault:hang``) until the sweep is told to stop, so the
     interrupt always lands mid-study, however slowly this machine runs (with three slow runs
-    instead, a loaded machine could let the sweep finish before the test's signal); the
-    resume runs without fault injection, where that run is an ordinary one."""
+    instead, the sweep now and then exited 0 on a loaded machine); the resume runs without
+    fault injection, where that run is an ordinary one."""
     _, out = sweep_dir(tmp_path, finished, journal=False)
     old = pd.read_parquet(out / "runs.parquet")
     study = write_study(tmp_path, grid={"name": ["fault:slow", "fault:hang"]}, repeats=1)
