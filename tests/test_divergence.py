@@ -165,8 +165,9 @@ def test_nan_in_a_neighbours_message_ends_the_run_as_diverged(make, monkeypatch,
         orig = network.Network.broadcast
 
         def corrupt(self, src, dsts, seq, t_ns, payload):
-            if src == 0 and t_ns >= at:
-                payload = (float("nan"), *payload[1:])
+            if src == 0 and t_ns >= at:  # (s alone, or s first and the sender's state)
+                nan = float("nan")
+                payload = (nan, *payload[1:]) if isinstance(payload, tuple) else nan
             return orig(self, src, dsts, seq, t_ns, payload)
 
         monkeypatch.setattr(network.Network, "broadcast", corrupt)

@@ -100,9 +100,12 @@ class Agent(SampledAgent):
         # what phase 1 measured, used in phase 2 of the same instant
         self._s = 0.0
         self._rel: list[float] = []
+        self._x = 0.0  # (i's own state at the instant: no one else moves it in between)
         # sensing.self = "as_sent": i's own past (anchor time, state, held input), to read
         # its state at a message's send time by the closed form between samples
         self.as_sent = sim.scenario.sensing.self == "as_sent"
+        # a message is s_i alone unless receivers read states from it
+        self.bare_payload = not (self.as_sent or self.sense_by_messages)
         if self.as_sent:
             self._past = OwnPast(sim.t0_ns, dynamics.value(i, sim.t0_ns), sim.scenario)
 
@@ -123,9 +126,14 @@ class Agent(SampledAgent):
         if self.noise_draws is not None:
             rel = self.noisy(rel)
         s = in_order_sum(rel)
-        self._s, self._rel = s, rel
+        self._s, self._rel, self._x = s, rel, xi
         if self.sends and nbrs:
-            payload = (s, xi, t) if self.as_sent else (s, xi)
+            # s_i alone when only the law reads it; i's state (and the send time) when the
+            # receivers sense by messages
+            if self.bare_payload:
+                payload: Any = s
+            else:
+                payload = (s, xi, t) if self.as_sent else (s, xi)
             self.network.broadcast(i, nbrs, self.seq, t, payload)
         self.seq += 1
 
@@ -135,7 +143,7 @@ class Agent(SampledAgent):
         law = sim.law
         if law.sends:
             held = self.network.held_all(i, sim.topology.neighbours(t)[i], t)
-            received = [msg[0] for msg in held]
+            received = held if self.bare_payload else [msg[0] for msg in held]
         else:
             received = []
         try:
@@ -144,7 +152,7 @@ class Agent(SampledAgent):
             u = math.nan
         u = sim.guarded(t, u)
         dyn = self.dynamics
-        x = dyn.value(i, t)
+        x = self._x
         if not (math.isfinite(u) and math.isfinite(x) and abs(x) <= sim.blowup):
             sim.diverge_agent(t, i, x, u, dyn.u[i], dyn.t[i])
             return

@@ -151,7 +151,6 @@ class Arrivals(list):
             _arrives, sent, _src, link, payload, msg_id = heappop(self)
             if sent > link.newest_sent:
                 link.newest_sent = sent
-                link.held_sent = sent
                 link.held = payload
                 if msg_id >= 0:
                     rows[msg_id] = DELIVERED
@@ -171,7 +170,6 @@ class Link:
         "fates",
         "next_fate",
         "arrivals",
-        "held_sent",
         "held",
         "newest_sent",
     )
@@ -182,19 +180,20 @@ class Link:
         self.delay = delay
         self.loss = loss
         self.outages = tuple(outages)  # [start, end) in ns: every message sent is lost
-        self.fates = array("q")  # the next messages' fates (:meth:`fate`), from next_fate on
-        self.next_fate = 0
+        self.fates = array("q")  # a block of fates (:meth:`fate`), the next at next_fate
+        self.next_fate = FATE_BLOCK  # (none drawn yet)
         self.arrivals = arrivals  # the receiver's (shared by its links)
-        self.held: Any = None  # payload of the held (newest delivered) message, or None
-        self.held_sent = 0
-        self.newest_sent = -(2**62)  # send time of the newest message ever delivered
+        # the payload of the held message (the newest delivered), or None; its send time is
+        # then newest_sent, the send time of the newest message ever delivered
+        self.held: Any = None
+        self.newest_sent = -(2**62)
 
     def fate(self) -> int:
         """The next message's fate by the link's models: its delay in ns, or ``~delay`` (< 0)
         if the loss model loses it. Both are drawn for every message, so that neither stream
         depends on the other; they are drawn :data:`FATE_BLOCK` messages at a time."""
         k = self.next_fate
-        if k == len(self.fates):
+        if k == FATE_BLOCK:
             d = self.delay.block_ns(FATE_BLOCK)
             self.fates = array("q", np.where(self.loss.block(FATE_BLOCK), ~d, d).tobytes())
             k = 0
@@ -267,40 +266,46 @@ class Network:
             out = (dsts, [self.link(src, d) for d in dsts])
             self._out[src] = out
         log = self.log
-        counts, rows = log.counts, log.rows if log.record else None
-        at_send = self.deliver_at_send
         log.sent += len(dsts)
+        rows = log.rows if log.record else None
+        block = FATE_BLOCK
         for link in out[1]:
             k = link.next_fate  # link.fate(), inline
-            fates = link.fates
-            if k == len(fates):
+            if k == block:
                 fate = link.fate()
             else:
                 link.next_fate = k + 1
-                fate = fates[k]
-            if fate > 0 and not link.outages:  # (the usual message: none of the cases below)
-                status = IN_FLIGHT
-                arrives = t_ns + fate
-            # the fate is drawn even in an outage: the streams never shift
-            elif fate < 0 or (link.outages and any(a <= t_ns < b for a, b in link.outages)):
-                status = LOST
-                arrives = t_ns + (~fate if fate < 0 else fate)
-            elif fate == 0 and at_send and not link.has_in_flight():
-                status = DELIVERED  # deliver_until's, now: it is the newest ever sent
-                arrives = t_ns
-                link.newest_sent = link.held_sent = t_ns
-                link.held = payload
+                fate = link.fates[k]
+            if fate > 0 and not link.outages and rows is None:  # the usual message
+                heappush(link.arrivals, (t_ns + fate, t_ns, src, link, payload, -1))
             else:
-                status = IN_FLIGHT
-                arrives = t_ns + fate
-            msg_id = -1
-            if rows is not None:  # the log's row; the status is its last field
-                rows.extend((src, link.dst, seq, t_ns, arrives, status))
-                msg_id = len(rows) - 1
-            if status == LOST:
-                counts[LOST] += 1
-            if status != IN_FLIGHT:
-                continue
+                self._send(link, fate, src, seq, t_ns, payload, rows)
+
+    def _send(self, link: Link, fate: int, src: int, seq: int, t_ns: int, payload, rows) -> None:
+        """One message of :meth:`broadcast` with fate ``fate``, in every case: logged (with
+        ``rows``), lost, delivered at once, or put in flight."""
+        if fate > 0 and not link.outages:
+            status = IN_FLIGHT
+            arrives = t_ns + fate
+        # the fate is drawn even in an outage: the streams never shift
+        elif fate < 0 or (link.outages and any(a <= t_ns < b for a, b in link.outages)):
+            status = LOST
+            arrives = t_ns + (~fate if fate < 0 else fate)
+        elif fate == 0 and self.deliver_at_send and not link.has_in_flight():
+            status = DELIVERED  # deliver_until's, now: it is the newest ever sent
+            arrives = t_ns
+            link.newest_sent = t_ns
+            link.held = payload
+        else:
+            status = IN_FLIGHT
+            arrives = t_ns + fate
+        msg_id = -1
+        if rows is not None:  # the log's row; the status is its last field
+            rows.extend((src, link.dst, seq, t_ns, arrives, status))
+            msg_id = len(rows) - 1
+        if status == LOST:
+            self.log.counts[LOST] += 1
+        elif status == IN_FLIGHT:
             heappush(link.arrivals, (arrives, t_ns, src, link, payload, msg_id))
 
     def broadcast_many(self, srcs, adj, seq, t_ns: int, payloads) -> None:
@@ -331,10 +336,12 @@ class Network:
         if arrivals and arrivals[0][0] <= limit:
             arrivals.deliver_until(limit, self.log)
         max_age = self.max_age_ns
+        if max_age == math.inf:  # (every message held is read)
+            return [link.held for link in got[1] if link.held is not None]
         out = []
         for link in got[1]:
             held = link.held
-            if held is not None and t_ns - link.held_sent <= max_age:
+            if held is not None and t_ns - link.newest_sent <= max_age:
                 out.append(held)
         return out
 
