@@ -122,7 +122,7 @@ class Agent(SampledAgent):
             held = self.network.held_all(i, nbrs, t, inclusive=False)
             rel = [msg[1] - xi for msg in held]
         else:
-            rel = [xj - xi for xj in self.dynamics.values(nbrs, t)]
+            rel = self.dynamics.relative(nbrs, t, xi)
         if self.noise_draws is not None:
             rel = self.noisy(rel)
         s = in_order_sum(rel)

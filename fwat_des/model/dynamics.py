@@ -52,10 +52,10 @@ class SingleIntegrator(_SingleIntegratorColumns):
     def value(self, i: int, t_ns: int) -> float:
         return self.x[i] + self.u[i] * ((t_ns - self.t[i]) / NS_PER_S)
 
-    def values(self, js: list[int], t_ns: int) -> list[float]:
-        """``[value(j, t_ns) for j in js]`` (one call for a neighbour list)."""
+    def relative(self, js: list[int], t_ns: int, xi: float) -> list[float]:
+        """``[value(j, t_ns) − xi for j in js]`` (one call for a neighbour list)."""
         x, u, tk = self.x, self.u, self.t
-        return [x[j] + u[j] * ((t_ns - tk[j]) / NS_PER_S) for j in js]
+        return [x[j] + u[j] * ((t_ns - tk[j]) / NS_PER_S) - xi for j in js]
 
     def commit(self, i: int, t_ns: int, u: float) -> float:
         """Re-anchor agent i at ``t_ns`` with held input ``u``; returns the state there."""
