@@ -216,6 +216,38 @@ def test_laws_add_their_terms_in_order_whatever_pythons_sum_does(name, monkeypat
     assert law.input(0, 0.0, rel, []) == expected
 
 
+@pytest.mark.parametrize("name", ["finite-time", "fixed-time"])
+def test_sign_power_laws_are_their_term_by_term_definition_bit_for_bit(name):
+    """The laws fold each term's sign into one ``copysign`` (fixed-time: of a·|r|^μ + b·|r|^ν)
+    and skip zero relative states: the same numbers, bit for bit, as the definition's terms
+    k·sig(r)^α, a·sig(r)^μ + b·sig(r)^ν (sig(0) = 0) added in order — for both signs, zeros of
+    both signs, subnormals and values over many decades."""
+    law = law_of(name)
+    p = PARAMS[name]
+
+    def sig(y, a):
+        return math.copysign(abs(y) ** a, y) if y != 0.0 else 0.0
+
+    def term(r):
+        if name == "finite-time":
+            return sig(r, p["alpha"])
+        return p["a"] * sig(r, p["mu"]) + p["b"] * sig(r, p["nu"])
+
+    rng = np.random.default_rng(11)
+    cases = [[0.0, -0.0], [-0.0], [5e-324, -5e-324, 0.0], [-1e-300, 2e-310, -3.0]]
+    for _ in range(200):
+        k = int(rng.integers(0, 9))
+        r = rng.choice([-1.0, 1.0], k) * 10.0 ** rng.uniform(-30, 30, k)
+        r[rng.random(k) < 0.2] = 0.0
+        cases.append(r.tolist())
+    for rel in cases:
+        total = 0.0
+        for r in rel:
+            total += term(r)
+        want = p["k"] * total if name == "finite-time" else total
+        assert repr(law.input(0, 0.0, rel, [])) == repr(want), rel
+
+
 def test_exps_are_the_scalar_exp_of_each_value():
     """The vector forms' e^y is the scalar laws' ``exp`` of each value, bit for bit: ordinary
     values (the fast path), and arrays with values past the overflow bound, inf and NaN

@@ -24,7 +24,6 @@ from .law_base import (
     _definer,
     exp,
     exps,
-    in_order_sum,
 )
 from .params import Instant, LawParams, PosFloat
 from .plugins import PluginError, Registry
@@ -169,10 +168,6 @@ class Linear(Law):
         return self.params.k * s
 
 
-def _sig(y: float, a: float) -> float:
-    return math.copysign(abs(y) ** a, y) if y != 0.0 else 0.0
-
-
 class FiniteTime(Law):
     """``u_i = k Σ_j sig(x_j − x_i)^α``, 0 < α < 1 — Wang & Xiao 2010."""
 
@@ -185,7 +180,11 @@ class FiniteTime(Law):
 
     def input(self, t_ns, s, rel, received):
         alpha = self.params.alpha
-        return self.params.k * in_order_sum(_sig(r, alpha) for r in rel)
+        total = 0.0
+        for r in rel:  # Σ_j sig(r)^α in neighbour order, inline (sig(0) adds nothing)
+            if r != 0.0:
+                total += math.copysign(abs(r) ** alpha, r)
+        return self.params.k * total
 
 
 class FixedTime(Law):
@@ -203,7 +202,15 @@ class FixedTime(Law):
     def input(self, t_ns, s, rel, received):
         p = self.params
         a, b, mu, nu = p.a, p.b, p.mu, p.nu
-        return in_order_sum(a * _sig(r, mu) + b * _sig(r, nu) for r in rel)
+        # a·sig(r)^μ + b·sig(r)^ν = copysign(a·|r|^μ + b·|r|^ν, r), exactly: a, b > 0 and a
+        # rounding to nearest is symmetric in the sign; summed in neighbour order, a zero
+        # relative state adding nothing (the total starts at +0.0, so it is never −0.0)
+        copysign, total = math.copysign, 0.0
+        for r in rel:
+            if r != 0.0:
+                m = abs(r)
+                total += copysign(a * m**mu + b * m**nu, r)
+        return total
 
 
 class FwATDouble(Law):
