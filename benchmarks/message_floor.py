@@ -20,7 +20,6 @@ of it (a helper call per event, nested fate lists, a dict per receiver, the coll
 
 from __future__ import annotations
 
-import gc
 import math
 import sys
 import time
@@ -29,6 +28,8 @@ from heapq import heappop, heappush
 import networkx as nx
 import numpy as np
 import simpy
+
+from fwat_des.model.collector import paused_collector
 
 H_NS = 1_000_000  # P1's sampling period, 1 ms
 TF_S, ETA, CAP = 10.0, 1.0, 15.0  # P1's law: fwat with gain_cap
@@ -88,15 +89,10 @@ def message_floor_seconds(n: int, samples: int, degree: int = 6, seed: int = 1) 
 
     for i in range(n):
         env.process(agent(i))
-    collecting = gc.isenabled()
-    gc.disable()
-    start = time.perf_counter()
-    try:
+    with paused_collector():
+        start = time.perf_counter()
         env.run()
-    finally:
-        if collecting:
-            gc.enable()
-    return time.perf_counter() - start
+        return time.perf_counter() - start
 
 
 def main(argv: list[str]) -> int:
