@@ -201,10 +201,17 @@ def test_laws_add_their_terms_in_order_whatever_pythons_sum_does(name, monkeypat
     monkeypatch.setattr(laws, "sum", _compensated, raising=False)
     law = law_of(name)
     rel = [0.1, 1e16, -1e16, 0.3, 0.7, -0.2]  # (added in order, 1e16 swallows the 0.1)
+    assert law.input(0, 0.0, rel, []) == _defined_input(name, rel)
+
+
+def _defined_input(name: str, rel: list[float]) -> float:
+    """The sign-power laws' input by their definition, written independently of
+    fwat_des.model.laws: k·sig(r)^α, or a·sig(r)^μ + b·sig(r)^ν, a term per relative state
+    (sig(0) = 0), added one by one to 0.0 in order."""
     p = PARAMS[name]
 
     def sig(y, a):
-        return math.copysign(abs(y) ** a, y)
+        return math.copysign(abs(y) ** a, y) if y != 0.0 else 0.0
 
     total = 0.0
     for r in rel:
@@ -212,8 +219,7 @@ def test_laws_add_their_terms_in_order_whatever_pythons_sum_does(name, monkeypat
             total += sig(r, p["alpha"])
         else:
             total += p["a"] * sig(r, p["mu"]) + p["b"] * sig(r, p["nu"])
-    expected = p["k"] * total if name == "finite-time" else total
-    assert law.input(0, 0.0, rel, []) == expected
+    return p["k"] * total if name == "finite-time" else total
 
 
 @pytest.mark.parametrize("name", ["finite-time", "fixed-time"])
@@ -223,16 +229,6 @@ def test_sign_power_laws_are_their_term_by_term_definition_bit_for_bit(name):
     k·sig(r)^α, a·sig(r)^μ + b·sig(r)^ν (sig(0) = 0) added in order — for both signs, zeros of
     both signs, subnormals and values over many decades."""
     law = law_of(name)
-    p = PARAMS[name]
-
-    def sig(y, a):
-        return math.copysign(abs(y) ** a, y) if y != 0.0 else 0.0
-
-    def term(r):
-        if name == "finite-time":
-            return sig(r, p["alpha"])
-        return p["a"] * sig(r, p["mu"]) + p["b"] * sig(r, p["nu"])
-
     rng = np.random.default_rng(11)
     cases = [[0.0, -0.0], [-0.0], [5e-324, -5e-324, 0.0], [-1e-300, 2e-310, -3.0]]
     for _ in range(200):
@@ -241,11 +237,7 @@ def test_sign_power_laws_are_their_term_by_term_definition_bit_for_bit(name):
         r[rng.random(k) < 0.2] = 0.0
         cases.append(r.tolist())
     for rel in cases:
-        total = 0.0
-        for r in rel:
-            total += term(r)
-        want = p["k"] * total if name == "finite-time" else total
-        assert repr(law.input(0, 0.0, rel, [])) == repr(want), rel
+        assert repr(law.input(0, 0.0, rel, [])) == repr(_defined_input(name, rel)), rel
 
 
 def test_exps_are_the_scalar_exp_of_each_value():
