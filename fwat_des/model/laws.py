@@ -274,10 +274,13 @@ class FwATDouble(Law):
         g = self.params.eta / H
         e = v - g * s1
         u = g * s2 + (g / H) * s1
-        track = t_ns < self.t1_ns
-        if track.any():
+        early, late = (int(t_ns.min()), int(t_ns.max())) if len(t_ns) else (self.tf_ns, 0)
+        if early < self.t1_ns:  # (some in the tracking phase; all, usually: no mask then)
             H1 = np.maximum((self.t1_ns - t_ns) / NS_PER_S, self._floor1)
-            u = np.where(track, u - (self.eta2 / H1) * (1.0 - exps(-e)), u)
+            tracked = u - (self.eta2 / H1) * (1.0 - exps(-e))
+            u = tracked if late < self.t1_ns else np.where(t_ns < self.t1_ns, tracked, u)
+        if late < self.tf_ns:  # (every one before tf: the usual case)
+            return u, e
         live = t_ns < self.tf_ns
         return np.where(live, u, 0.0), np.where(live, e, v)
 
@@ -300,13 +303,15 @@ def _coupling_sums(es, r, ok, esj, rj) -> tuple[np.ndarray, np.ndarray]:
     row's usable neighbours (``ok``), added neighbour by neighbour as ``input2`` adds them. A
     neighbour not heard from adds 0.0, which leaves every partial sum as it is (none is −0.0:
     the first addition to 0.0 gives +0.0 or a non-zero), and its terms are never read."""
-    t1 = np.where(ok, es[:, None] - esj, 0.0)
-    t2 = np.where(ok, (es * r)[:, None] - esj * rj, 0.0)
-    s1, s2 = np.zeros(len(es)), np.zeros(len(es))
+    # neighbour by neighbour, the two sums' terms side by side (one addition adds both)
+    terms = np.empty((ok.shape[1], 2, len(es)))
+    np.subtract(es, esj.T, out=terms[:, 0])
+    np.subtract(es * r, (esj * rj).T, out=terms[:, 1])
+    terms = np.where(ok.T[:, None, :], terms, 0.0)
+    sums = np.zeros((2, len(es)))
     for k in range(ok.shape[1]):
-        s1 += t1[:, k]
-        s2 += t2[:, k]
-    return s1, s2
+        sums += terms[k]
+    return sums[0], sums[1]
 
 
 # ------------------------------------------------------------------------------------------

@@ -1,4 +1,5 @@
-"""The dependency levels of a window's samples (:mod:`fwat_des.engine.cohorts.vector_async`).
+"""The order of a window's samples (:mod:`fwat_des.engine.cohorts.vector_async`): their event
+order (:func:`event_order`), then their dependency levels (:func:`levels`).
 
 Sample (i, t) depends on the last samples before t of agent i and of each of its neighbours
 (their states at t are closed forms from them, their messages were sent by them), and, for a
@@ -16,6 +17,38 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
+
+
+def event_order(t_ba, first, up, rank, samples_before) -> tuple[np.ndarray, np.ndarray]:
+    """The window's samples (by agent, then time: instants ``t_ba``) in event order: by
+    instant, then by the event order of the agent's previous sample — sample ``up``'s position
+    in the window (after the ``samples_before`` of earlier windows), or, for an agent's first
+    sample in the window (``first``), its agent's ``rank``. Returns the order and each
+    sample's position in it.
+
+    Only samples that share an instant have their order decided by that key (the keys of an
+    instant's samples are distinct: earlier windows' positions are all below
+    ``samples_before``), and it can change only the order of such samples: so their
+    positions alone are sorted again, until the order holds still (a tied sample's previous
+    sample may be tied too)."""
+    S = len(t_ba)
+    ev = np.argsort(t_ba, kind="stable")
+    pos = np.empty(S, dtype=np.int64)
+    pos[ev] = np.arange(S)
+    T = t_ba[ev]
+    same = T[1:] == T[:-1]
+    if not same.any():
+        return ev, pos
+    tied = np.flatnonzero(np.append(same, False) | np.insert(same, 0, False))
+    T_tied = T[tied]  # (sorted: an instant's tied positions stay together)
+    while True:
+        m = ev[tied]
+        key = np.where(first[m], rank[m], samples_before + pos[up[m]])
+        new = m[np.lexsort((key, T_tied))]
+        if np.array_equal(new, m):
+            return ev, pos
+        ev[tied] = new
+        pos[new] = tied
 
 
 def levels(T: np.ndarray, prev: np.ndarray, dep: np.ndarray, guess: np.ndarray | None = None):

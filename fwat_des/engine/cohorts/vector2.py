@@ -28,7 +28,7 @@ import numpy as np
 from ...model.dynamics import DoubleIntegrator, Unicycle, make_dynamics
 from ...model.dynamics_arrays import DoubleIntegratorArrays
 from ...model.laws import exps
-from .vector import Cohorts, in_order_sums
+from .vector import Cohorts
 
 if TYPE_CHECKING:
     from ...model.law_base import SecondOrderVectorLaw
@@ -73,16 +73,22 @@ class SecondOrderCohorts(Cohorts):
         # a pad (the agent itself) measures exactly 0.0 when sensing is exact and the states
         # finite; otherwise pads and unusable messages are set to 0.0, which adds nothing
         exact_pads = not self.by_messages and draws is None
-        s, r = np.zeros((m, d)), np.zeros((m, d))
+        # neighbour by neighbour, the 2·dims sums' terms side by side (s_0, r_0, s_1, …): one
+        # addition adds them all, each in neighbour order
+        terms = np.empty((k, 2 * d, m))
         for c in range(d):
-            for which, (own, sums) in enumerate(((xi, s), (vi, r))):
+            for which, own in enumerate((xi, vi)):
                 rel = rel_of(c, which, own)
                 if draws is not None:
                     at = np.clip((2 * c + which) * count[:, None] + col, 0, draws.shape[1] - 1)
                     rel = rel + self.noise * np.take_along_axis(draws, at, axis=1)
-                if not (exact_pads and np.isfinite(rel).all()):
-                    rel = np.where(ok, rel, 0.0)
-                sums[:, c] = in_order_sums(rel)
+                terms[:, 2 * c + which] = rel.T
+        if not (exact_pads and np.isfinite(terms).all()):
+            terms = np.where(ok.T[:, None, :], terms, 0.0)
+        sums = np.zeros((2 * d, m))
+        for j in range(k):
+            sums += terms[j]
+        s, r = sums[0::2].T, sums[1::2].T
         return s, r, [exps(s[:, c]) for c in range(d)]
 
     def _step(self, t: int, M: np.ndarray) -> None:

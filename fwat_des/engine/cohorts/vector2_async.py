@@ -46,30 +46,32 @@ class SecondOrderWindowCohorts(WindowCohorts, SecondOrderCohorts):
         w.offsets = dyn.offsets
 
     def _level(self, c0: int, c1: int, w: _Window) -> None:
-        a, T, own, around, ok_all, deg, reads1, reads2 = w.head()
+        a, T, own, _around, ok_all, deg, reads1, reads2 = w.head()
         AX, AV, AU = w.AX, w.AV, w.AU
         net, law, d = self.net, self.law2, self.dims
         n = self.n
         M, t = a[c0:c1], T[c0:c1]
-        A = own[c0:c1]
-        tau = w.since_own[c0:c1][:, None]
-        av, au = AV[A], AU[A]
-        pos = AX[A] + av * tau + au * tau * tau / 2  # (DoubleIntegratorArrays' forms)
-        vi = av + au * tau
-        xi = pos - w.offsets[M]  # the consensus variable x − x*
         ok = self._sensed(w, c0, c1)
         m, k = ok.shape
-        # phase 1: sense -----------------------------------------------------------------
+        # phase 1: sense (DoubleIntegratorArrays' closed forms) ----------------------------
         if self.by_messages:
+            A = own[c0:c1]
+            tau = w.since_own[c0:c1][:, None]
+            av, au = AV[A], AU[A]
+            pos = AX[A] + av * tau + au * tau * tau / 2
+            vi = av + au * tau
+            xi = pos - w.offsets[M]  # the consensus variable x − x*
             count = ok.sum(axis=1)
-        else:
+        else:  # the own anchor and the neighbours' side by side (column 0: its own)
             count = deg[c0:c1]
-            B = around[c0:c1]
-            assert w.since is not None
-            tb = w.since[c0:c1][:, :, None]
-            bv, bu = AV[B], AU[B]
-            Xj = AX[B] + bv * tb + bu * tb * tb / 2 - w.offsets[w.nb[c0:c1]]
-            Vj = bv + bu * tb
+            C = w.both[c0:c1]
+            tb = w.since_both[c0:c1][:, :, None]
+            bv, bu = AV[C], AU[C]
+            P = AX[C] + bv * tb + bu * tb * tb / 2
+            X = P - w.offsets[w.who[c0:c1]]
+            V = bv + bu * tb
+            pos, xi, vi = P[:, 0], X[:, 0], V[:, 0]
+            Xj, Vj = X[:, 1:], V[:, 1:]
 
         def rel_of(c: int, which: int, mine: np.ndarray) -> np.ndarray:
             if not self.by_messages:

@@ -37,7 +37,7 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 
 from ...model.clock import NS_PER_S
-from .levels import levels
+from .levels import event_order, levels
 from .network_async import WindowNetwork
 from .vector import Cohorts
 
@@ -212,20 +212,7 @@ class WindowCohorts(Cohorts):
         k_ba = np.arange(S, dtype=np.int64) - head[a_ba]
         first = k_ba == 0
         up = np.maximum(np.arange(S) - 1, 0)  # (the previous sample, where not first)
-        # event order: by instant, then by the event order of the previous sample
-        ev = np.argsort(t_ba, kind="stable")
-        if (np.diff(t_ba[ev]) == 0).any():
-            prev_key = self.rank[a_ba]
-            while True:
-                pos = np.empty(S, dtype=np.int64)
-                pos[ev] = np.arange(S)
-                key = np.where(first, prev_key, self.samples_before + pos[up])
-                new = np.lexsort((key, t_ba))
-                if np.array_equal(new, ev):
-                    break
-                ev = new
-        pos = np.empty(S, dtype=np.int64)
-        pos[ev] = np.arange(S)
+        ev, pos = event_order(t_ba, first, up, self.rank[a_ba], self.samples_before)
         # each neighbour's last sample before each sample's instant (−1: before the window)
         hood = self.hood(start)
         a, T = a_ba[ev], t_ba[ev]
@@ -242,11 +229,17 @@ class WindowCohorts(Cohorts):
         around = np.where(dep >= 0, n + lv[np.maximum(dep, 0)], nb)[order]
         w = _Window(a, T, own, around, hood.ok[a], hood.deg[a])
         w.nb = nb[order]
+        if not self.by_messages:  # (the agents of ``both``'s columns: itself, its neighbours)
+            w.who = np.concatenate([a[:, None], w.nb], axis=1)
         # the anchors: the agents' at the window's start, then each sample's (at its instant),
         # and the closed forms' elapsed times, known ahead: own state, neighbours' states
         w.AT = AT = np.concatenate([self._anchor_times(), T])
-        w.since_own = (T - AT[own]) / NS_PER_S
-        w.since = (T[:, None] - AT[around]) / NS_PER_S if not self.by_messages else None
+        if self.by_messages:  # (the neighbours' states come in messages)
+            w.since_own = (T - AT[own]) / NS_PER_S
+        else:  # own anchor and the neighbours' side by side: one closed form for all
+            w.both = np.concatenate([own[:, None], around], axis=1)
+            w.since_both = (T[:, None] - AT[w.both]) / NS_PER_S
+            w.since_own = w.since_both[:, 0]
         self._anchors(w)
         lv_ba = lv[pos]  # each sample's level position, by agent
         msgs = None
@@ -316,27 +309,28 @@ class WindowCohorts(Cohorts):
     def _level(self, c0: int, c1: int, w: _Window) -> None:
         """One level's samples (level positions ``c0:c1``, in event order): phase 1, then
         phase 2 — :meth:`Cohorts._step`'s operations, each member at its own instant."""
-        a, T, own, around, ok_all, deg, reads1, reads2 = w.head()
-        AX, AU, since_own, since = w.AX, w.AU, w.since_own, w.since
+        a, T, own, _around, ok_all, deg, reads1, reads2 = w.head()
+        AX, AU = w.AX, w.AU
         net, law = self.net, self.wlaw
         n = self.n
         M, t = a[c0:c1], T[c0:c1]
-        A = own[c0:c1]
-        xi = AX[A] + AU[A] * since_own[c0:c1]
         ok = self._sensed(w, c0, c1)
         m, k = ok.shape
         # phase 1: sense ---------------------------------------------------------------
         if self.by_messages:
+            A = own[c0:c1]
+            xi = AX[A] + AU[A] * w.since_own[c0:c1]
             if k:
                 assert reads1 is not None
                 rel = net.pay[0][reads1[0][c0:c1]] - xi[:, None]
             else:
                 rel = np.zeros((m, 0))
             count = ok.sum(axis=1)
-        else:
-            B = around[c0:c1]
-            assert since is not None  # (exact sensing)
-            rel = (AX[B] + AU[B] * since[c0:c1]) - xi[:, None]
+        else:  # own state and the neighbours' (closed forms), then the relative states
+            C = w.both[c0:c1]
+            X = AX[C] + AU[C] * w.since_both[c0:c1]
+            xi = X[:, 0]
+            rel = X[:, 1:] - xi[:, None]
             count = deg[c0:c1]
         s, es = self.summed(rel, ok, M, count)
         if self.sends:  # the payloads of this level's messages
@@ -419,8 +413,11 @@ class _Window:
         self.AU: np.ndarray = np.empty(0)
         self.since_own: np.ndarray = np.empty(0)
         self.AT = np.empty(0, dtype=np.int64)
-        self.since: np.ndarray | None = None
+        # (exact sensing) the own anchor, then each neighbour slot's, and their elapsed times
+        self.both = np.empty((0, 0), dtype=np.int64)
+        self.since_both = np.empty((0, 0))
         self.nb = np.empty((0, 0), dtype=np.int64)  # each neighbour slot's agent
+        self.who = np.empty((0, 0), dtype=np.int64)  # ``both``'s agents: itself, then ``nb``
         # (second order: velocities, tracking errors, the agents' offsets x*)
         self.AV: np.ndarray = np.empty(0)
         self.E: np.ndarray = np.empty(0)
