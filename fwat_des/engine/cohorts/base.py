@@ -64,10 +64,12 @@ class CohortAgent:
 
 def _own_clock(env, times) -> Generator[Event, Any, None]:
     """Each sample a timeout of its own at priority SAMPLE, as in the bare-SimPy floor: the
-    windows' process works out the samples (WindowCohorts.windows)."""
-    timeout = env.timeout
+    windows' process works out the samples (WindowCohorts.windows). (The clock reads ``now``
+    once: after each timeout it is the instant waited for.)"""
+    timeout, now = env.timeout, env.now
     for t in times:
-        yield timeout(t - env.now)
+        yield timeout(t - now)
+        now = t
 
 
 def _joining(i, times, sample, samples, join) -> Generator[Event, Any, None]:
