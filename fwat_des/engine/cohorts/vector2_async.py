@@ -46,7 +46,7 @@ class SecondOrderWindowCohorts(WindowCohorts, SecondOrderCohorts):
         w.offsets = dyn.offsets
 
     def _level(self, c0: int, c1: int, w: _Window) -> None:
-        a, T, own, _around, ok_all, deg, reads1, reads2 = w.head()
+        a, T, own, ok_all, deg, reads1, reads2 = w.head()
         AX, AV, AU = w.AX, w.AV, w.AU
         net, law, d = self.net, self.law2, self.dims
         n = self.n

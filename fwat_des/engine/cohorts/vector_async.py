@@ -227,7 +227,7 @@ class WindowCohorts(Cohorts):
         own = np.where(prev >= 0, n + lv[np.maximum(prev, 0)], a)[order]
         a, T = a[order], T[order]
         around = np.where(dep >= 0, n + lv[np.maximum(dep, 0)], nb)[order]
-        w = _Window(a, T, own, around, hood.ok[a], hood.deg[a])
+        w = _Window(a, T, own, hood.ok[a], hood.deg[a])
         w.nb = nb[order]
         if not self.by_messages:  # (the agents of ``both``'s columns: itself, its neighbours)
             w.who = np.concatenate([a[:, None], w.nb], axis=1)
@@ -239,7 +239,6 @@ class WindowCohorts(Cohorts):
         else:  # own anchor and the neighbours' side by side: one closed form for all
             w.both = np.concatenate([own[:, None], around], axis=1)
             w.since_both = (T[:, None] - AT[w.both]) / NS_PER_S
-            w.since_own = w.since_both[:, 0]
         self._anchors(w)
         lv_ba = lv[pos]  # each sample's level position, by agent
         msgs = None
@@ -309,7 +308,7 @@ class WindowCohorts(Cohorts):
     def _level(self, c0: int, c1: int, w: _Window) -> None:
         """One level's samples (level positions ``c0:c1``, in event order): phase 1, then
         phase 2 — :meth:`Cohorts._step`'s operations, each member at its own instant."""
-        a, T, own, _around, ok_all, deg, reads1, reads2 = w.head()
+        a, T, own, ok_all, deg, reads1, reads2 = w.head()
         AX, AU = w.AX, w.AU
         net, law = self.net, self.wlaw
         n = self.n
@@ -398,20 +397,21 @@ class WindowCohorts(Cohorts):
 
 
 class _Window:
-    """A window's samples in level order: agent, instant, the anchor of its own state and of
-    each neighbour's (index into the anchors: agents, then samples), its neighbour slots and
-    degree, its reads (held payload index, usable) before and at its instant, and what the
-    dynamics keep (anchors, elapsed times, inputs, verdicts)."""
+    """A window's samples in level order: agent, instant, the anchor of its own state (index
+    into the anchors: agents, then samples; sensing exactly, ``both``: its own, then each
+    neighbour's), its neighbour slots and degree, its reads (held payload index, usable)
+    before and at its instant, and what the dynamics keep (anchors, elapsed times, inputs,
+    verdicts)."""
 
-    def __init__(self, a, T, own, around, ok, deg):
-        self.a, self.T, self.own, self.around, self.ok, self.deg = a, T, own, around, ok, deg
+    def __init__(self, a, T, own, ok, deg):
+        self.a, self.T, self.own, self.ok, self.deg = a, T, own, ok, deg
         self.reads1: tuple[np.ndarray, np.ndarray] | None = None
         self.reads2: tuple[np.ndarray, np.ndarray] | None = None
         self.U: np.ndarray = np.empty(len(T))
         self.good = np.ones(len(T), dtype=bool)
         self.AX: np.ndarray = np.empty(0)
         self.AU: np.ndarray = np.empty(0)
-        self.since_own: np.ndarray = np.empty(0)
+        self.since_own: np.ndarray = np.empty(0)  # (sensing by messages)
         self.AT = np.empty(0, dtype=np.int64)
         # (exact sensing) the own anchor, then each neighbour slot's, and their elapsed times
         self.both = np.empty((0, 0), dtype=np.int64)
@@ -424,7 +424,7 @@ class _Window:
         self.offsets: np.ndarray = np.empty(0)
 
     def head(self) -> tuple:
-        return self.a, self.T, self.own, self.around, self.ok, self.deg, self.reads1, self.reads2
+        return self.a, self.T, self.own, self.ok, self.deg, self.reads1, self.reads2
 
 
 def _last_true(mask: np.ndarray, head: np.ndarray, cnt: np.ndarray) -> np.ndarray:
