@@ -62,6 +62,17 @@ def in_order_sum(values: Iterable[float]) -> float:
     return total
 
 
+def in_order_totals(terms: np.ndarray) -> np.ndarray:
+    """:func:`in_order_sum` element-wise, for the vectorised forms: ``terms[0]``, ``terms[1]``,
+    … (neighbour slots first, then any shape: agents, several sums side by side) added one by
+    one, in order, to 0.0. A pad or skipped term must be 0.0: x + 0.0 == x for every partial
+    sum (none is −0.0: the first addition to 0.0 gives +0.0 or a non-zero)."""
+    total = np.zeros(terms.shape[1:])
+    for term in terms:
+        total += term
+    return total
+
+
 def exps(values: np.ndarray) -> np.ndarray:
     """:func:`exp` of each value: the same numbers as the scalar law computes (``np.exp`` may
     differ from ``math.exp`` in the last bit)."""

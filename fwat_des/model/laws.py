@@ -24,6 +24,7 @@ from .law_base import (
     _definer,
     exp,
     exps,
+    in_order_totals,
 )
 from .params import Instant, LawParams, PosFloat
 from .plugins import PluginError, Registry
@@ -90,16 +91,11 @@ class FwAT(Law):
         if t_ns >= self.tf_ns:
             return np.zeros(len(s))
         terms = np.where(ok, es[:, None] - esj, 0.0)
-        total = np.zeros(len(s))
-        for k in range(ok.shape[1]):  # neighbour by neighbour, as input() adds them
-            total += terms[:, k]
+        total = in_order_totals(terms.T)  # (neighbour by neighbour, as input() adds them)
         return np.where(ok.any(axis=1), self.gain(t_ns) * total, 0.0)
 
     def inputs_at(self, t_ns, s, es, count, ok, esj):
-        terms = np.where(ok, es[:, None] - esj, 0.0)
-        total = np.zeros(len(s))
-        for k in range(ok.shape[1]):
-            total += terms[:, k]
+        total = in_order_totals(np.where(ok, es[:, None] - esj, 0.0).T)
         live = ok.any(axis=1) & (t_ns < self.tf_ns)
         return np.where(live, self.gains(t_ns) * total, 0.0)
 
@@ -307,10 +303,7 @@ def _coupling_sums(es, r, ok, esj, rj) -> tuple[np.ndarray, np.ndarray]:
     terms = np.empty((ok.shape[1], 2, len(es)))
     np.subtract(es, esj.T, out=terms[:, 0])
     np.subtract(es * r, (esj * rj).T, out=terms[:, 1])
-    terms = np.where(ok.T[:, None, :], terms, 0.0)
-    sums = np.zeros((2, len(es)))
-    for k in range(ok.shape[1]):
-        sums += terms[k]
+    sums = in_order_totals(np.where(ok.T[:, None, :], terms, 0.0))
     return sums[0], sums[1]
 
 

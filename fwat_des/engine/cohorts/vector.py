@@ -35,6 +35,7 @@ from typing import TYPE_CHECKING, cast
 import numpy as np
 
 from ...model.dynamics import SingleIntegratorArrays
+from ...model.law_base import in_order_totals
 from ...model.laws import exps
 from ...model.streams import StreamBank
 from .banks import bank_block, degrees, directed_pairs, neighbour_pairs
@@ -110,16 +111,6 @@ class _Members:
             self.send_link = hood.out_link[M][self.send_row, send_col]
 
 
-def in_order_sums(rel: np.ndarray) -> np.ndarray:
-    """Each row's terms (agents × neighbour slots) added one by one, in neighbour order, to
-    0.0, as ``agent.py`` adds them. A pad or skipped term must be 0.0: x + 0.0 == x for every
-    partial sum (none is −0.0: the first addition to 0.0 gives +0.0 or a non-zero)."""
-    total = np.zeros(len(rel))
-    for c in range(rel.shape[1]):
-        total += rel[:, c]
-    return total
-
-
 class Cohorts(Joining):
     """The vector engine's shared state and the step of one instant."""
 
@@ -182,7 +173,7 @@ class Cohorts(Joining):
         rel = self.noisy(rel, ok, M, count)
         if not (exact_pads and np.isfinite(rel).all()):
             rel = np.where(ok, rel, 0.0)
-        s = in_order_sums(rel)
+        s = in_order_totals(rel.T)  # (each row's terms in neighbour order, as agent.py)
         return s, (exps(s) if self.law.uses_exp else None)
 
     def guarded(self, t_ns: int, u: np.ndarray) -> np.ndarray:

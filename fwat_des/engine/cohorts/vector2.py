@@ -27,6 +27,7 @@ import numpy as np
 
 from ...model.dynamics import DoubleIntegrator, Unicycle, make_dynamics
 from ...model.dynamics_arrays import DoubleIntegratorArrays
+from ...model.law_base import in_order_totals
 from ...model.laws import exps
 from .vector import Cohorts
 
@@ -85,9 +86,7 @@ class SecondOrderCohorts(Cohorts):
                 terms[:, 2 * c + which] = rel.T
         if not (exact_pads and np.isfinite(terms).all()):
             terms = np.where(ok.T[:, None, :], terms, 0.0)
-        sums = np.zeros((2 * d, m))
-        for j in range(k):
-            sums += terms[j]
+        sums = in_order_totals(terms)
         s, r = sums[0::2].T, sums[1::2].T
         return s, r, [exps(s[:, c]) for c in range(d)]
 
