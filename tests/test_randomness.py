@@ -192,25 +192,29 @@ def test_a_networks_links_draw_the_same_fates_seeded_together_or_one_by_one():
         assert [a.fate() for _ in range(300)] == [b.fate() for _ in range(300)]
 
 
-@pytest.mark.parametrize("chunk", [None, 5])
+@pytest.mark.parametrize(("chunk", "span"), [(None, None), (5, None), (None, 1), (None, 90)])
 @pytest.mark.parametrize("seed", [0, 1, 2**32 - 1, 2**40 + 3, 2**64 - 1, 12345678901234567890123])
-def test_pcg64_rows_are_numpys_pcg64(seed, chunk, monkeypatch):
+def test_pcg64_rows_are_numpys_pcg64(seed, chunk, span, monkeypatch):
     """The bank's own PCG64 stepping gives Generator(PCG64(SeedSequence(...))).random()'s
     doubles bit for bit, for seeds of one to three words and ids up to 2³² − 1, drawn in
     pieces of any length and for any subset of streams; rows stepped all at once or a few
-    at a time (``chunk``: pcg.CHUNK, 2¹⁶ rows, made 5)."""
+    at a time (``chunk``: pcg.CHUNK, 2¹⁶ rows, made 5), and steps one at a time (``span``:
+    pcg.SPAN made 1) or several at once (made 90: 2 to 32 steps for 42 to 1 rows; the
+    default gives up to 32 here)."""
     from fwat_des.model import pcg as pcg_module
     from fwat_des.model.pcg import PCG64Rows
     from fwat_des.model.streams import streams
 
     if chunk is not None:
         monkeypatch.setattr(pcg_module, "CHUNK", chunk)
+    if span is not None:
+        monkeypatch.setattr(pcg_module, "SPAN", span)
 
     rng = np.random.default_rng(seed % 2**32)
     ids = np.concatenate([rng.integers(0, 2**32, size=(40, 2)), [[0, 0], [2**32 - 1, 1]]])
     pcg = PCG64Rows(seed_words(seed, "delay", ids))
     refs = streams(seed, "delay", ids)
-    for k in (1, 3, 70, 2):
+    for k in (1, 3, 70, 2, 0, 33, 5):
         rows = np.sort(rng.choice(len(ids), size=rng.integers(1, len(ids) + 1), replace=False))
         got = pcg.doubles(rows, k)
         want = np.stack([refs[r].random(k) for r in rows.tolist()], axis=1)

@@ -209,12 +209,18 @@ class LinkStreams:
 
 
 #: from this many rows on, a bank of uniform draws steps the streams itself (PCG64Rows, about
-#: 15 numpy operations a value over every row) rather than through a Generator per row (5 µs
-#: and 776 bytes each to create, a Python call a row at every refill). Measured here, a
-#: refill of all rows: 60 rows 1 ms per row vs 25 ms stepped, 6 000 rows 93 vs 134 ms,
-#: 60 000 rows 550 vs 740 ms (after 1.4 s creating the generators), 600 000 rows 1.7 s
-#: (after 8.6 s) vs 0.9 s. The values are the same either way (tests/test_randomness.py).
-PCG_ROWS_FROM = 2**15
+#: 35 numpy operations a step over many rows and steps at once) rather than through a
+#: Generator per row (5 µs and 776 bytes each to create, a Python call a row at every
+#: refill). Measured here, a bank's 300 values a row, U[0, 2 ms] delays (benchmarks/bench_pcg.py):
+#: stepped 1.30× the generators' time at 250 rows, 0.86× at 500, 0.60× at 4 000 and 6 000,
+#: 0.30× at 12 000 (the generators' draws then no longer fit the cache). An earlier host
+#: measured 1.44× at 6 000 rows for a stepping one step at a time (this one takes 0.70× its
+#: time): the threshold leaves a margin. The values are the same either way
+#: (tests/test_randomness.py).
+PCG_ROWS_FROM = 2**12
+
+#: values scaled at a time in a stepped bank's refill (speed only: the map is element-wise)
+_SCALED_AT_ONCE = 2**15
 
 #: rows drawn into one tile before it is copied across to the bank's values × rows layout
 _TILE = 128
@@ -283,7 +289,11 @@ class StreamBank:
                             rng = rngs[r] = _generator(self._words[r])
                         self._raw(rng, tile[k])
                     drawn[:, r0 : r0 + len(part)] = tile[: len(part)].T
-            if self._scale is not None:  # (element-wise)
+            if self._scale is not None and drawn is into:  # in place, a cache's worth at a time
+                step = max(1, _SCALED_AT_ONCE // max(drawn.shape[1], 1))
+                for v0 in range(0, len(drawn), step):
+                    drawn[v0 : v0 + step] = self._scale(drawn[v0 : v0 + step])
+            elif self._scale is not None:  # (element-wise)
                 drawn = self._scale(drawn)
             if drawn is not into:  # (drawn in place and not scaled: there already)
                 buf[keep:, cols] = drawn
