@@ -80,6 +80,21 @@ CASES: dict[str, dict[str, Any]] = {
             "on_link_removed": "deliver",
         },
     },
+    # jitter: links send different numbers of messages in a window, drawn in one call from
+    # the banks, here with some links in banks of their own (delay and loss)
+    "jitter-links-of-their-own": {
+        "sampling": {"period": 1e-3, "offsets": "random", "jitter": 3e-4},
+        "topology": {"graphs": {"c": {"generator": "cycle"}}, "schedule": [[0.0, "c"]]},
+        "network": {
+            "delay": {"model": "uniform", "low": 0.0, "high": 0.0025},
+            "loss": {"model": "bernoulli", "p": 0.2},
+            "links": [
+                {"src": 0, "dst": 1, "delay": {"model": "uniform", "low": 0.0, "high": 0.001}},
+                {"src": 1, "dst": 0, "delay": {"model": "uniform", "low": 0.0, "high": 0.001}},
+                {"src": 5, "dst": 6, "loss": {"model": "bernoulli", "p": 0.6}},
+            ],
+        },
+    },
     "pal-guards": {
         "protocol": {
             "law": "pal",

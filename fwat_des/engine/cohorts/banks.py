@@ -171,6 +171,11 @@ class LinkIndex:
 MAX_BLOCK = 1024
 
 
+def _all(sel: np.ndarray | None) -> Any:
+    """:meth:`LinkBanks._select`'s positions as an index (None: every link)."""
+    return slice(None) if sel is None else sel
+
+
 def bank_block(rows: int, draws_needed: int) -> int:
     """Values per row: up to :data:`MAX_BLOCK`, fewer for many rows or short runs (speed only)."""
     budget = BANK_VALUES if rows < PCG_ROWS_FROM else LONG_BANK_VALUES
@@ -325,50 +330,74 @@ class LinkBanks:
         sent has nothing to do here; :class:`~.schedule_fronts.ScheduledVectorNetwork` works
         out the instant's block)."""
 
-    def fates(self, links: np.ndarray, t_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _block(self) -> int | None:
+        """The shortest block of the banks (None without one)."""
+        blocks = [bank.block for _l, bank, *_r in self.delay_groups + self.bern_groups]
+        return min(blocks) if blocks else None
+
+    def ragged(self, rounds: int) -> bool:
+        """Whether :meth:`fates` can draw up to ``rounds`` messages a link, each link a count
+        of its own, in one call: every random model drawn from a bank (not link by link, not a
+        Markov chain), and ``rounds`` within a block."""
+        block = self._block()
+        banked = not (self.delay_models or self.loss_models or self.ge_groups)
+        return banked and (block is None or rounds <= block)
+
+    def fates(
+        self, links: np.ndarray, t_ns: np.ndarray, counts: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The delays (ns) and losses of the messages on each of ``links`` (distinct) sent at
         the instants ``t_ns`` — shape (count,), increasing, or (count, len(links)), each
         message's own — as arrays of shape (count, len(links)): each link's next draws, a bank
         block at a time. Both are drawn for every message, so that neither
         stream depends on the other; a message sent in one of its link's outages is lost
-        whatever its draw."""
+        whatever its draw. With ``counts`` (where :meth:`ragged`), link k sends only its first
+        ``counts[k]`` messages: its entries past them are not its draws."""
         count = len(t_ns)
         d = np.repeat(self.delay_const[links][None, :], count, axis=0)
         lost = np.zeros((count, len(links)), dtype=bool)
-        step = min(
-            [bank.block for _l, bank, *_r in self.delay_groups + self.bern_groups] or [count]
-        )
-        for c0 in range(0, count, step):
-            c = min(step, count - c0)
-            for g, (group_links, bank) in enumerate(self.delay_groups):
-                sel, rows = self._select(links, self._delay_rows, g, group_links)
-                draw = np.rint(bank.take_block(rows, c) * NS_PER_S).astype(np.int64)
-                if sel is None:
-                    d[c0 : c0 + c] += draw
-                else:
-                    d[c0 : c0 + c, sel] += draw
-            for g, (group_links, draws) in enumerate(self.delay_models):
-                sel, rows = self._select(links, self._delay_model_rows, g, group_links)
-                if sel is None:
-                    d[c0 : c0 + c] += draws.take_block(rows, c)
-                elif len(sel):
-                    d[c0 : c0 + c, sel] += draws.take_block(rows, c)
-            for g, (group_links, bank, p) in enumerate(self.bern_groups):
-                sel, rows = self._select(links, self._bern_rows, g, group_links)
-                out = bank.take_block(rows, c) < p
-                if sel is None:
-                    lost[c0 : c0 + c] = out
-                else:
-                    lost[c0 : c0 + c, sel] = out
-            for g, (group_links, draws) in enumerate(self.loss_models):
-                sel, rows = self._select(links, self._loss_model_rows, g, group_links)
-                if sel is None:
-                    lost[c0 : c0 + c] = draws.take_block(rows, c)
-                elif len(sel):
-                    lost[c0 : c0 + c, sel] = draws.take_block(rows, c)
-        if self.ge_groups:  # a Markov chain: message by message
+        if counts is not None:
+            assert self.ragged(count), "fates: counts of their own only from banks"
+            self._banked(links, d, lost, 0, counts)
+        else:
+            step = self._block() or count
+            for c0 in range(0, count, step):
+                c = min(step, count - c0)
+                self._banked(links, d, lost, c0, c)
+                for g, (group_links, draws) in enumerate(self.delay_models):
+                    sel, rows = self._select(links, self._delay_model_rows, g, group_links)
+                    if sel is None or len(sel):
+                        d[c0 : c0 + c, _all(sel)] += draws.take_block(rows, c)
+                for g, (group_links, draws) in enumerate(self.loss_models):
+                    sel, rows = self._select(links, self._loss_model_rows, g, group_links)
+                    if sel is None or len(sel):
+                        lost[c0 : c0 + c, _all(sel)] = draws.take_block(rows, c)
+        if self.ge_groups:  # a Markov chain: message by message (never with counts)
             for c in range(count):
                 lost[c] |= self._lost_ge(links)
+        self._outages(links, t_ns, lost)
+        return d, lost
+
+    def _banked(self, links, d, lost, c0: int, k) -> None:
+        """The banks' draws into rows ``c0`` on of ``d`` and ``lost``: ``k`` for each link (an
+        int, or one count for each link)."""
+
+        def take(bank, sel, rows):
+            if np.ndim(k):  # (a count for each link)
+                return bank.take(rows, k if sel is None else k[sel]).T
+            return bank.take_block(rows, k)
+
+        for g, (group_links, bank) in enumerate(self.delay_groups):
+            sel, rows = self._select(links, self._delay_rows, g, group_links)
+            draw = np.rint(take(bank, sel, rows) * NS_PER_S).astype(np.int64)
+            d[c0 : c0 + len(draw), _all(sel)] += draw
+        for g, (group_links, bank, p) in enumerate(self.bern_groups):
+            sel, rows = self._select(links, self._bern_rows, g, group_links)
+            out = take(bank, sel, rows) < p
+            lost[c0 : c0 + len(out), _all(sel)] = out
+
+    def _outages(self, links: np.ndarray, t_ns: np.ndarray, lost: np.ndarray) -> None:
+        """Messages sent in one of their link's outages are lost (``lost`` set in place)."""
         for lo, hi, jammed in self.outages:
             during = (t_ns >= lo) & (t_ns < hi)
             if not during.any():
@@ -378,7 +407,6 @@ class LinkBanks:
                 continue
             on = slice(None) if jammed is None else np.isin(links, jammed)
             lost[np.ix_(during, np.arange(len(links))[on])] = True
-        return d, lost
 
 
 # the links of a topology's graphs --------------------------------------------------------

@@ -84,10 +84,18 @@ class WindowNetwork(LinkBanks):
         delay = np.zeros(m, dtype=np.int64)
         lost = np.zeros(m, dtype=bool)
         full = int(count.min()) if len(count) else 0
-        if full:  # the rounds every link sends in: one call
+        most = int(count.max()) if len(count) else 0
+        if most > full and self.ragged(most):  # each link its own count: one call
+            rounds = np.arange(most, dtype=np.int64)[:, None]
+            sends = rounds < count
+            at = np.where(sends, start + rounds, 0)  # (0: a pad, its fate not used)
+            d, lo = self.fates(link, sent[at], count)
+            delay[at[sends]], lost[at[sends]] = d[sends], lo[sends]
+            full = most
+        elif full:  # the rounds every link sends in: one call
             at = start[None, :] + np.arange(full, dtype=np.int64)[:, None]
             delay[at], lost[at] = self.fates(link, sent[at])
-        for r in range(full, int(count.max()) if len(count) else 0):
+        for r in range(full, most):  # then round by round
             on = np.flatnonzero(count > r)
             at = start[on] + r
             d, lo = self.fates(link[on], sent[at][None, :])
