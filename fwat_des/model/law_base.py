@@ -76,10 +76,9 @@ def in_order_totals(terms: np.ndarray) -> np.ndarray:
 def exps(values: np.ndarray) -> np.ndarray:
     """:func:`exp` of each value: the same numbers as the scalar law computes (``np.exp`` may
     differ from ``math.exp`` in the last bit)."""
-    fine = values < EXP_MAX
-    if fine.all():  # (the usual case: no mask to apply)
+    if not len(values) or values.max() < EXP_MAX:  # (the usual case: no mask; NaN fails <)
         return np.fromiter(map(math.exp, values.tolist()), float, len(values))
-    big = ~fine  # as exp(): NaN too (the scalar law never sees one)
+    big = ~(values < EXP_MAX)  # as exp(): NaN too (the scalar law never sees one)
     out = np.fromiter(map(math.exp, np.where(big, 0.0, values).tolist()), float, len(values))
     out[big] = math.inf
     return out

@@ -303,7 +303,9 @@ def _coupling_sums(es, r, ok, esj, rj) -> tuple[np.ndarray, np.ndarray]:
     terms = np.empty((ok.shape[1], 2, len(es)))
     np.subtract(es, esj.T, out=terms[:, 0])
     np.subtract(es * r, (esj * rj).T, out=terms[:, 1])
-    sums = in_order_totals(np.where(ok.T[:, None, :], terms, 0.0))
+    if not ok.all():
+        terms = np.where(ok.T[:, None, :], terms, 0.0)
+    sums = in_order_totals(terms)
     return sums[0], sums[1]
 
 

@@ -61,9 +61,10 @@ class SecondOrderCohorts(Cohorts):
 
     def summed2(self, M, ok, count, xi, vi, rel_of):
         """Phase 1's sums per coordinate c — ``s`` of the consensus variables' relative
-        measurements, ``r`` of the velocities' (``rel_of(c, which, own)``: 0 positions, 1
-        velocities) — each measurement with its noise draw in the agent's order (coordinate by
-        coordinate, the positions' draws before the velocities'), and e^s per coordinate."""
+        measurements, ``r`` of the velocities' (``rel_of(c, which, own, out)``: 0 positions, 1
+        velocities; written into ``out`` and returned) — each measurement with its noise draw
+        in the agent's order (coordinate by coordinate, the positions' draws before the
+        velocities'), and e^s per coordinate."""
         m, k = ok.shape
         d = self.dims
         draws = None
@@ -79,11 +80,11 @@ class SecondOrderCohorts(Cohorts):
         terms = np.empty((k, 2 * d, m))
         for c in range(d):
             for which, own in enumerate((xi, vi)):
-                rel = rel_of(c, which, own)
+                into = terms[:, 2 * c + which].T  # (rel_of writes there)
+                rel = rel_of(c, which, own, into)
                 if draws is not None:
                     at = np.clip((2 * c + which) * count[:, None] + col, 0, draws.shape[1] - 1)
-                    rel = rel + self.noise * np.take_along_axis(draws, at, axis=1)
-                terms[:, 2 * c + which] = rel.T
+                    np.add(rel, self.noise * np.take_along_axis(draws, at, axis=1), out=into)
         if not (exact_pads and np.isfinite(terms).all()):
             terms = np.where(ok.T[:, None, :], terms, 0.0)
         sums = in_order_totals(terms)
@@ -109,11 +110,13 @@ class SecondOrderCohorts(Cohorts):
         else:
             ok, count = g.ok, g.deg
 
-        def rel_of(c: int, which: int, own: np.ndarray) -> np.ndarray:
+        def rel_of(c: int, which: int, own: np.ndarray, out: np.ndarray) -> np.ndarray:
             if self.by_messages:
+                if not k:
+                    return out
                 held = net.held_pay[(2 + which) * d + c]
-                return held[g.in_link] - own[:, c, None] if k else np.zeros((m, 0))
-            return (X if which == 0 else V)[:, c][g.nb] - own[:, c, None]
+                return np.subtract(held[g.in_link], own[:, c, None], out=out)
+            return np.subtract((X if which == 0 else V)[:, c][g.nb], own[:, c, None], out=out)
 
         s, r, es = self.summed2(M, ok, count, xi, vi, rel_of)
         # phase 1: send --------------------------------------------------------------------

@@ -44,6 +44,8 @@ class SecondOrderWindowCohorts(WindowCohorts, SecondOrderCohorts):
         w.E = np.empty((S, d))
         w.U = np.empty((S, d))
         w.offsets = dyn.offsets
+        # (all x* +0.0, the usual case without a formation: x − 0.0 is x, bit for bit)
+        w.offsets_zero = not (dyn.offsets.any() or np.signbit(dyn.offsets).any())
 
     def _level(self, c0: int, c1: int, w: _Window) -> None:
         a, T, own, ok_all, deg, reads1, reads2 = w.head()
@@ -57,29 +59,30 @@ class SecondOrderWindowCohorts(WindowCohorts, SecondOrderCohorts):
         if self.by_messages:
             A = own[c0:c1]
             tau = w.since_own[c0:c1][:, None]
-            av, au = AV[A], AU[A]
-            pos = AX[A] + av * tau + au * tau * tau / 2
-            vi = av + au * tau
-            xi = pos - w.offsets[M]  # the consensus variable x − x*
+            av, aut = AV[A], AU[A] * tau
+            pos = AX[A] + av * tau + aut * tau / 2
+            vi = av + aut
+            xi = pos if w.offsets_zero else pos - w.offsets[M]  # the consensus variable x − x*
             count = ok.sum(axis=1)
         else:  # the own anchor and the neighbours' side by side (column 0: its own)
             count = deg[c0:c1]
             C = w.both[c0:c1]
             tb = w.since_both[c0:c1][:, :, None]
-            bv, bu = AV[C], AU[C]
-            P = AX[C] + bv * tb + bu * tb * tb / 2
-            X = P - w.offsets[w.who[c0:c1]]
-            V = bv + bu * tb
+            bv, but = AV[C], AU[C] * tb
+            P = AX[C] + bv * tb + but * tb / 2
+            X = P if w.offsets_zero else P - w.offsets[w.who[c0:c1]]
+            V = bv + but
             pos, xi, vi = P[:, 0], X[:, 0], V[:, 0]
             Xj, Vj = X[:, 1:], V[:, 1:]
 
-        def rel_of(c: int, which: int, mine: np.ndarray) -> np.ndarray:
+        def rel_of(c: int, which: int, mine: np.ndarray, out: np.ndarray) -> np.ndarray:
             if not self.by_messages:
-                return (Xj if which == 0 else Vj)[:, :, c] - mine[:, c, None]
+                return np.subtract((Xj if which == 0 else Vj)[:, :, c], mine[:, c, None], out=out)
             if not k:
-                return np.zeros((m, 0))
+                return out
             assert reads1 is not None
-            return net.pay[(2 + which) * d + c][reads1[0][c0:c1]] - mine[:, c, None]
+            got = net.pay[(2 + which) * d + c][reads1[0][c0:c1]]
+            return np.subtract(got, mine[:, c, None], out=out)
 
         s, r, es = self.summed2(M, ok, count, xi, vi, rel_of)
         if self.sends:  # the payloads of this level's messages

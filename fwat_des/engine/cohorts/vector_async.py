@@ -422,6 +422,7 @@ class _Window:
         self.AV: np.ndarray = np.empty(0)
         self.E: np.ndarray = np.empty(0)
         self.offsets: np.ndarray = np.empty(0)
+        self.offsets_zero = False
 
     def head(self) -> tuple:
         return self.a, self.T, self.own, self.ok, self.deg, self.reads1, self.reads2
