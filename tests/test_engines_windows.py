@@ -322,3 +322,23 @@ def test_a_neighbours_last_sample_is_found_without_a_search(monkeypatch, jitter,
     sc = make_scenario(**_sections(sampling=sampling, protocol={"law": "linear", "k": 3.0}))
     assert assert_same_results(sc).metrics["status"] == "ok"
     assert len(looks) >= 20 and sum(looks) > 0  # (every log row ends a window)
+
+
+@pytest.mark.parametrize("case", ["switching-deliver-gilbert-elliott", "jitter"])
+def test_arrivals_too_spread_to_offset_are_ordered_one_by_one(monkeypatch, case):
+    """A window's arrivals whose times are too far apart to offset in int64 are ordered one by
+    one (forced here): messages in flight, made stale by one of the window's arriving before
+    them, included; the same results."""
+    from fwat_des.engine.cohorts import network_vec
+
+    calls = []
+    slow = network_vec._arrival_order_slow
+
+    def spy(*args):
+        calls.append(args[-1] is not None)  # (its bound: the in-flight part's)
+        return slow(*args)
+
+    monkeypatch.setattr(network_vec, "_arrival_order_slow", spy)
+    monkeypatch.setattr(network_vec, "OFFSET_LIMIT", 0)
+    assert_same_results(_scenario(case))
+    assert any(calls) and not all(calls)

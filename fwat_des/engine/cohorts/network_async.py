@@ -181,30 +181,30 @@ class WindowNetwork(LinkBanks):
             self.next_id += m
         else:
             ids = _NO
-        # what arrives by ``settle_at`` (in flight, then the window's, merged by link: send
-        # order on each) is settled; the rest stays in flight. A payload by its index in
-        # ``pay``: in flight from L on, the window's from ``base`` on
+        # what arrives by ``settle_at`` is settled: those in flight, then the window's (on a
+        # link, all newer than those in flight), each by link in send order; the rest stays in
+        # flight (merged by link). A payload by its index in ``pay``: in flight from L on, the
+        # window's from ``base`` on
         L, F = self.n_links, len(self.fl[0])
         keep = ~lost
         now_w, later_w = keep & (arr <= settle_at), keep & (arr > settle_at)
         now_c = self.fl[0] <= settle_at
         at_c = np.arange(L, L + F, dtype=np.int64)
-        at_w = self.base + slot
-
-        def merged(mc, mw):
-            parts = [
-                (np.concatenate([a[mc], b[mw]]))
-                for a, b in zip((*self.fl, at_c), (arr, sent, link, ids, at_w), strict=True)
-            ]
-            by_link = np.argsort(parts[2], kind="stable")  # (two sorted runs)
-            return [a[by_link] for a in parts]
-
-        a_arr, a_sent, a_link, a_ids, a_at = merged(now_c, now_w)
-        f_arr, f_sent, f_link, f_ids, f_at = merged(~now_c, later_w)
+        window = (arr, sent, link, ids, self.base + slot)
+        c_arr, c_sent, c_link, c_ids, c_at = (a[now_c] for a in (*self.fl, at_c))
+        w_arr, w_sent, w_link, w_ids, w_at = (a[now_w] for a in window)
+        flying = zip((*self.fl, at_c), window, strict=True)
+        parts = [np.concatenate([a[~now_c], b[later_w]]) for a, b in flying]
+        by_link = np.argsort(parts[2], kind="stable")  # (two sorted runs)
+        f_arr, f_sent, f_link, f_ids, f_at = (a[by_link] for a in parts)
         self.fl = (f_arr, f_sent, f_link, f_ids)
-        self.fl_pay = self.pay[:, f_at]
+        pay = self.pay
+        self.fl_pay = pay[:, f_at]
         self.w = (_NO, _NO, _NO, np.zeros(0, dtype=bool), _NO)
-        self._arrive(a_arr, a_sent, a_link, a_ids, lambda held: self.pay[:, a_at[held]])
+        # (one of the window's arriving first on a link makes those in flight after it stale)
+        first = _first_arrivals(w_link, w_arr, L)[c_link]
+        self._arrive(c_arr, c_sent, c_link, c_ids, lambda held: pay[:, c_at[held]], first)
+        self._arrive(w_arr, w_sent, w_link, w_ids, lambda held: pay[:, w_at[held]])
 
     # arrivals -----------------------------------------------------------------------------
     def _settle(self, due: np.ndarray) -> None:
@@ -219,12 +219,13 @@ class WindowNetwork(LinkBanks):
         self.fl_pay = self.fl_pay[:, rest]
         self._arrive(arr, sent, link, ids, lambda held: pay[:, held])
 
-    def _arrive(self, arr, sent, link, ids, pays) -> None:
-        """Messages arrive (by link, send order on each; ``pays(positions)``: their payloads):
-        their statuses, and what each link holds after."""
+    def _arrive(self, arr, sent, link, ids, pays, bound=None) -> None:
+        """Messages arrive (by link, send order on each; ``pays(positions)``: their payloads;
+        ``bound``: :func:`arrival_order`'s): their statuses, and what each link holds after."""
         if not len(link):
             return
-        delivered, last = arrival_order(link, sent, arr, self.newest_sent[link], by_link=True)
+        prior = self.newest_sent[link]
+        delivered, last = arrival_order(link, sent, arr, prior, by_link=True, bound=bound)
         held = np.flatnonzero(last)
         self.held_flag[link[held]] = True
         self.newest_sent[link[held]] = sent[held]
@@ -257,3 +258,13 @@ class WindowNetwork(LinkBanks):
 
     def counts(self) -> dict[str, int]:
         return message_counts(self.log)
+
+
+def _first_arrivals(link: np.ndarray, arr: np.ndarray, n_links: int) -> np.ndarray:
+    """Per link, the earliest of the arrivals ``arr`` on it (messages sorted by ``link``; a
+    link with none: never)."""
+    out = np.full(n_links, -_NEVER, dtype=np.int64)
+    if len(link):
+        starts = np.flatnonzero(np.append(True, link[1:] != link[:-1]))
+        out[link[starts]] = np.minimum.reduceat(arr, starts)
+    return out

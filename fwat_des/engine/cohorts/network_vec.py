@@ -285,18 +285,20 @@ class VectorNetwork(LinkBanks):
         return message_counts(self.log)
 
 
-def arrival_order(link, sent, arrives, prior, *, by_link: bool = False):
+def arrival_order(link, sent, arrives, prior, *, by_link: bool = False, bound=None):
     """Several messages may be due on one link. With a link's messages in send order, one
     is delivered iff it is newer than all delivered before and no later-sent message of the
     link arrived strictly before it (arrival order, ties by send time). Returns that, and
     the message each link holds afterwards (its newest, if it beats ``prior``). ``by_link``:
-    the messages are sorted by link already."""
+    the messages are sorted by link already. ``bound`` (optional, per message): the earliest
+    arrival on its link of messages sent after all of these (not among them)."""
     # by link, in send order within each (already, or sorted so: its copies in that order)
     if by_link:
-        order, lk, ar, st, pr = np.arange(len(link)), link, arrives, sent, prior
+        order, lk, ar, st, pr, bd = np.arange(len(link)), link, arrives, sent, prior, bound
     else:
         order = np.argsort(link, kind="stable")
         lk, ar, st, pr = link[order], arrives[order], sent[order], prior[order]
+        bd = None if bound is None else bound[order]
     m = len(lk)
     end = np.empty(m, dtype=bool)  # the last (newest) message of each link
     np.not_equal(lk[1:], lk[:-1], out=end[:-1])
@@ -309,13 +311,15 @@ def arrival_order(link, sent, arrives, prior, *, by_link: bool = False):
     base = int(ar.min())
     span = int(ar.max()) - base + 1
     if span * (int(group[-1]) + 1) >= OFFSET_LIMIT:  # too wide to offset: one by one
-        return _arrival_order_slow(order, lk, st, ar, pr)
+        return _arrival_order_slow(order, lk, st, ar, pr, bd)
     key = ar - base
     key += group * span  # each link's keys lie above all earlier links'
-    del group
     later = np.empty(m, dtype=np.int64)
     later[:-1] = np.minimum.accumulate(key[::-1])[::-1][1:]
     later[end] = 2**62
+    if bd is not None:  # (a bound past every arrival: the next link's first key, above all)
+        np.minimum(later, np.minimum(bd, base + span) - base + group * span, out=later)
+    del group
     ok = (st > pr) & (key <= later)
     delivered = np.empty(m, dtype=bool)
     delivered[order] = ok
@@ -324,13 +328,15 @@ def arrival_order(link, sent, arrives, prior, *, by_link: bool = False):
     return delivered, last
 
 
-def _arrival_order_slow(order, lk, st, ar, prior):
+def _arrival_order_slow(order, lk, st, ar, prior, bound):
     m = len(lk)
     delivered = np.zeros(m, dtype=bool)
     last = np.zeros(m, dtype=bool)
     newest: dict[int, tuple[int, int]] = {}
     for k in np.lexsort((st, ar, lk)).tolist():
         link, sent = int(lk[k]), int(st[k])
+        if bound is not None and int(ar[k]) > int(bound[k]):  # (a newer one arrived first)
+            continue
         if sent > max(int(prior[k]), newest.get(link, (_NEVER, -1))[0]):
             delivered[order[k]] = True
             newest[link] = (sent, k)
