@@ -117,13 +117,13 @@ class WindowNetwork(LinkBanks):
         pay[:, -1] = 0.0
         self.pay = pay
         keep = ~lost
-        c_link = np.concatenate([self.fl[2], link[keep]])
-        c_sent = np.concatenate([self.fl[1], sent[keep]])
-        c_arr = np.concatenate([self.fl[0], arr[keep]])
-        c_src = np.concatenate([np.arange(L, L + F, dtype=np.int64), self.base + slot[keep]])
+        f_arr, f_sent, f_link, _ids = self.fl
+        newer = f_sent > self.newest_sent[f_link]  # (the window's are: sent after any before)
+        c_link = np.concatenate([f_link[newer], link[keep]])
+        c_sent = np.concatenate([f_sent[newer], sent[keep]])
+        c_arr = np.concatenate([f_arr[newer], arr[keep]])
+        c_src = np.concatenate([np.arange(L, L + F, dtype=np.int64)[newer], self.base + slot[keep]])
         by_link = np.argsort(c_link, kind="stable")  # (two sorted runs: in flight, window)
-        newer = c_sent[by_link] > self.newest_sent[c_link[by_link]]
-        by_link = by_link[newer]
         c_link, c_sent, c_arr, c_src = (a[by_link] for a in (c_link, c_sent, c_arr, c_src))
         lo, hi = self._span
         width = hi - lo + 3
