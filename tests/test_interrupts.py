@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import signal
+import time
 
 import pytest
 
@@ -58,3 +59,65 @@ def test_every_verb_exits_128_plus_the_signal(monkeypatch, tmp_path, capsys):
     (tmp_path / "s.toml").write_text("")
     assert main(["check", str(tmp_path / "s.toml")]) == 143
     assert capsys.readouterr().err == "interrupted\n"
+
+
+def _swallowing_an_interrupt() -> None:
+    """What a C extension's module set-up does with an exception raised inside it: prints
+    ``Exception ignored`` and goes on."""
+    try:
+        os.kill(os.getpid(), signal.SIGINT)
+        signal.sigtimedwait([], 0)  # (the handler runs here)
+    except KeyboardInterrupt:
+        pass
+
+
+def test_an_interrupt_some_code_swallowed_is_raised_again_where_work_waits():
+    from fwat_des.output.interrupts import raise_swallowed
+
+    with signals_as_interrupts():
+        raise_swallowed()  # (none came: nothing)
+        _swallowing_an_interrupt()
+        with pytest.raises(Interrupted) as info:
+            raise_swallowed()
+        assert info.value.signum == signal.SIGINT
+        raise_swallowed()  # (raised once)
+        _swallowing_an_interrupt()
+    with signals_as_interrupts():
+        raise_swallowed()  # (one from before the block is not this block's)
+
+
+def test_a_sweep_whose_interrupt_was_swallowed_stops_at_its_next_probe(monkeypatch):
+    """The sweep's driver waits for its runs a probe at a time: an interrupt swallowed while
+    a run was being submitted (a lazy import, say) stops it at the next probe, as one that got
+    out would have (before, a sweep with a run that never ended never stopped)."""
+    from concurrent.futures import Future
+
+    from fwat_des.studies import executor
+    from fwat_des.studies.plan import Run
+
+    class NeverDone:  # a pool whose runs never end
+        own, stopped = False, False
+
+        def submit(self, fn, task):
+            _swallowing_an_interrupt()
+            return Future()
+
+        def gone(self):  # (so that the test ends if the interrupt is never raised again)
+            return "never stopped" if time.monotonic() > deadline else None
+
+        def stop(self, inflight):
+            self.stopped = True
+
+    monkeypatch.setattr(executor, "PROBE_S", 0.01)
+    deadline = time.monotonic() + 10.0
+    pool = NeverDone()
+    run = Run(index=0, run_id="r0", repeat=0, seed=1, columns={}, overrides={})
+    with signals_as_interrupts(), pytest.raises(Interrupted):
+        executor.drive(
+            pool,  # type: ignore[arg-type]
+            [run],
+            lambda p, r, attempt: p.submit(None, r),
+            lambda r, result, attempts: None,
+            window=1,
+        )
+    assert pool.stopped

@@ -3,7 +3,8 @@
 :func:`signals_as_interrupts` (used by the command line around every verb) makes SIGINT and
 SIGTERM raise :class:`Interrupted`, a :class:`KeyboardInterrupt` that remembers its signal,
 so that the code that cleans up after Ctrl-C cleans up after SIGTERM too, and the CLI exits
-with 128 + the signal's number. :func:`deferred_signals` holds both signals back over a
+with 128 + the signal's number (:func:`raise_swallowed` raises one again that some code
+swallowed). :func:`deferred_signals` holds both signals back over a
 short critical section (the renames that swap a finished directory in) and delivers them
 after it.
 
@@ -24,6 +25,7 @@ __all__ = [
     "deferred_signals",
     "exit_code",
     "ignored_signals",
+    "raise_swallowed",
     "signals_as_interrupts",
 ]
 
@@ -46,8 +48,27 @@ def exit_code(exc: BaseException) -> int:
     return 128 + int(getattr(exc, "signum", signal.SIGINT))
 
 
+#: the stop signals raised as :class:`Interrupted` inside :func:`signals_as_interrupts`
+_raised: list[int] = []
+
+
 def _raise_interrupted(signum: int, _frame: Any) -> None:
+    _raised.append(int(signum))
     raise Interrupted(signum)
+
+
+def raise_swallowed() -> None:
+    """Raise :class:`Interrupted` again for a stop signal whose interrupt never got out.
+
+    A handler's exception is raised wherever the main thread is, and some code swallows
+    whatever it catches: a C extension setting up its module as it is imported prints
+    ``Exception ignored in: ...`` and goes on, and the process would then go on as if
+    nothing had come. Called where work waits for work (a sweep waiting for its runs: nothing
+    there catches an interrupt, so one that came and was seen would have ended the wait)."""
+    if _raised:
+        signum = _raised[0]
+        _raised.clear()
+        raise Interrupted(signum)
 
 
 def _in_main_thread() -> bool:
@@ -62,10 +83,12 @@ def signals_as_interrupts() -> Iterator[None]:
         yield
         return
     previous: dict[int, Any] = {s: signal.signal(s, _raise_interrupted) for s in STOP_SIGNALS}
+    _raised.clear()
     try:
         yield
     finally:
         _restore(previous)
+        _raised.clear()
 
 
 def _restore(previous: dict[int, Any]) -> None:

@@ -45,7 +45,7 @@ from pathlib import Path
 from typing import Any
 
 from ..model.machine import cores
-from ..output.interrupts import deferred_signals
+from ..output.interrupts import deferred_signals, raise_swallowed
 from .study import Run
 
 __all__ = [
@@ -355,8 +355,9 @@ class _Driver:
 
     def wait(self, until: str) -> set[Future]:
         """Wait for the runs in flight (the first or all), checking every :data:`PROBE_S`
-        seconds that the executor is still there."""
+        seconds that the executor is still there (and that no interrupt was swallowed)."""
         while self.inflight:
+            raise_swallowed()  # (an interrupt some import swallowed: stop all the same)
             done, pending = wait_futures(list(self.inflight), timeout=PROBE_S, return_when=until)
             if (done and until == FIRST_COMPLETED) or not pending:
                 return done
