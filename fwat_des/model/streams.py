@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.random.bit_generator import ISeedSequence
 
-from .pcg import PCG64Rows
+from .pcg import SPAN, PCG64Rows
 
 #: kind → integer code used as the first element of the spawn key
 KINDS: dict[str, int] = {
@@ -219,9 +219,6 @@ class LinkStreams:
 #: (tests/test_randomness.py).
 PCG_ROWS_FROM = 2**12
 
-#: values scaled at a time in a stepped bank's refill (speed only: the map is element-wise)
-_SCALED_AT_ONCE = 2**15
-
 #: rows drawn into one tile before it is copied across to the bank's values × rows layout
 _TILE = 128
 
@@ -289,13 +286,15 @@ class StreamBank:
                             rng = rngs[r] = _generator(self._words[r])
                         self._raw(rng, tile[k])
                     drawn[:, r0 : r0 + len(part)] = tile[: len(part)].T
-            if self._scale is not None and drawn is into:  # in place, a cache's worth at a time
-                step = max(1, _SCALED_AT_ONCE // max(drawn.shape[1], 1))
+            if self._scale is not None and drawn is into:  # in place, as many values at a time
+                # as a step of the stepping (pcg.SPAN: they stay in the cache; the map is
+                # element-wise, so speed only)
+                step = max(1, SPAN // max(drawn.shape[1], 1))
                 for v0 in range(0, len(drawn), step):
                     drawn[v0 : v0 + step] = self._scale(drawn[v0 : v0 + step])
             elif self._scale is not None:  # (element-wise)
                 drawn = self._scale(drawn)
-            if drawn is not into:  # (drawn in place and not scaled: there already)
+            if drawn is not into:  # (drawn, and scaled if so, in place: there already)
                 buf[keep:, cols] = drawn
             pos[same] = 0
 
