@@ -71,7 +71,7 @@ def double(n: int, samples: int, h: float = 1e-3, **over: Any) -> fd.Scenario:
     return fd.load_scenario(data, overrides=over, warn=False)
 
 
-def formation(n: int, samples: int, h: float = 1e-3) -> fd.Scenario:
+def formation(n: int, samples: int, h: float = 1e-3, **over: Any) -> fd.Scenario:
     """n unicycles forming a circle of radius 3 m (hands 0.1 m out), fwat-double on the hands."""
     ring = [
         [3.0 * math.cos(2 * math.pi * k / n), 3.0 * math.sin(2 * math.pi * k / n)] for k in range(n)
@@ -93,7 +93,7 @@ def formation(n: int, samples: int, h: float = 1e-3) -> fd.Scenario:
             "guard": {"gain_cap": 15.0, "input_limit": 10.0},
         },
     }
-    return fd.load_scenario(data, warn=False)
+    return fd.load_scenario(data, overrides=over, warn=False)
 
 
 def configurations(samples: int) -> list[tuple[str, str, fd.Scenario, str]]:
@@ -120,6 +120,12 @@ def configurations(samples: int) -> list[tuple[str, str, fd.Scenario, str]]:
             "auto",
         ),
         ("P12", "unicycle formation, fwat-double on the hands", formation(n, samples), "auto"),
+        (
+            "P12",
+            "unicycle formation, offsets = random",
+            formation(n, samples, **{"sampling.offsets": "random"}),
+            "auto",
+        ),
         ("P13", "the agents engine on P1", single(n, samples), "agents"),
         (
             "P14",

@@ -161,18 +161,48 @@ def test_the_cases_reach_what_they_are_named_for():
 
 def test_the_cases_run_on_the_engine_they_name():
     """Each case's vector run is the second-order cohort step, on the scheduled network in a
-    synchronous run; with offsets or jitter, the windows for double integrators
-    (engine/cohorts/vector2_async.py) and the partial cohorts' network for unicycles."""
+    synchronous run; with offsets or jitter, the windows (engine/cohorts/vector2_async.py)."""
     for name, sections in CASES.items():
         sim = Simulation(make_scenario(**sections), engine="vector")
-        unsynchronised = "offsets" in name or "jitter" in name
-        windows = unsynchronised and sim.scenario.agents.dynamics == "double"
-        want = ("SecondOrderWindowCohorts", "WindowNetwork") if windows else None
+        windows = "offsets" in name or "jitter" in name
+        want = ("SecondOrderWindowCohorts", "WindowNetwork")
         if not windows:
-            want = ("SecondOrderCohorts", "VectorNetwork" if unsynchronised else "Scheduled")
+            want = ("SecondOrderCohorts", "Scheduled")
         assert type(sim.cohorts).__name__ == want[0], name
         assert type(sim.network).__name__.startswith(want[1]), name
     assert any("offsets" in name or "jitter" in name for name in CASES)
+
+
+@pytest.mark.parametrize("name", ["double-random-offsets", "unicycle-random-offsets"])
+def test_a_law_without_inputs2_at_runs_instant_by_instant_with_the_same_results(name):
+    """A user's second-order law with its own ``inputs2`` but no ``inputs2_at``: with offsets
+    the vector engine runs it an instant at a time (the second-order cohort step on the
+    partial cohorts' network), still the agents engine's results bit for bit."""
+    from fwat_des.model.laws import LAWS, FwATDouble
+
+    class Instants(FwATDouble):
+        """fwat-double with its own input2 and inputs2 (the same numbers), no inputs2_at."""
+
+        name = "instants-double"
+
+        def input2(self, t_ns, s, r, v, received):
+            return super().input2(t_ns, s, r, v, received)
+
+        def inputs2(self, t_ns, s, r, v, es, ok, esj, rj):
+            return super().inputs2(t_ns, s, r, v, es, ok, esj, rj)
+
+    LAWS.register("instants-double", Instants)
+    try:
+        sections = copy.deepcopy(CASES[name])
+        sections["protocol"] = sections["protocol"] | {"law": "instants-double"}
+        sc = make_scenario(**sections)
+        assert Instants.has_inputs and not Instants.has_inputs_at
+        sim = Simulation(sc, engine="vector")
+        assert type(sim.cohorts).__name__ == "SecondOrderCohorts"
+        assert type(sim.network).__name__ == "VectorNetwork"
+        assert_same_results(sc)
+    finally:
+        LAWS.unregister("instants-double")
 
 
 # ---------------------------------------------------------------------------------------------

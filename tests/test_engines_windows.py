@@ -11,6 +11,7 @@ diverges inside a window. (``tests/test_engines.py``'s random scenarios run the 
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -21,7 +22,7 @@ from test_engines import assert_same_results
 from fwat_des.engine.cohorts import vector2_async, vector_async
 from fwat_des.engine.cohorts.vector_async import WindowCohorts
 from fwat_des.engine.simulation import Simulation
-from fwat_des.model.engines import WINDOW_MIN_AGENTS, choose_engine, windowed
+from fwat_des.model.engines import WINDOW_MIN_AGENTS, choose_engine, why_engine, windowed
 from fwat_des.model.laws import FwAT, make_law
 
 N = WINDOW_MIN_AGENTS + 16
@@ -149,6 +150,48 @@ CASES |= {
 }
 
 
+# unicycles forming a ring under fwat-double: the hands in the same windows, each heading
+# integrated at the window's close through the samples the agent keeps
+UNICYCLE = {
+    "n": N,
+    "dynamics": "unicycle",
+    "position0": {"uniform": [0.0, 0.2]},
+    "heading0": [2 * math.pi * ((k * 0.618034) % 1.0) for k in range(N)],
+    "hand_length": 0.1,
+    "offsets": [
+        [0.1 * math.cos(2 * math.pi * k / N), 0.1 * math.sin(2 * math.pi * k / N)] for k in range(N)
+    ],
+}
+FWAT2_LIMITED = FWAT2 | {"guard": {"gain_cap": 40.0, "input_limit": 5.0}}  # (unguarded: u = ∞)
+CASES |= {
+    "unicycle-offsets-delay-loss": {
+        "agents": UNICYCLE,
+        "protocol": FWAT2_LIMITED,
+        "log": {"every": 10, "messages": True},
+    },
+    "unicycle-jitter-switching-by-messages": {
+        "agents": UNICYCLE,
+        "protocol": FWAT2_LIMITED,
+        "sampling": {"period": 1e-3, "offsets": "random", "jitter": 3e-4},
+        "topology": SWITCHING,
+        "sensing": {"mode": "messages", "noise": 0.01},
+    },
+    # robot 0 spins at 2·10⁵ rad/s with its hand 1 µm out: over the substep cap between two
+    # samples, its heading NaN from its first sample on, the run diverged at the next log row
+    "unicycle-spins-past-the-substep-cap": {
+        "agents": UNICYCLE | {"omega0": [2e5] + [0.0] * (N - 1), "hand_length": 1e-6},
+        "protocol": FWAT2_LIMITED,
+        "log": {"every": 7, "messages": True},
+    },
+    # hands driven out at 1–2 m/s: one passes log.blowup between two log rows
+    "unicycle-diverges-inside-a-window": {
+        "agents": UNICYCLE | {"v0": {"uniform": [1.0, 2.0]}},
+        "protocol": FWAT2_LIMITED,
+        "log": {"every": 10, "messages": True, "blowup": 0.35},
+    },
+}
+
+
 def _scenario(case: str):
     return make_scenario(**_sections(**CASES[case]))
 
@@ -156,7 +199,8 @@ def _scenario(case: str):
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_the_windows_give_the_agents_engines_results(case):
     sc = _scenario(case)
-    windows = vector2_async.SecondOrderWindowCohorts if "double" in case else WindowCohorts
+    second = case.startswith(("double", "unicycle"))
+    windows = vector2_async.SecondOrderWindowCohorts if second else WindowCohorts
     assert type(Simulation(sc).cohorts) is windows  # (what is compared)
     assert_same_results(sc)
 
@@ -170,6 +214,15 @@ def test_the_cases_reach_what_they_are_named_for():
     second = assert_same_results(_scenario("double-diverges-inside-a-window"))
     assert second.metrics["status"] == "diverged"
     assert round(second.metrics["diverged_at"] * 1e3) % 10 != 0
+    hands = assert_same_results(_scenario("unicycle-diverges-inside-a-window"))
+    assert hands.metrics["status"] == "diverged"
+    assert round(hands.metrics["diverged_at"] * 1e3) % 10 != 0
+    spins = assert_same_results(_scenario("unicycle-spins-past-the-substep-cap"))
+    assert spins.metrics["diverged_at"] == 0.007  # (the first log row after t0)
+    assert "non-finite or blown-up px, py, theta" in spins.events.detail.iloc[-1]
+    # the headings turn between log rows, each integrated through several samples a window
+    turning = assert_same_results(_scenario("unicycle-offsets-delay-loss")).states
+    assert turning.groupby("agent").theta.diff().abs().max() > 1e-3
     res = assert_same_results(_scenario("switching-deliver-gilbert-elliott"))
     assert res.metrics["messages_stale"] > 0  # (messages overtook each other)
     msgs = assert_same_results(_scenario("equal-offsets-zero-delay-by-messages")).messages
@@ -183,7 +236,8 @@ def test_the_cases_reach_what_they_are_named_for():
 @pytest.mark.parametrize(
     "case",
     ["jitter", "switching-drop-max-age-outage", "diverges-inside-a-window"]
-    + ["double-jitter-switching-deliver", "double-diverges-inside-a-window"],
+    + ["double-jitter-switching-deliver", "double-diverges-inside-a-window"]
+    + ["unicycle-jitter-switching-by-messages", "unicycle-diverges-inside-a-window"],
 )
 def test_windows_shorter_than_a_period_give_the_same_results(monkeypatch, case):
     """Windows of a few samples: periods cut anywhere, agents that sample in one window and
@@ -201,6 +255,10 @@ def test_auto_takes_the_windows_from_enough_agents_for_the_laws_with_inputs_at()
     assert choice(WINDOW_MIN_AGENTS)[0] == "vector"
     assert choice(WINDOW_MIN_AGENTS - 1)[0] == "agents"
     assert choice(WINDOW_MIN_AGENTS, offsets="zero", jitter=1e-4)[0] == "vector"
+    formation = _scenario("unicycle-offsets-delay-loss")  # (N ≥ WINDOW_MIN_AGENTS unicycles)
+    law2 = make_law(formation.protocol, formation.time.tf)
+    assert choose_engine(formation, law2, "auto") == "vector" and windowed(formation, law2)
+    assert why_engine(formation, law2).startswith("engine: vector (unsynchronised clocks")
 
     class OwnInput(FwAT):  # a user's law: its own input and inputs, no inputs_at
         def input(self, t_ns, s, rel, received):

@@ -103,12 +103,17 @@ class UnicycleArrays(DoubleIntegratorArrays):
     def headings(self, t_ns: int, rows: np.ndarray | slice = slice(None)) -> np.ndarray:
         """θ(t) of ``rows`` (:meth:`Unicycle.heading`, agent by agent, in arrays)."""
         tau = (t_ns - self.t[rows]) / NS_PER_S
-        theta = self.theta[rows].copy()
+        return self.turned(self.theta[rows], tau, self.v[rows], self.u[rows])
+
+    def turned(self, theta, tau, v, u) -> np.ndarray:
+        """Headings ``theta`` after ``tau`` seconds (each its own) of hand velocities ``v`` +
+        ``u``·s (agents × 2): :meth:`Unicycle.heading`'s RK4 substeps, element-wise."""
+        theta = theta.copy()
         moving = np.flatnonzero(tau > 0.0)
         if not len(moving):
             return theta
         tau = tau[moving]
-        a, b = self.v[rows][moving], self.u[rows][moving]
+        a, b = v[moving], u[moving]
         ax, ay, bx, by = a[:, 0], a[:, 1], b[:, 0], b[:, 1]
         ell = self.ell
         bound = (_each(math.hypot, ax, ay) + _each(math.hypot, bx, by) * tau) / ell

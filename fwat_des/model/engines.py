@@ -8,7 +8,7 @@ that has one (``inputs2``). ``"auto"`` takes, for synchronous sampling (no offse
 the vector engine from :data:`VECTOR_MIN_AGENTS` agents on and the scalar engine below (or for
 the other first-order laws); with offsets or jitter, the vector engine's windows
 (:func:`windowed`: single integrators with a law that has ``inputs_at``, double integrators
-with one that has ``inputs2_at``) from :data:`WINDOW_MIN_AGENTS`
+and unicycles with one that has ``inputs2_at``) from :data:`WINDOW_MIN_AGENTS`
 agents on; the agents engine otherwise.
 
 Plain functions of a scenario and its law (duck-typed): the load-time size estimate, the
@@ -45,10 +45,10 @@ def vector_runs(law: Any, sc: Any) -> bool:
 def windowed(sc: Any, law: Any) -> bool:
     """Whether the vector engine runs ``sc`` a window of samples at a time
     (:mod:`fwat_des.engine.cohorts.vector_async`): unsynchronised clocks, single integrators with
-    a law that has its own ``inputs_at`` (one instant per agent) or double integrators with one
-    that has its own ``inputs2_at`` (unicycles: not yet). Otherwise, with offsets or jitter, it
+    a law that has its own ``inputs_at`` (one instant per agent) or double integrators and
+    unicycles with one that has its own ``inputs2_at``. Otherwise, with offsets or jitter, it
     runs an instant at a time."""
-    fits = scalar_runs(law, sc) or (sc.agents.dynamics == "double" and law.order == 2)
+    fits = scalar_runs(law, sc) or (second_order(sc) and law.order == 2)
     return not synchronous(sc) and fits and bool(law.has_inputs_at)
 
 

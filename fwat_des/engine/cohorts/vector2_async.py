@@ -1,15 +1,18 @@
-"""The vector engine's windows for double integrators (``fwat-double`` and any second-order law
-with ``inputs2_at``): :mod:`fwat_des.engine.cohorts.vector_async`'s windows and levels, each
-level living :mod:`fwat_des.engine.cohorts.vector2`'s second-order sample (read both first) with
-every member at its own instant.
+"""The vector engine's windows for double integrators and unicycle hands (``fwat-double`` and
+any second-order law with ``inputs2_at``): :mod:`fwat_des.engine.cohorts.vector_async`'s windows
+and levels, each level living :mod:`fwat_des.engine.cohorts.vector2`'s second-order sample (read
+both first) with every member at its own instant.
 
 Per coordinate c, a member senses ``s_c = Σ_j (x_j,c − x_i,c)`` on the consensus variable
 x − x* and ``r_c = Σ_j (v_j,c − v_i,c)`` (closed forms from each agent's anchor: its sample in
 the window before the member's instant, or its state when the window opened), each relative
 measurement with its noise draw in the agent's order; its messages carry ``(e^{s_c}, r_c)`` (and
 x − x*, v when sensing by messages); phase 2 is ``Law.inputs2_at``, the guards, the divergence
-check (inputs, positions and velocities finite, positions within ``log.blowup``). Unicycle hands
-run instant by instant (their headings are integrated at each commit).
+check (inputs, positions and velocities finite, positions within ``log.blowup``). Unicycles run
+their hands so; a heading depends on its own hand only and nothing reads it before the log row at
+the window's end, so each agent's is integrated at the window's close, sample by sample through
+the samples it keeps (:meth:`SecondOrderWindowCohorts._headings`: the per-agent engine's RK4
+substeps from each sample's anchor, element-wise across agents).
 """
 
 from __future__ import annotations
@@ -18,6 +21,8 @@ from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
+from ...model.clock import NS_PER_S
+from ...model.dynamics_arrays import UnicycleArrays
 from .vector2 import SecondOrderCohorts
 from .vector_async import WindowCohorts, _Window
 
@@ -26,7 +31,7 @@ if TYPE_CHECKING:
 
 
 class SecondOrderWindowCohorts(WindowCohorts, SecondOrderCohorts):
-    """Windows of double-integrator samples. A message's payload columns are
+    """Windows of double-integrator (or unicycle-hand) samples. A message's payload columns are
     :class:`SecondOrderCohorts`'."""
 
     def __init__(self, sim: Simulation):
@@ -114,8 +119,29 @@ class SecondOrderWindowCohorts(WindowCohorts, SecondOrderCohorts):
 
     def _commit(self, w: _Window, agents: np.ndarray, at: np.ndarray) -> None:
         n, dyn = self.n, self.dyn2
+        if isinstance(dyn, UnicycleArrays):  # (from the anchors at the window's start)
+            dyn.theta[agents] = self._headings(w, dyn, agents, at)
         dyn.x[agents], dyn.v[agents] = w.AX[n + at], w.AV[n + at]
         dyn.u[agents], dyn.e[agents], dyn.t[agents] = w.AU[n + at], w.E[at], w.AT[n + at]
+
+    def _headings(self, w: _Window, dyn: UnicycleArrays, agents, at) -> np.ndarray:
+        """The headings of unicycles ``agents`` at their samples ``at`` (level positions):
+        integrated sample by sample through the window, as each commit of the per-agent
+        engine does (:meth:`Unicycle.heading` from each sample's anchor: its velocity, its
+        held input, the time since)."""
+        n, own = self.n, w.own
+        chain = [n + at]  # each agent's samples back to its anchor at the window's start
+        while (chain[-1] >= n).any():
+            cur = chain[-1]
+            chain.append(np.where(cur >= n, own[np.maximum(cur - n, 0)], cur))
+        theta = dyn.theta[agents]
+        for cur in reversed(chain[:-1]):  # the agents' first samples first
+            live = np.flatnonzero(cur >= n)
+            q = cur[live] - n
+            anchor = own[q]
+            tau = (w.T[q] - w.AT[anchor]) / NS_PER_S
+            theta[live] = dyn.turned(theta[live], tau, w.AV[anchor], w.AU[anchor])
+        return theta
 
     def _diverged(self, w: _Window, b: int) -> tuple:
         n, A = self.n, int(w.own[b])
