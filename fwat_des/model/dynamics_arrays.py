@@ -25,6 +25,13 @@ def _each(fn, *args: np.ndarray) -> np.ndarray:
     return np.fromiter(map(fn, *(a.tolist() for a in args)), float, len(args[0]))
 
 
+def _sin_cos(angle: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`math.sin` and :func:`math.cos` of each value (the values listed once)."""
+    values, m = angle.tolist(), len(angle)
+    sin = np.fromiter(map(math.sin, values), float, m)
+    return sin, np.fromiter(map(math.cos, values), float, m)
+
+
 class DoubleIntegratorArrays:
     """Every agent's anchor (``t``), position ``x``, velocity ``v``, held input ``u`` and
     reported tracking error ``e`` as arrays (agents × coordinates), and its ``offsets`` x*;
@@ -133,15 +140,14 @@ class UnicycleArrays(DoubleIntegratorArrays):
 
             def rate(angle: np.ndarray, at: np.ndarray, co=co) -> np.ndarray:
                 cx, cy, dx, dy = co
-                return (
-                    -_each(math.sin, angle) * (cx + dx * at)
-                    + _each(math.cos, angle) * (cy + dy * at)
-                ) / ell
+                sin, cos = _sin_cos(angle)
+                return (-sin * (cx + dx * at) + cos * (cy + dy * at)) / ell
 
             half = dt_l / 2
+            mid = s_l + half
             k1 = rate(th_l, s_l)
-            k2 = rate(th_l + half * k1, s_l + half)
-            k3 = rate(th_l + half * k2, s_l + half)
+            k2 = rate(th_l + half * k1, mid)
+            k3 = rate(th_l + half * k2, mid)
             k4 = rate(th_l + dt_l * k3, s_l + dt_l)
             th[live] = th_l + dt_l / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
             s[live] = s_l + dt_l

@@ -97,7 +97,8 @@ class Law:
     messages are usable and their e^{s_j}), ``inputs_at`` (the same with ``t_ns`` an array, one
     instant per agent: the vector engine's windows with unsynchronised clocks, which step a law
     without it instant by instant), for ``order = 2`` ``inputs2`` (the vector engine, one
-    coordinate: :class:`SecondOrderVectorLaw`; ``inputs2_at`` its windows' form) and
+    coordinate: :class:`SecondOrderVectorLaw`; ``inputs2_at`` its windows' form, whose rows
+    are (agent, coordinate) pairs, each worked out on its own as ``input2`` is) and
     ``matrix(t_ns, x, L) -> u`` (the law for all agents in matrix form, what
     :func:`fwat_des.reference.sampled` runs for a law it does not know).
     A form inherited from a class older than the one that defines ``input`` (``input2``)

@@ -89,7 +89,7 @@ class SecondOrderCohorts(Cohorts):
             terms = np.where(ok.T[:, None, :], terms, 0.0)
         sums = in_order_totals(terms)
         s, r = sums[0::2].T, sums[1::2].T
-        return s, r, [exps(s[:, c]) for c in range(d)]
+        return s, r, list(exps(s.T.ravel()).reshape(d, m))  # (all coordinates in one call)
 
     def _step(self, t: int, M: np.ndarray) -> None:
         sim, net = self.sim, self.network

@@ -97,14 +97,19 @@ class SecondOrderWindowCohorts(WindowCohorts, SecondOrderCohorts):
                 if self.by_messages:
                     net.pay[2 * d + c][at_pay], net.pay[3 * d + c][at_pay] = xi[:, c], vi[:, c]
         # phase 2: read what is held, compute, hold -----------------------------------------
-        u, e = np.empty((m, d)), np.empty((m, d))
         if k and reads2 is not None:
             rok, src = ok_all[c0:c1] & reads2[1][c0:c1], reads2[0][c0:c1]
         else:
             rok, src = np.zeros((m, 0), dtype=bool), np.zeros((m, 0), dtype=np.int64)
-        for c in range(d):
-            esj, rj = net.pay[2 * c][src], net.pay[2 * c + 1][src]
-            u[:, c], e[:, c] = law.inputs2_at(t, s[:, c], r[:, c], vi[:, c], es[c], rok, esj, rj)
+        # the coordinates' rows stacked (coordinate 0's members, then 1's): one call for all,
+        # each row one member's one coordinate, as input2 is called for each
+        esj = _stacked([net.pay[2 * c][src] for c in range(d)])
+        rj = _stacked([net.pay[2 * c + 1][src] for c in range(d)])
+        u, e = law.inputs2_at(
+            _stacked([t] * d), s.T.ravel(), r.T.ravel(), vi.T.ravel(), _stacked(es),
+            _stacked([rok] * d), esj, rj,
+        )  # fmt: skip
+        u, e = u.reshape(d, m).T, e.reshape(d, m).T
         u = self.guarded_at(t, u)
         w.U[c0:c1], w.E[c0:c1] = u, e
         AX[n + c0 : n + c1], AV[n + c0 : n + c1], AU[n + c0 : n + c1] = pos, vi, u
@@ -153,6 +158,11 @@ class SecondOrderWindowCohorts(WindowCohorts, SecondOrderCohorts):
 
     def _sizes(self, w: _Window) -> np.ndarray:
         return np.abs(w.U).max(axis=1)
+
+
+def _stacked(parts: list[np.ndarray]) -> np.ndarray:
+    """The parts' rows one after the other (the one part itself)."""
+    return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
 
 class _WindowLaw2:
