@@ -64,6 +64,7 @@ def test_the_configuration_rows_run_the_engines_they_name(monkeypatch):
     assert engines["single, fwat, offsets = random"] == "vector"  # (its windows)
     assert engines["single, fwat, jitter = 0.1 h"] == "vector"
     assert engines["double, fwat-double, offsets = random"] == "vector"
+    assert engines["unicycle formation, offsets = random"] == "vector"
     assert engines["P1, finite-time law"] == "scalar"
     for _key, _what, sc, _engine in rows:
         assert sc.agents.n == 1000 and sc.log.messages is False
