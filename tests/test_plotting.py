@@ -223,6 +223,29 @@ def test_the_animations_frames_are_those_of_a_full_draw(tmp_path):
     assert len({im.tobytes() for im in fast}) == 8  # (the robots do move)
 
 
+def test_a_large_formations_legend_names_no_robot():
+    """Past MAX_LEGEND_AGENTS robots the paths' legend would list every one (and run off the
+    figure): it keeps the shape's and the body's entries and notes the robots' count."""
+    from fwat_des.output.figure_parts import MAX_LEGEND_AGENTS
+
+    def legend_and_notes(n: int):
+        rows = [
+            {"t": t, "agent": i, "px": i + t, "py": t, "theta": 0.0, "hx": i + t + 0.1, "hy": t}
+            for t in (0.0, 1.0)
+            for i in range(n)
+        ]
+        fig = formation_figures.plot_trajectories(pd.DataFrame(rows), pd.DataFrame(), tf=1.0)
+        ax = fig.axes[0]
+        return [t.get_text() for t in ax.get_legend().get_texts()], [x.get_text() for x in ax.texts]
+
+    labels, notes = legend_and_notes(MAX_LEGEND_AGENTS)
+    assert labels[:2] == ["robot 0", "robot 1"] and len(labels) == MAX_LEGEND_AGENTS + 2
+    assert notes == []
+    labels, notes = legend_and_notes(MAX_LEGEND_AGENTS + 1)
+    assert labels == ["desired shape h*", "body centre"]
+    assert notes == [f"{MAX_LEGEND_AGENTS + 1} robots"]
+
+
 def test_formation_error_is_zero_on_the_target_shape():
     offsets = [[0.0, 0.0], [1.0, 0.0], [1.0, -1.0], [0.0, -1.0]]
     shift = np.array([2.0, 3.0])

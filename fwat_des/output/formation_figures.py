@@ -15,6 +15,7 @@ if TYPE_CHECKING:
 
 
 from .figure_parts import (
+    MAX_LEGEND_AGENTS,
     finish,
     markers,
     new_figure,
@@ -56,7 +57,8 @@ def plot_trajectories(
     scenario: Scenario | None = None,
 ) -> Figure:
     """Formation in the plane (paper Fig. 6, upper): each hand's path, the robots drawn at the
-    start (faded) and at the end, and the desired shape h* placed on the final formation."""
+    start (faded) and at the end, and the desired shape h* placed on the final formation. Above
+    ``MAX_LEGEND_AGENTS`` robots the legend names none of them (their number is noted)."""
     import numpy as np
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure as _Figure
@@ -71,10 +73,12 @@ def plot_trajectories(
     n = len(agents)
     extent = float(max(np.ptp(states["hx"].to_numpy()), np.ptp(states["hy"].to_numpy()), 1e-9))
     size = 0.04 * extent
+    named = n <= MAX_LEGEND_AGENTS  # (more: no robot in the legend, their count noted)
     for k, i in enumerate(agents):
         rows = states[states["agent"] == i].sort_values("t")
         color = f"C{k % 10}"
-        ax.plot(rows["hx"], rows["hy"], color=color, lw=1.4, label=f"robot {i}")
+        label = f"robot {i}" if named else "_nolegend_"
+        ax.plot(rows["hx"], rows["hy"], color=color, lw=1.4, label=label)
         ax.plot(rows["px"], rows["py"], color=color, lw=0.6, ls=":", alpha=0.8)
         first, last = rows.iloc[0], rows.iloc[-1]
         _robot(ax, first.px, first.py, first.theta, size, color, alpha=0.35)
@@ -94,7 +98,7 @@ def plot_trajectories(
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.plot([], [], color="0.3", lw=0.6, ls=":", label="body centre")
-    finish(ax, title, legend=True)
+    finish(ax, title, legend=True, note=None if named else f"{n} robots")
     return fig
 
 
