@@ -278,6 +278,29 @@ def test_formation_error_is_zero_on_the_target_shape():
     assert err.loc[0.0] == pytest.approx(10.0)
 
 
+def test_formation_error_sums_every_pairs_distance():
+    """Against the sum written out pair by pair (math.hypot, in order): the two differ only
+    by rounding, each of the 21 distances and additions within an ulp or two — 1e-13 is a
+    hundred times that bound (21 · 2.2e-16 ≈ 5e-15) relative to the sum."""
+    import math
+
+    rng = np.random.default_rng(4)
+    n, times = 7, (0.0, 0.5, 1.0)
+    hx, hy = rng.uniform(-3, 3, (len(times), n)), rng.uniform(-3, 3, (len(times), n))
+    rows = [
+        {"t": t, "agent": i, "hx": hx[r, i], "hy": hy[r, i]}
+        for r, t in enumerate(times)
+        for i in range(n)
+    ]
+    err = formation_figures.formation_error(pd.DataFrame(rows))
+    for r, t in enumerate(times):
+        want = 0.0
+        for i in range(n):
+            for j in range(i + 1, n):
+                want += math.hypot(hx[r, j] - hx[r, i], hy[r, j] - hy[r, i])
+        assert err.loc[t] == pytest.approx(want, rel=1e-13, abs=0.0)
+
+
 def test_many_agents_use_a_colormap_and_no_legend():
     times = np.linspace(0.0, 1.0, 50)
     values = np.outer(1.0 - times, np.linspace(0.0, 1.0, 25))

@@ -106,6 +106,7 @@ def formation_error(states: pd.DataFrame, scenario: Scenario | None = None) -> p
     """Total displacement error Σ_{i<j} ‖(h_j − h_i) − (h*_j − h*_i)‖ on each logged row."""
     import numpy as np
     import pandas as pd
+    from scipy.spatial.distance import pdist
 
     n = int(states["agent"].max()) + 1
     offsets = _offsets(scenario, n)
@@ -113,11 +114,10 @@ def formation_error(states: pd.DataFrame, scenario: Scenario | None = None) -> p
     wide_y = states.pivot(index="t", columns="agent", values="hy").sort_index()
     ex = wide_x.to_numpy() - offsets[:, 0]
     ey = wide_y.to_numpy() - offsets[:, 1]
-    total = np.zeros(len(wide_x))
-    for i in range(n):
-        for j in range(i + 1, n):
-            total += np.hypot(ex[:, j] - ex[:, i], ey[:, j] - ey[:, i])
-    return pd.Series(total, index=wide_x.index, name="displacement_error")
+    # each row's n(n − 1)/2 distances between the robots' displacements, in C (a loop over the
+    # pairs in Python took 20 s for a thousand robots' 800 rows)
+    total = [pdist(np.column_stack([x, y])).sum() for x, y in zip(ex, ey, strict=True)]
+    return pd.Series(total, index=wide_x.index, name="displacement_error", dtype=float)
 
 
 def plot_displacement_error(
