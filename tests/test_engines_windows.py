@@ -6,7 +6,9 @@ the per-agent engine's order (equal offsets), zero-delay messages within an inst
 overtaking each other and outliving their window, an agent sampling twice in a window (jitter,
 windows shorter than a period), topology switches and empty intervals under both removal
 policies, outages, ``max_age``, sensing by messages and with noise, the guards, and a run that
-diverges inside a window. (``tests/test_engines.py``'s random scenarios run the windows too.)
+diverges inside a window; for single and double integrators and for unicycle formations (whose
+headings are integrated at each window's close). (``tests/test_engines.py``'s and
+``tests/test_engines_second.py``'s random scenarios run the windows too.)
 """
 
 from __future__ import annotations
