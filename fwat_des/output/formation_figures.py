@@ -115,7 +115,7 @@ def formation_error(states: pd.DataFrame, scenario: Scenario | None = None) -> p
     ex = wide_x.to_numpy() - offsets[:, 0]
     ey = wide_y.to_numpy() - offsets[:, 1]
     # each row's n(n − 1)/2 distances between the robots' displacements, in C (a loop over the
-    # pairs in Python took 20 s for a thousand robots' 800 rows)
+    # pairs in Python: 12.6 s for a thousand robots' 800 rows, against 1.8 s)
     total = [pdist(np.column_stack([x, y])).sum() for x, y in zip(ex, ey, strict=True)]
     return pd.Series(total, index=wide_x.index, name="displacement_error", dtype=float)
 
