@@ -165,9 +165,11 @@ def test_the_cases_run_on_the_engine_they_name():
     for name, sections in CASES.items():
         sim = Simulation(make_scenario(**sections), engine="vector")
         windows = "offsets" in name or "jitter" in name
-        want = ("SecondOrderWindowCohorts", "WindowNetwork")
-        if not windows:
-            want = ("SecondOrderCohorts", "Scheduled")
+        want = (
+            ("SecondOrderWindowCohorts", "WindowNetwork")
+            if windows
+            else ("SecondOrderCohorts", "Scheduled")
+        )
         assert type(sim.cohorts).__name__ == want[0], name
         assert type(sim.network).__name__.startswith(want[1]), name
     assert any("offsets" in name or "jitter" in name for name in CASES)

@@ -21,7 +21,6 @@ from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
-from ...model.clock import NS_PER_S
 from ...model.dynamics_arrays import UnicycleArrays
 from .vector2 import SecondOrderCohorts
 from .vector_async import WindowCohorts, _Window
@@ -144,8 +143,7 @@ class SecondOrderWindowCohorts(WindowCohorts, SecondOrderCohorts):
             live = np.flatnonzero(cur >= n)
             q = cur[live] - n
             anchor = own[q]
-            tau = (w.T[q] - w.AT[anchor]) / NS_PER_S
-            theta[live] = dyn.turned(theta[live], tau, w.AV[anchor], w.AU[anchor])
+            theta[live] = dyn.turned(theta[live], w.since_own[q], w.AV[anchor], w.AU[anchor])
         return theta
 
     def _diverged(self, w: _Window, b: int) -> tuple:

@@ -239,6 +239,7 @@ class WindowCohorts(Cohorts):
         else:  # own anchor and the neighbours' side by side: one closed form for all
             w.both = np.concatenate([own[:, None], around], axis=1)
             w.since_both = (T[:, None] - AT[w.both]) / NS_PER_S
+            w.since_own = w.since_both[:, 0]
         self._anchors(w)
         lv_ba = lv[pos]  # each sample's level position, by agent
         msgs = None
@@ -411,7 +412,7 @@ class _Window:
         self.good = np.ones(len(T), dtype=bool)
         self.AX: np.ndarray = np.empty(0)
         self.AU: np.ndarray = np.empty(0)
-        self.since_own: np.ndarray = np.empty(0)  # (sensing by messages)
+        self.since_own: np.ndarray = np.empty(0)  # the time since each sample's own anchor
         self.AT = np.empty(0, dtype=np.int64)
         # (exact sensing) the own anchor, then each neighbour slot's, and their elapsed times
         self.both = np.empty((0, 0), dtype=np.int64)
