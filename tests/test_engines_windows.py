@@ -285,6 +285,69 @@ def test_window_runs_are_reproducible():
     assert a.network.counts() == b.network.counts()
 
 
+def test_every_agent_waits_on_each_windows_close_and_the_clocks_let_blocks_go(monkeypatch):
+    """A window works out every agent's samples in it when it opens, so each agent's process
+    waits on one event per window, its close, shared by all: it yields each window's event once,
+    in turn, and the run's event heap holds a few entries a window, not one a sample (here 80
+    agents × 60 samples, 20 windows). The jittered clocks, read by the windows alone, let a
+    block of instants go once the windows are past it: with blocks of 8 samples, never more
+    than the two a window can span are held (they were kept for the agents' processes to read
+    before), and the results are still the agents engine's."""
+    from fwat_des.engine import clocks
+    from fwat_des.engine.cohorts import base
+
+    monkeypatch.setattr(clocks, "JITTER_BLOCK", 8)
+    sc = make_scenario(
+        **_sections(
+            **CASES["jitter"],
+            time={"t0": 0.0, "tf": 1.0, "end": 0.06},
+            protocol={"law": "fwat", "eta": 1.0, "guard": {"gain_cap": 15.0}},
+        )
+    )
+    assert_same_results(sc)  # (both engines with blocks of 8)
+    sim = Simulation(sc)
+    assert isinstance(sim.cohorts, WindowCohorts)
+    held: list[int] = []
+    columns = sim.clocks.columns
+
+    def spy(k0: int, k1: int) -> np.ndarray:
+        got = columns(k0, k1)
+        held.append(len(sim.clocks._blocks))
+        return got
+
+    monkeypatch.setattr(sim.clocks, "columns", spy)
+    waited: dict[int, list[Any]] = {}  # (the events themselves: ids are reused)
+    windowed = base._windowed
+
+    def counted(cohorts):
+        me = len(waited)
+        waited[me] = []
+        for ev in windowed(cohorts):
+            waited[me].append(ev)
+            yield ev
+
+    monkeypatch.setattr(base, "_windowed", counted)
+    opened: list[int] = []
+    window = sim.cohorts._window
+    monkeypatch.setattr(sim.cohorts, "_window", lambda start: (opened.append(start), window(start)))
+    steps, step = [0], sim.env.step
+
+    def stepped() -> None:
+        steps[0] += 1
+        step()
+
+    monkeypatch.setattr(sim.env, "step", stepped)
+    sim.run()
+    assert sim.diverged_at is None
+    samples = N * len(range(0, sim.end_ns + 1, sim.h_ns))
+    assert len(opened) >= 20 and len(waited) == N
+    first = waited[0]
+    assert len(first) == len(opened) == len({id(ev) for ev in first})  # (one a window)
+    assert all(evs == first for evs in waited.values())  # (the same events: shared)
+    assert 2 * len(opened) <= steps[0] < samples / 10
+    assert len(held) > 7 and max(held) <= 2
+
+
 @pytest.mark.parametrize(
     ("base", "h", "jitter", "clamps"), [(200_000, 10**6, 10**5, 0), (0, 3, 5, 2)]
 )

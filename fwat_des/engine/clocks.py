@@ -79,7 +79,7 @@ class Clocks:
         self.bases = first_instants(sc, h, t0)
         self.jitter_ns = to_ns(sc.sampling.jitter)
         self.jittered = self.jitter_ns != 0
-        self.readers = self.n  # the agents' processes, and the windows if they read (:meth:`read`)
+        self.by_windows = False  # the readers: the agents' processes, or the windows (:meth:`read`)
         self.low = 0  # the first sample the windows may still ask for
         if self.jittered:
             self._rngs = streams(sc.seed, "jitter", np.arange(self.n))
@@ -123,21 +123,24 @@ class Clocks:
         return self._blocks[j]
 
     def _take(self, j: int) -> np.ndarray:
-        """An agent's process reads block j (once): the block is let go once every process has,
-        and the windows are past it."""
+        """An agent's process reads block j (once): the block is let go once every process has."""
         block = self._block(j)
         self._taken[j] += 1
         self._forget()
         return block
 
     def _forget(self) -> None:
-        for j in [j for j, got in self._taken.items() if got >= self.n]:
-            if (j + 1) * JITTER_BLOCK <= self.low or self.readers == self.n:
-                del self._blocks[j], self._taken[j]
+        if self.by_windows:
+            gone = [j for j in self._blocks if (j + 1) * JITTER_BLOCK <= self.low]
+        else:
+            gone = [j for j, got in self._taken.items() if got >= self.n]
+        for j in gone:
+            del self._blocks[j], self._taken[j]
 
     def read(self) -> None:
-        """The windows will read the instants too (:meth:`columns`)."""
-        self.readers = self.n + 1
+        """The windows read the instants (:meth:`columns`), and the agents' processes do not: a
+        block is let go once the windows are past it."""
+        self.by_windows = True
 
     def columns(self, k0: int, k1: int) -> np.ndarray:
         """Samples ``k0 … k1 − 1`` of every agent (agents × samples); the windows ask for nothing

@@ -1,5 +1,6 @@
 """What both cohort engines share: the cohort agent — a SimPy process per agent that keeps
-its own clock and, at each of its sample instants, joins that instant's cohort — and
+its own clock and, at each of its sample instants, joins that instant's cohort (in the vector
+engine's windows, waits on each window's close instead) — and
 :class:`Joining`, the cohorts' membership (every agent at every instant in a synchronous run;
 whoever samples then, otherwise)."""
 
@@ -50,9 +51,9 @@ class CohortAgent:
         at 10⁵ agents the one generator for every case was 176 bytes an agent more)."""
         sim, i = self.sim, self.i
         cohorts = sim.cohorts
-        times = sample_times(sim, i)
         if getattr(cohorts, "windowed", False):  # (vector_async.WindowCohorts)
-            return _own_clock(sim.env, times)
+            return _windowed(cohorts)
+        times = sample_times(sim, i)
         # (every agent's locals are the same objects: Joining.agent_calls)
         calls = cohorts.agent_calls()
         if not sim.synchronous:
@@ -62,14 +63,15 @@ class CohortAgent:
         return _stepping(sim, times, calls)
 
 
-def _own_clock(env, times) -> Generator[Event, Any, None]:
-    """Each sample a timeout of its own at priority SAMPLE, as in the bare-SimPy floor: the
-    windows' process works out the samples (WindowCohorts.windows). (The clock reads ``now``
-    once: after each timeout it is the instant waited for.)"""
-    timeout, now = env.timeout, env.now
-    for t in times:
-        yield timeout(t - now)
-        now = t
+def _windowed(cohorts) -> Generator[Event, Any, None]:
+    """Offsets or jitter in the vector engine's windows: the windows' process works out every
+    agent's samples of a window together, at the window's first instant, so each agent waits
+    on one event per window, its close, shared by every agent, as the synchronous agents wait
+    on one event per instant (WindowCohorts.windows; ``closed`` is None after the last)."""
+    ev = cohorts.closed
+    while ev is not None:
+        yield ev
+        ev = cohorts.closed
 
 
 def _joining(i, times, sample, samples, join) -> Generator[Event, Any, None]:

@@ -17,11 +17,12 @@ states and messages as of that instant), then phase 2 — the life of one sample
 
 A window (:meth:`WindowCohorts._window`) runs from the first sample after the previous one to the
 next log row, topology switch or end of run, or fewer instants for a large network; it is worked
-out at its first sample's instant by the windows' own process (:meth:`WindowCohorts.windows`;
-the agents' processes keep their clocks, one timeout per sample, and do nothing else). Nothing
-between reads a state: a log row comes at a
-window's end, a switch after it. A sample that diverges ends the run at its instant: what the
-window worked out after it is dropped, and the run stops there (at that instant's phase 2).
+out at its first sample's instant by the windows' own process (:meth:`WindowCohorts.windows`),
+which then closes it: every agent's process waits on one event per window, its close, shared
+by all, as in a synchronous run they wait on one event per instant. Nothing between reads a
+state: a log row comes at a window's end, a switch after it. A sample that diverges ends the
+run at its instant: what the window worked out after it is dropped, and the run stops there
+(at that instant's phase 2).
 
 The order of samples at one instant is the per-agent engine's: that of their previous samples
 (the order their processes asked for the instant's event), agent index for the first.
@@ -97,24 +98,33 @@ class WindowCohorts(Cohorts):
         self._link_rows: dict[int, tuple[np.ndarray, ...]] = {}
         self._levels: np.ndarray | None = None  # the last window's levels (levels())
         self._finite_blowup = math.isfinite(sim.blowup)
+        self.closed: Event | None = sim.env.event()  # the window's close (windows())
 
     def partial_network(self, sc, pairs: np.ndarray, samples: int, width: int) -> WindowNetwork:
         return WindowNetwork(sc, pairs, samples, width=width)
 
-    #: the agents' processes only keep their clocks (base.CohortAgent.run)
+    #: the agents' processes wait on each window's close (base.CohortAgent.run)
     windowed = True
 
     def windows(self) -> Generator[Event, Any, None]:
         """The windows, as a SimPy process: each worked out at its first sample's instant
-        (priority SAMPLE: after a topology switch there, before its log row)."""
+        (priority SAMPLE: after a topology switch there, before its log row), then closed (the
+        event every agent's process waits on succeeds; the next window's, or None, follows)."""
         env, end = self.sim.env, self.sim.end_ns
+        closed = self.closed
+        assert closed is not None, "one windows process a run"
         while self.n:
             start = int(self.nxt.min())
             if start > end or self.sim.diverged_at is not None:
-                return
+                break
             yield env.timeout(start - env.now)
             with np.errstate(all="ignore"):  # (overflow and NaN: divergence, not warnings)
                 self._window(start)
+            self.closed = after = env.event()
+            closed.succeed()
+            closed = after
+        self.closed = None
+        closed.succeed()
 
     def guarded_at(self, t: np.ndarray, u: np.ndarray) -> np.ndarray:
         """:meth:`guarded`, each member at its own instant ``t``."""
