@@ -285,18 +285,23 @@ def test_window_runs_are_reproducible():
     assert a.network.counts() == b.network.counts()
 
 
-def test_every_agent_waits_on_each_windows_close_and_the_clocks_let_blocks_go(monkeypatch):
+@pytest.mark.parametrize("window_samples", [None, N // 4])
+def test_every_agent_waits_on_the_windows_and_the_clocks_let_blocks_go(monkeypatch, window_samples):
     """A window works out every agent's samples in it when it opens, so each agent's process
-    waits on one event per window, its close, shared by all: it yields each window's event once,
-    in turn, and the run's event heap holds a few entries a window, not one a sample (here 80
-    agents × 60 samples, 20 windows). The jittered clocks, read by the windows alone, let a
-    block of instants go once the windows are past it: with blocks of 8 samples, never more
-    than the two a window can span are held (they were kept for the agents' processes to read
-    before), and the results are still the agents engine's."""
+    waits on one event, shared by all, that succeeds as each window ending at a log row (or
+    the end) closes: each agent yields that event once a row, and the run's event heap holds
+    a few entries a window, not one a sample (80 agents × 60 samples, 20 rows). Windows cut
+    short by their size (``N // 4``: a quarter of a period each) wake nobody. The jittered
+    clocks, read by the windows alone, let a block of instants go once the windows are past
+    it: with blocks of 8 samples, never more than the two a window can span are held (they
+    were kept for the agents' processes to read before), and the results are still the
+    agents engine's."""
     from fwat_des.engine import clocks
     from fwat_des.engine.cohorts import base
 
     monkeypatch.setattr(clocks, "JITTER_BLOCK", 8)
+    if window_samples is not None:
+        monkeypatch.setattr(WindowCohorts, "WINDOW_SAMPLES", window_samples)
     sc = make_scenario(
         **_sections(
             **CASES["jitter"],
@@ -327,9 +332,11 @@ def test_every_agent_waits_on_each_windows_close_and_the_clocks_let_blocks_go(mo
             yield ev
 
     monkeypatch.setattr(base, "_windowed", counted)
-    opened: list[int] = []
-    window = sim.cohorts._window
-    monkeypatch.setattr(sim.cohorts, "_window", lambda start: (opened.append(start), window(start)))
+    ends: list[int] = []
+    end_of = sim.cohorts._end_of
+    monkeypatch.setattr(
+        sim.cohorts, "_end_of", lambda start: ends.append(end_of(start)) or ends[-1]
+    )
     steps, step = [0], sim.env.step
 
     def stepped() -> None:
@@ -340,11 +347,13 @@ def test_every_agent_waits_on_each_windows_close_and_the_clocks_let_blocks_go(mo
     sim.run()
     assert sim.diverged_at is None
     samples = N * len(range(0, sim.end_ns + 1, sim.h_ns))
-    assert len(opened) >= 20 and len(waited) == N
+    rows = [e for e in ends if e in set(sim.log_times) | {sim.end_ns}]
+    assert len(rows) == len(sim.log_times) and len(waited) == N
+    assert len(ends) > 3 * len(rows) if window_samples else len(ends) == len(rows)
     first = waited[0]
-    assert len(first) == len(opened) == len({id(ev) for ev in first})  # (one a window)
+    assert len(first) == len(rows) == len({id(ev) for ev in first})  # (one a row)
     assert all(evs == first for evs in waited.values())  # (the same events: shared)
-    assert 2 * len(opened) <= steps[0] < samples / 10
+    assert len(ends) + len(rows) <= steps[0] < samples / 10  # (a timeout a window, a close a row)
     assert len(held) > 7 and max(held) <= 2
 
 

@@ -1,6 +1,6 @@
 """What both cohort engines share: the cohort agent — a SimPy process per agent that keeps
 its own clock and, at each of its sample instants, joins that instant's cohort (in the vector
-engine's windows, waits on each window's close instead) — and
+engine's windows, waits on the windows' closes instead) — and
 :class:`Joining`, the cohorts' membership (every agent at every instant in a synchronous run;
 whoever samples then, otherwise)."""
 
@@ -66,8 +66,9 @@ class CohortAgent:
 def _windowed(cohorts) -> Generator[Event, Any, None]:
     """Offsets or jitter in the vector engine's windows: the windows' process works out every
     agent's samples of a window together, at the window's first instant, so each agent waits
-    on one event per window, its close, shared by every agent, as the synchronous agents wait
-    on one event per instant (WindowCohorts.windows; ``closed`` is None after the last)."""
+    on one event, shared by every agent, that succeeds as each window ending at a log row,
+    topology switch or the end closes, as the synchronous agents wait on one event per
+    instant (WindowCohorts.windows; ``closed`` is None after the last)."""
     ev = cohorts.closed
     while ev is not None:
         yield ev

@@ -16,13 +16,12 @@ states and messages as of that instant), then phase 2 — the life of one sample
 :mod:`fwat_des.engine.agent`, element-wise, the same operations in the same order.
 
 A window (:meth:`WindowCohorts._window`) runs from the first sample after the previous one to the
-next log row, topology switch or end of run, or fewer instants for a large network; it is worked
-out at its first sample's instant by the windows' own process (:meth:`WindowCohorts.windows`),
-which then closes it: every agent's process waits on one event per window, its close, shared
-by all, as in a synchronous run they wait on one event per instant. Nothing between reads a
-state: a log row comes at a window's end, a switch after it. A sample that diverges ends the
-run at its instant: what the window worked out after it is dropped, and the run stops there
-(at that instant's phase 2).
+next log row, topology switch or end of run (or fewer instants, for a large network), worked out
+at its first sample's instant by the windows' own process (:meth:`WindowCohorts.windows`). The
+agents' processes wait on one event, shared by all, that succeeds as each window ending at a
+log row, switch or the end closes, as in a synchronous run they wait on one event an instant.
+Nothing between reads a state. A sample that diverges ends the run at its instant: what the
+window worked out after it is dropped, and the run stops there (at that instant's phase 2).
 
 The order of samples at one instant is the per-agent engine's: that of their previous samples
 (the order their processes asked for the instant's event), agent index for the first.
@@ -99,6 +98,7 @@ class WindowCohorts(Cohorts):
         self._levels: np.ndarray | None = None  # the last window's levels (levels())
         self._finite_blowup = math.isfinite(sim.blowup)
         self.closed: Event | None = sim.env.event()  # the window's close (windows())
+        self._cut_short: bool = False  # the last window ended by its size, not a row or switch
 
     def partial_network(self, sc, pairs: np.ndarray, samples: int, width: int) -> WindowNetwork:
         return WindowNetwork(sc, pairs, samples, width=width)
@@ -108,8 +108,9 @@ class WindowCohorts(Cohorts):
 
     def windows(self) -> Generator[Event, Any, None]:
         """The windows, as a SimPy process: each worked out at its first sample's instant
-        (priority SAMPLE: after a topology switch there, before its log row), then closed (the
-        event every agent's process waits on succeeds; the next window's, or None, follows)."""
+        (priority SAMPLE: after a topology switch there, before its log row), then closed at a
+        log row, switch or the end (the event the agents' processes wait on succeeds; the
+        next one, or None after the last, follows)."""
         env, end = self.sim.env, self.sim.end_ns
         closed = self.closed
         assert closed is not None, "one windows process a run"
@@ -120,6 +121,8 @@ class WindowCohorts(Cohorts):
             yield env.timeout(start - env.now)
             with np.errstate(all="ignore"):  # (overflow and NaN: divergence, not warnings)
                 self._window(start)
+            if self._cut_short:  # (by its size, at large n: a period takes several)
+                continue
             self.closed = after = env.event()
             closed.succeed()
             closed = after
@@ -142,8 +145,9 @@ class WindowCohorts(Cohorts):
         ends = [sim.end_ns, topo.segments[topo.segment_index(start)].stop_ns - 1]
         if k < len(sim.log_times):
             ends.append(sim.log_times[k])
-        ends.append(start + max(1, self.h * self.WINDOW_SAMPLES // max(self.n, 1)) - 1)
-        return min(ends)
+        by_size = start + max(1, self.h * self.WINDOW_SAMPLES // max(self.n, 1)) - 1
+        self._cut_short = by_size < min(ends)
+        return min(by_size, *ends)
 
     def _instants(self, end: int) -> tuple[np.ndarray, np.ndarray]:
         """Every agent's samples up to ``end``, by agent then time: (agents, instants)."""
@@ -308,8 +312,7 @@ class WindowCohorts(Cohorts):
         return full_src, full_ok
 
     def _sensed(self, w: _Window, c0: int, c1: int) -> np.ndarray:
-        """The level's neighbour slots it senses: its neighbours, or, sensing by messages,
-        those whose held message before its instant is usable."""
+        """The level's slots it senses: its neighbours (by messages: those with a usable one)."""
         ok = w.ok[c0:c1]
         if self.by_messages and ok.shape[1]:
             assert w.reads1 is not None
@@ -357,16 +360,14 @@ class WindowCohorts(Cohorts):
         AX[n + c0 : n + c1], AU[n + c0 : n + c1] = xi, w.U[c0:c1]
 
     def _verdicts(self, w: _Window) -> np.ndarray:
-        """Each sample's verdict, once its level has run: its input finite and its state within
-        ``log.blowup`` (and finite)."""
+        """Each sample's verdict: its input finite, its state finite and within ``log.blowup``."""
         xi = w.AX[self.n :]
         fine = np.isfinite(w.U) & (np.abs(xi) <= self.sim.blowup)  # (NaN fails ≤)
         return fine if self._finite_blowup else fine & np.isfinite(xi)
 
     def _close(self, w: _Window, end: int, by_agent, order: np.ndarray, msgs) -> None:
-        """The window's end: the samples up to a divergence (if one) committed, the messages
-        they sent logged, the arrivals up to the window's end (or the divergence) settled.
-        ``order``: each level position's event order."""
+        """The window's end: the samples up to a divergence (if one) committed, their messages
+        logged, the arrivals up to the end (or divergence) settled (``order``: event order)."""
         a, T, good = w.a, w.T, w.good
         a_ba, t_ba, k_ba, head, cnt, lv_ba, pos = by_agent
         sim = self.sim
@@ -420,8 +421,7 @@ class _Window:
         self.reads2: tuple[np.ndarray, np.ndarray] | None = None
         self.U: np.ndarray = np.empty(len(T))
         self.good = np.ones(len(T), dtype=bool)
-        self.AX: np.ndarray = np.empty(0)
-        self.AU: np.ndarray = np.empty(0)
+        self.AX, self.AU = np.empty(0), np.empty(0)
         self.since_own: np.ndarray = np.empty(0)  # the time since each sample's own anchor
         self.AT = np.empty(0, dtype=np.int64)
         # (exact sensing) the own anchor, then each neighbour slot's, and their elapsed times
@@ -430,8 +430,7 @@ class _Window:
         self.nb = np.empty((0, 0), dtype=np.int64)  # each neighbour slot's agent
         self.who = np.empty((0, 0), dtype=np.int64)  # ``both``'s agents: itself, then ``nb``
         # (second order: velocities, tracking errors, the agents' offsets x*)
-        self.AV: np.ndarray = np.empty(0)
-        self.E: np.ndarray = np.empty(0)
+        self.AV, self.E = np.empty(0), np.empty(0)
         self.offsets: np.ndarray = np.empty(0)
         self.offsets_zero = False
 
