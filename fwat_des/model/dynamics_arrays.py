@@ -120,7 +120,7 @@ class UnicycleArrays(DoubleIntegratorArrays):
         if not len(moving):
             return theta
         tau = tau[moving]
-        a, b = v[moving], u[moving]
+        a, b = v.take(moving, axis=0), u.take(moving, axis=0)  # (v[moving]'s rows, faster)
         ax, ay, bx, by = a[:, 0], a[:, 1], b[:, 0], b[:, 1]
         ell = self.ell
         bound = (_each(math.hypot, ax, ay) + _each(math.hypot, bx, by) * tau) / ell

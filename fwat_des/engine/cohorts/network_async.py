@@ -199,12 +199,12 @@ class WindowNetwork(LinkBanks):
         f_arr, f_sent, f_link, f_ids, f_at = (a[by_link] for a in parts)
         self.fl = (f_arr, f_sent, f_link, f_ids)
         pay = self.pay
-        self.fl_pay = pay[:, f_at]
+        self.fl_pay = pay.take(f_at, axis=1)  # (take: pay[:, f_at]'s values, faster)
         self.w = (_NO, _NO, _NO, np.zeros(0, dtype=bool), _NO)
         # (one of the window's arriving first on a link makes those in flight after it stale)
         first = _first_arrivals(w_link, w_arr, L)[c_link]
-        self._arrive(c_arr, c_sent, c_link, c_ids, lambda held: pay[:, c_at[held]], first)
-        self._arrive(w_arr, w_sent, w_link, w_ids, lambda held: pay[:, w_at[held]])
+        self._arrive(c_arr, c_sent, c_link, c_ids, lambda held: pay.take(c_at[held], axis=1), first)
+        self._arrive(w_arr, w_sent, w_link, w_ids, lambda held: pay.take(w_at[held], axis=1))
 
     # arrivals -----------------------------------------------------------------------------
     def _settle(self, due: np.ndarray) -> None:
@@ -213,11 +213,11 @@ class WindowNetwork(LinkBanks):
         if not len(sel):
             return
         arr, sent, link, ids = (a[sel] for a in self.fl)
-        pay = self.fl_pay[:, sel]
+        pay = self.fl_pay.take(sel, axis=1)
         rest = ~due
         self.fl = tuple(a[rest] for a in self.fl)
         self.fl_pay = self.fl_pay[:, rest]
-        self._arrive(arr, sent, link, ids, lambda held: pay[:, held])
+        self._arrive(arr, sent, link, ids, lambda held: pay.take(held, axis=1))
 
     def _arrive(self, arr, sent, link, ids, pays, bound=None) -> None:
         """Messages arrive (by link, send order on each; ``pays(positions)``: their payloads;

@@ -101,7 +101,7 @@ class SecondOrderCohorts(Cohorts):
         m, k = len(M), hood.dmax
         P, V = dyn.positions(t), dyn.velocities(t)
         X = P - dyn.offsets  # the consensus variable x − x*
-        xi, vi = X[M], V[M]
+        xi, vi = X.take(M, axis=0), V.take(M, axis=0)  # (X[M]'s rows: take is faster)
         # phase 1: sense -----------------------------------------------------------------
         if self.by_messages:
             net.deliver(t, inclusive=False)
@@ -140,7 +140,7 @@ class SecondOrderCohorts(Cohorts):
             rj = net.held_pay[2 * c + 1][g.in_link] if k else np.zeros((m, 0))
             u[:, c], e[:, c] = law.inputs2(t, s[:, c], r[:, c], vi[:, c], es[c], rok, esj, rj)
         u = self.guarded(t, u)
-        pos = P[M]
+        pos = P.take(M, axis=0)
         fine = np.isfinite(u).all(axis=1) & np.isfinite(pos).all(axis=1)
         fine &= np.isfinite(vi).all(axis=1)
         good = fine & (np.abs(pos).max(axis=1) <= sim.blowup)

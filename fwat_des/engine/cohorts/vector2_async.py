@@ -63,18 +63,20 @@ class SecondOrderWindowCohorts(WindowCohorts, SecondOrderCohorts):
         if self.by_messages:
             A = own[c0:c1]
             tau = w.since_own[c0:c1][:, None]
-            av, aut = AV[A], AU[A] * tau
-            pos = AX[A] + av * tau + aut * tau / 2
+            av, aut = AV.take(A, axis=0), AU.take(A, axis=0) * tau
+            pos = AX.take(A, axis=0) + av * tau + aut * tau / 2
             vi = av + aut
-            xi = pos if w.offsets_zero else pos - w.offsets[M]  # the consensus variable x − x*
+            xi = pos if w.offsets_zero else pos - w.offsets.take(M, axis=0)  # x − x*
             count = ok.sum(axis=1)
         else:  # the own anchor and the neighbours' side by side (column 0: its own)
+            # (``take`` along the rows: the same values as indexing, several times faster for
+            # an array of more than one dimension)
             count = deg[c0:c1]
             C = w.both[c0:c1]
             tb = w.since_both[c0:c1][:, :, None]
-            bv, but = AV[C], AU[C] * tb
-            P = AX[C] + bv * tb + but * tb / 2
-            X = P if w.offsets_zero else P - w.offsets[w.who[c0:c1]]
+            bv, but = AV.take(C, axis=0), AU.take(C, axis=0) * tb
+            P = AX.take(C, axis=0) + bv * tb + but * tb / 2
+            X = P if w.offsets_zero else P - w.offsets.take(w.who[c0:c1], axis=0)
             V = bv + but
             pos, xi, vi = P[:, 0], X[:, 0], V[:, 0]
             Xj, Vj = X[:, 1:], V[:, 1:]
@@ -143,7 +145,8 @@ class SecondOrderWindowCohorts(WindowCohorts, SecondOrderCohorts):
             live = np.flatnonzero(cur >= n)
             q = cur[live] - n
             anchor = own[q]
-            theta[live] = dyn.turned(theta[live], w.since_own[q], w.AV[anchor], w.AU[anchor])
+            v, u = w.AV.take(anchor, axis=0), w.AU.take(anchor, axis=0)
+            theta[live] = dyn.turned(theta[live], w.since_own[q], v, u)
         return theta
 
     def _diverged(self, w: _Window, b: int) -> tuple:

@@ -231,7 +231,7 @@ class WindowCohorts(Cohorts):
         hood = self.hood(start)
         a, T = a_ba[ev], t_ba[ev]
         prev = np.where(first, -1, pos[up])[ev]
-        nb = hood.nb[a]
+        nb = hood.nb.take(a, axis=0)  # (take: the rows, as indexing gives them, faster)
         last = self._last_before(nb, T, (start, end), a_ba, t_ba, head, cnt)
         dep = np.where(last >= 0, pos[last], -1)
         # levels; from here on, samples are numbered in level order (``lv``: event → level)
@@ -240,9 +240,9 @@ class WindowCohorts(Cohorts):
         lv[order] = np.arange(S)
         own = np.where(prev >= 0, n + lv[np.maximum(prev, 0)], a)[order]
         a, T = a[order], T[order]
-        around = np.where(dep >= 0, n + lv[np.maximum(dep, 0)], nb)[order]
-        w = _Window(a, T, own, hood.ok[a], hood.deg[a])
-        w.nb = nb[order]
+        around = np.where(dep >= 0, n + lv[np.maximum(dep, 0)], nb).take(order, axis=0)
+        w = _Window(a, T, own, hood.ok.take(a, axis=0), hood.deg[a])
+        w.nb = nb.take(order, axis=0)
         if not self.by_messages:  # (the agents of ``both``'s columns: itself, its neighbours)
             w.who = np.concatenate([a[:, None], w.nb], axis=1)
         # the anchors: the agents' at the window's start, then each sample's (at its instant),
@@ -252,7 +252,7 @@ class WindowCohorts(Cohorts):
             w.since_own = (T - AT[own]) / NS_PER_S
         else:  # own anchor and the neighbours' side by side: one closed form for all
             w.both = np.concatenate([own[:, None], around], axis=1)
-            w.since_both = (T[:, None] - AT[w.both]) / NS_PER_S
+            w.since_both = (T[:, None] - AT.take(w.both)) / NS_PER_S
             w.since_own = w.since_both[:, 0]
         self._anchors(w)
         lv_ba = lv[pos]  # each sample's level position, by agent
