@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from scipy.integrate import solve_ivp
 
 import fwat_des as fd
@@ -114,3 +115,27 @@ def test_unicycle_hands_equal_double_integrators_with_the_same_law(make):
         assert ell > 0
         np.testing.assert_allclose(d.x.to_numpy(), uni[col].to_numpy(), rtol=0, atol=1e-12)
         np.testing.assert_allclose(d.u.to_numpy(), uni[ucol].to_numpy(), rtol=1e-12, atol=1e-12)
+
+
+def test_the_vectorised_headings_sines_and_cosines_are_maths():
+    """``UnicycleArrays.turned`` takes each angle's sine and cosine from one ``cmath.exp`` of
+    i·angle; they must be ``math.sin``'s and ``math.cos``'s bit for bit (the per-agent engine's
+    heading uses those): checked on angles from 1e-300 to 1e300 in size, both signs, and on
+    the special values (NaN stays NaN; ±∞ raises ``math.sin``'s ValueError)."""
+    from fwat_des.model.dynamics_arrays import _sin_cos
+
+    rng = np.random.default_rng(7)
+    angles = rng.standard_normal(50_000) * 10.0 ** rng.uniform(-300, 300, 50_000)
+    angles = np.concatenate([angles, rng.uniform(-50, 50, 50_000), [0.0, -0.0, 5e-324, np.nan]])
+    sin, cos = _sin_cos(angles)
+    want_sin = np.array([math.sin(a) for a in angles.tolist()])
+    want_cos = np.array([math.cos(a) for a in angles.tolist()])
+    fin = np.isfinite(want_sin)
+    assert np.array_equal(sin[fin].view(np.int64), want_sin[fin].view(np.int64))
+    assert np.array_equal(cos[fin].view(np.int64), want_cos[fin].view(np.int64))
+    assert np.isnan(sin[~fin]).all() and np.isnan(cos[~fin]).all() and (~fin).sum() == 1
+    for bad in (math.inf, -math.inf):
+        with pytest.raises(ValueError):
+            math.sin(bad)
+        with pytest.raises(ValueError):
+            _sin_cos(np.array([bad]))

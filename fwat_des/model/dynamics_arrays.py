@@ -12,6 +12,7 @@ may differ from them in the last bit). The initial values are the per-agent mode
 
 from __future__ import annotations
 
+import cmath
 import math
 
 import numpy as np
@@ -26,10 +27,15 @@ def _each(fn, *args: np.ndarray) -> np.ndarray:
 
 
 def _sin_cos(angle: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`math.sin` and :func:`math.cos` of each value (the values listed once)."""
-    values, m = angle.tolist(), len(angle)
-    sin = np.fromiter(map(math.sin, values), float, m)
-    return sin, np.fromiter(map(math.cos, values), float, m)
+    """:func:`math.sin` and :func:`math.cos` of each value, from one :func:`cmath.exp` of
+    ``i·value`` each: CPython works out exp(0 + iy) as exp(0)·cos y + i·exp(0)·sin y with the
+    C library's cos and sin, the functions behind ``math.cos`` and ``math.sin``, and exp(0) is
+    1, so the same numbers (NaN for NaN, and a ValueError for ±∞ as ``math.sin`` raises) for
+    one Python call instead of two (``tests/test_unicycle.py`` holds them to ``math``'s)."""
+    z = np.zeros(len(angle), dtype=complex)
+    z.imag = angle
+    e = np.fromiter(map(cmath.exp, z.tolist()), complex, len(angle))
+    return e.imag, e.real
 
 
 class DoubleIntegratorArrays:
