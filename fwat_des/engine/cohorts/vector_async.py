@@ -103,7 +103,7 @@ class WindowCohorts(Cohorts):
     def partial_network(self, sc, pairs: np.ndarray, samples: int, width: int) -> WindowNetwork:
         return WindowNetwork(sc, pairs, samples, width=width)
 
-    #: the agents' processes wait on each window's close (base.CohortAgent.run)
+    #: the agents' processes wait on the windows' closes (base.CohortAgent.run)
     windowed = True
 
     def windows(self) -> Generator[Event, Any, None]:
