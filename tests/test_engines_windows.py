@@ -290,7 +290,7 @@ def test_every_agent_waits_on_the_windows_and_the_clocks_let_blocks_go(monkeypat
     """A window works out every agent's samples in it when it opens, so each agent's process
     waits on one event, shared by all, that succeeds as each window ending at a log row (or
     the end) closes: each agent yields that event once a row, and the run's event heap holds
-    a few entries a window, not one a sample (80 agents × 60 samples, 20 rows). Windows cut
+    a few entries a window, not one a sample (80 agents × 61 samples, 21 rows). Windows cut
     short by their size (``N // 4``: a quarter of a period each) wake nobody. The jittered
     clocks, read by the windows alone, let a block of instants go once the windows are past
     it: with blocks of 8 samples, never more than the two a window can span are held (they
@@ -332,11 +332,14 @@ def test_every_agent_waits_on_the_windows_and_the_clocks_let_blocks_go(monkeypat
             yield ev
 
     monkeypatch.setattr(base, "_windowed", counted)
-    ends: list[int] = []
+    ends: list[int] = []  # each window's last instant
     end_of = sim.cohorts._end_of
-    monkeypatch.setattr(
-        sim.cohorts, "_end_of", lambda start: ends.append(end_of(start)) or ends[-1]
-    )
+
+    def recorded(start: int) -> int:
+        ends.append(end_of(start))
+        return ends[-1]
+
+    monkeypatch.setattr(sim.cohorts, "_end_of", recorded)
     steps, step = [0], sim.env.step
 
     def stepped() -> None:
@@ -347,7 +350,8 @@ def test_every_agent_waits_on_the_windows_and_the_clocks_let_blocks_go(monkeypat
     sim.run()
     assert sim.diverged_at is None
     samples = N * len(range(0, sim.end_ns + 1, sim.h_ns))
-    rows = [e for e in ends if e in set(sim.log_times) | {sim.end_ns}]
+    closing = set(sim.log_times) | {sim.end_ns}
+    rows = [e for e in ends if e in closing]  # (the windows that end at a row or the end)
     assert len(rows) == len(sim.log_times) and len(waited) == N
     assert len(ends) > 3 * len(rows) if window_samples else len(ends) == len(rows)
     first = waited[0]
