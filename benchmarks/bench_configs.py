@@ -19,6 +19,8 @@ from fwat_des.model.engines import choose_engine
 from fwat_des.model.laws import make_law
 
 N = 1000
+FINITE = {"law": "finite-time", "k": 1.0, "alpha": 0.5}
+FIXED = {"law": "fixed-time", "a": 1.0, "b": 0.5, "mu": 0.5, "nu": 1.5}
 TARGETS = {"P9": 3.0, "P10": 3.0, "P11": 3.0, "P12": 4.0, "P13": 6.0, "P14": 3.0}
 
 
@@ -135,20 +137,19 @@ def configurations(samples: int) -> list[tuple[str, str, fd.Scenario, str]]:
         ),
         ("P14", "P1, sensing noise 0.01", single(n, samples, **{"sensing.noise": 0.01}), "auto"),
         ("P14", "P1, max_age = 5 ms", single(n, samples, **{"network.max_age": 0.005}), "auto"),
+        ("P14", "P1, finite-time law", single(n, samples, protocol=FINITE), "auto"),
+        ("P14", "P1, fixed-time law", single(n, samples, protocol=FIXED), "auto"),
+        # (their neighbours with unsynchronised clocks: P9's and P10's with these laws)
         (
             "P14",
-            "P1, finite-time law",
-            single(n, samples, protocol={"law": "finite-time", "k": 1.0, "alpha": 0.5}),
+            "P1, finite-time law, offsets = random",
+            single(n, samples, protocol=FINITE, **{"sampling.offsets": "random"}),
             "auto",
         ),
         (
             "P14",
-            "P1, fixed-time law",
-            single(
-                n,
-                samples,
-                protocol={"law": "fixed-time", "a": 1.0, "b": 0.5, "mu": 0.5, "nu": 1.5},
-            ),
+            "P1, fixed-time law, jitter = 0.1 h",
+            single(n, samples, protocol=FIXED, **{"sampling.jitter": 0.1 * h}),
             "auto",
         ),
     ]

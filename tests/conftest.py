@@ -3,10 +3,15 @@
 from __future__ import annotations
 
 import copy
+import math
 from typing import Any
 
 import pytest
 
+from fwat_des.model import plugins
+from fwat_des.model.law_base import Law
+from fwat_des.model.laws import register_law
+from fwat_des.model.params import LawParams
 from fwat_des.scenario import apply_overrides, load_scenario
 
 EXAMPLE1_GRAPHS = {
@@ -38,6 +43,39 @@ def scenario_dict(overrides: dict[str, Any] | None = None, **sections: Any) -> d
 
 def make_scenario(overrides: dict[str, Any] | None = None, **sections: Any):
     return load_scenario(scenario_dict(overrides, **sections), warn=False)
+
+
+@pytest.fixture
+def registries():
+    """What a test registers (or a plug-in it loads registers) is gone after it."""
+    before = {kind: set(r.user_items()) for kind, r in plugins.REGISTRIES.items()}
+    loaded = list(plugins._LOADED)
+    yield
+    for kind, registry in plugins.REGISTRIES.items():
+        for name in set(registry.user_items()) - before.get(kind, set()):
+            registry.unregister(name)
+    plugins._LOADED[:] = loaded
+
+
+class InputOnly(Law):
+    """A user's law with ``input`` alone (no vectorised form): u_i = k Σ_j sig(x_j − x_i)^½,
+    written as a user would."""
+
+    name = "test-input-only"
+    prescribed_time = False
+
+    class Params(LawParams):
+        k: float = 1.0
+
+    def input(self, t_ns, s, rel, received):
+        return self.params.k * sum(math.copysign(abs(r) ** 0.5, r) for r in rel)
+
+
+@pytest.fixture
+def input_only(registries):
+    """``protocol.law = "test-input-only"`` (:class:`InputOnly`), for this test."""
+    register_law(InputOnly)
+    return InputOnly
 
 
 @pytest.fixture

@@ -40,7 +40,16 @@ def test_quick_benchmark_every_row(tmp_path):
     ids = {r["id"] for r in data["rows"]}
     assert {"P1", "P2", "P2-mem", "P3′", "P4", "P5", "P6′", "P7", "P8", "R1", "R1-imp"} <= ids
     assert {"S1", "S2", "S4", "S5"} <= ids  # the scale rows (benchmarks/bench_scale.py)
-    assert {"P9", "P10", "P11", "P12", "P13", "P13-msg", "P14"} <= ids  # (bench_configs.py)
+    assert {
+        "P9",
+        "P10",
+        "P11",
+        "P12",
+        "P13",
+        "P13-msg",
+        "P13-user",
+        "P14",
+    } <= ids  # (bench_configs.py)
 
 
 def test_the_configuration_rows_run_the_engines_they_name(monkeypatch):
@@ -65,7 +74,10 @@ def test_the_configuration_rows_run_the_engines_they_name(monkeypatch):
     assert engines["single, fwat, jitter = 0.1 h"] == "vector"
     assert engines["double, fwat-double, offsets = random"] == "vector"
     assert engines["unicycle formation, offsets = random"] == "vector"
-    assert engines["P1, finite-time law"] == "scalar"
+    assert engines["P1, finite-time law"] == "vector"
+    assert engines["P1, fixed-time law"] == "vector"
+    assert engines["P1, finite-time law, offsets = random"] == "vector"  # (its windows)
+    assert engines["P1, fixed-time law, jitter = 0.1 h"] == "vector"
     for _key, _what, sc, _engine in rows:
         assert sc.agents.n == 1000 and sc.log.messages is False
 

@@ -510,7 +510,7 @@ def test_subprocess_run_without_a_terminal(tmp_path):
     assert not (tmp_path / "o2").exists()
 
 
-def test_run_engine_option(tmp_path, capsys):
+def test_run_engine_option(input_only, tmp_path, capsys):
     from fwat_des.cli import verbs as cli
     from fwat_des.model import engines
 
@@ -520,12 +520,11 @@ def test_run_engine_option(tmp_path, capsys):
     assert cli.main([*base, "--out", str(out), "--engine", "vector"]) == 0
     assert (out / "states.parquet").exists()
     bad = tmp_path / "bad"
-    args = [*base, "--out", str(bad), "--engine", "vector", "--set", "protocol.law=finite-time"]
-    args += ["--set", "protocol.k=1.0", "--set", "protocol.alpha=0.5"]
-    assert cli.main(args) == 2
+    args = [*base, "--out", str(bad), "--engine", "vector"]
+    assert cli.main([*args, "--set", "protocol.law=test-input-only"]) == 2
     err = capsys.readouterr().err
     assert "--engine: the vector engine runs single integrators" in err
-    assert "law 'finite-time' has no vectorised form" in err
+    assert "law 'test-input-only' has no vectorised form" in err
     assert "Traceback" not in err and not bad.exists()
     second = [*base[:2], "--out", str(bad), "--engine", "scalar", "--set", "time.end=0.2"]
     second[1] = "scenarios/paper_formation.toml"
@@ -534,7 +533,7 @@ def test_run_engine_option(tmp_path, capsys):
     assert not bad.exists()
 
 
-def test_check_says_which_engine_runs(capsys):
+def test_check_says_which_engine_runs(input_only, capsys):
     from fwat_des.cli import verbs as cli
 
     assert cli.main(["check", "scenarios/paper_example1.toml"]) == 0
@@ -552,9 +551,13 @@ def test_check_says_which_engine_runs(capsys):
     finite = ["--set", "protocol.law=finite-time", "--set", "protocol.k=1.0"]
     finite += ["--set", "protocol.alpha=0.5"]
     assert cli.main(["check", "scenarios/paper_example1.toml", *ring, *finite]) == 0
+    assert capsys.readouterr().out.splitlines()[-1].startswith("engine: vector")
+    mine = ["--set", "protocol.law=test-input-only"]
+    assert cli.main(["check", "scenarios/paper_example1.toml", *ring, *mine]) == 0
     assert capsys.readouterr().out.splitlines()[-1] == (
-        "engine: scalar (each instant's samples in one Python pass; law 'finite-time' has "
-        "no vectorised form: the vector engine runs fwat, pal, pt-linear or linear)"
+        "engine: scalar (each instant's samples in one Python pass; law 'test-input-only' has "
+        "no vectorised form: the vector engine runs fwat, pal, pt-linear, linear, "
+        "finite-time or fixed-time)"
     )
     assert (
         cli.main(["check", "scenarios/paper_example1.toml", "--set", "sampling.jitter=1e-5"]) == 0
@@ -569,9 +572,11 @@ def test_check_says_which_engine_runs(capsys):
         "by dependency level; the default here)"
     )
     assert cli.main(["check", "scenarios/paper_example1.toml", *many, *finite]) == 0
+    assert capsys.readouterr().out.splitlines()[-1].startswith("engine: vector (unsynchronised")
+    assert cli.main(["check", "scenarios/paper_example1.toml", *many, *mine]) == 0
     assert capsys.readouterr().out.splitlines()[-1] == (
         "engine: agents (unsynchronised clocks: each agent samples on its own; law "
-        "'finite-time' has no vectorised form)"
+        "'test-input-only' has no vectorised form)"
     )
 
 

@@ -147,7 +147,7 @@ CASES: dict[str, dict[str, Any]] = {
         "network": {"delay": UNIFORM_300MS},
         "time": {"tf": 1.0},
     },
-    # the laws only the scalar engine runs (besides the agents engine)
+    # the sign-power laws: the vector engine reads their relative measurements one by one
     "finite-time-delay-loss": {
         "protocol": {"law": "finite-time", "k": 1.0, "alpha": 0.5},
         "time": {"tf": 1.0},
@@ -159,6 +159,22 @@ CASES: dict[str, dict[str, Any]] = {
         "sampling": {"period": 1e-3, "jitter": 1e-4},
         "network": {"delay": {"model": "exponential", "mean": 0.004}},
         "time": {"tf": 1.0},
+    },
+    "finite-time-offsets-noise-switching": {
+        "agents": {"n": 30, "x0": {"uniform": [0, 1]}},
+        "protocol": {"law": "finite-time", "k": 2.0, "alpha": 0.3},
+        "topology": {"graphs": RR, "schedule": [[0.0, "g"], [0.3, "h"]]},
+        "sampling": {"period": 1e-3, "offsets": "random"},
+        "sensing": {"noise": 0.01},
+        "time": {"tf": 0.6},
+    },
+    # no neighbours for 5 ms, then |x_j − x_i|^30 overflows (states within log.blowup): the
+    # input is NaN, the run diverges there
+    "fixed-time-overflows": {
+        "agents": {"n": 20, "x0": {"uniform": [0.0, 1e11]}},
+        "protocol": {"law": "fixed-time", "a": 1.0, "b": 1.0, "mu": 0.5, "nu": 30.0},
+        "topology": {"graphs": RR, "schedule": [[0.0, "g"]], "empty_intervals": [[0.0, 0.005]]},
+        "time": {"tf": 0.1},
     },
     # tf and end between samples: their rows are the log process's, the others the step's
     "log-rows-off-the-sample-grid": {
@@ -181,11 +197,12 @@ def test_engines_agree_bit_for_bit(case):
 
 def test_the_cases_reach_what_they_are_named_for():
     """The equivalence above is only worth what the scenarios exercise."""
-    m = {
-        c: assert_same_results(make_scenario(**CASES[c])).metrics
+    results = {
+        c: assert_same_results(make_scenario(**CASES[c]))
         for c in ("example1-delay-loss-drop", "example1-deliver-policy", "diverges")
-        + ("diverges-delay-loss",)
+        + ("diverges-delay-loss", "fixed-time-overflows")
     }
+    m = {c: r.metrics for c, r in results.items()}
     assert m["example1-delay-loss-drop"]["messages_stale"] > 0
     assert m["example1-delay-loss-drop"]["messages_link_down"] > 0
     assert m["example1-delay-loss-drop"]["messages_lost"] > 0
@@ -193,6 +210,9 @@ def test_the_cases_reach_what_they_are_named_for():
     assert m["diverges"]["status"] == "diverged"
     assert m["diverges-delay-loss"]["status"] == "diverged"
     assert m["diverges-delay-loss"]["messages_in_flight"] > 0
+    assert m["fixed-time-overflows"]["status"] == "diverged"
+    assert m["fixed-time-overflows"]["diverged_at"] == 0.005
+    assert "input u = nan" in results["fixed-time-overflows"].events.detail.iloc[-1]
 
 
 @pytest.mark.parametrize("engine", ["agents", "scalar", "vector"])
@@ -359,6 +379,7 @@ LAWS = [
     {"law": "pt-linear", "kappa": 1.0, "guard": {"input_limit": 1.0}},
     {"law": "linear", "k": 3.0},
     {"law": "finite-time", "k": 1.0, "alpha": 0.6},
+    {"law": "fixed-time", "a": 1.0, "b": 0.5, "mu": 0.5, "nu": 1.5},
 ]
 
 
@@ -437,11 +458,14 @@ def test_auto_takes_the_vector_engine_for_synchronous_networks_of_enough_agents(
     assert _choice("agents") == "agents"
 
 
-def test_the_vector_engine_refuses_what_it_does_not_run():
-    finite = {"law": "finite-time", "k": 1.0, "alpha": 0.5}
-    with pytest.raises(ValueError, match="vector engine"):
-        _choice("vector", protocol=finite)
-    assert _choice(protocol=finite, agents={"n": 40, "x0": {"uniform": [0, 1]}}) == "scalar"
+def test_the_vector_engine_refuses_what_it_does_not_run(input_only):
+    mine = {"law": "test-input-only"}
+    with pytest.raises(ValueError, match="law 'test-input-only' has no vectorised form"):
+        _choice("vector", protocol=mine)
+    many = {"n": 40, "x0": {"uniform": [0, 1]}}
+    assert _choice(protocol=mine, agents=many) == "scalar"
+    offsets = {"period": 1e-3, "offsets": "random"}
+    assert _choice(protocol=mine, agents={**many, "n": 64}, sampling=offsets) == "agents"
     with pytest.raises(ValueError, match="engine must be one of"):
         _choice("fast")
 

@@ -253,3 +253,66 @@ def test_exps_are_the_scalar_exp_of_each_value():
         got = exps(values)
         assert got.tolist() == [exp(v) for v in values.tolist()] and got.dtype == np.float64
     assert exps(odd)[-7:].tolist() == [math.inf] * 4 + [0.0, math.inf, math.exp(-800.0)]
+
+
+def test_powers_are_pythons_power_of_each_value():
+    """The vectorised sign-power laws' |r|^p is Python's ``**`` of each value, bit for bit
+    (int64 views: the sign of zero counts): over 600 decades, subnormals, 0, inf and NaN;
+    where ``**`` overflows (it raises) the power is NaN, which the agents engine makes of the
+    input too."""
+    from fwat_des.model.law_base import powers
+
+    rng = np.random.default_rng(5)
+    values = np.concatenate(
+        [10.0 ** rng.uniform(-320, 300, 2000), [0.0, 5e-324, 1.0, math.inf, math.nan]]
+    )
+    for p in (0.3, 0.5, 1.5, 2.7):
+
+        def expected(v, p=p):
+            try:
+                return v**p
+            except OverflowError:
+                return math.nan
+
+        want = np.array([expected(v) for v in values.tolist()])
+        got = powers(values, p)
+        assert got.dtype == np.float64 and len(got) == len(values)
+        same = (got.view(np.int64) == want.view(np.int64)) | (np.isnan(got) & np.isnan(want))
+        assert same.all(), (p, values[~same][:3])
+    assert np.isnan(powers(np.array([1e300, 2.0]), 2.7)[0])  # (an overflow: the case above)
+    assert powers(np.array([1e300, 2.0]), 2.7)[1] == 2.0**2.7
+
+
+@pytest.mark.parametrize("name", ["finite-time", "fixed-time"])
+def test_the_sign_power_laws_vectorised_form_is_input_row_by_row(name):
+    """``inputs`` (and ``inputs_at``, the same: no time in the laws) of rows of relative
+    measurements in neighbour slots — some slots without one, zeros of both signs, NaN, inf,
+    values that overflow |r|^ν — is ``input`` of each row's measured values, bit for bit; an
+    input that raises OverflowError is NaN, as the agents engine makes it."""
+    protocol = {**PARAMS[name]} | ({"nu": 30.0} if name == "fixed-time" else {})
+    law = make_law(ProtocolSection(law=name, **protocol), TF)
+    rng = np.random.default_rng(7)
+    m, k = 400, 6
+    rel = rng.choice([-1.0, 1.0], (m, k)) * 10.0 ** rng.uniform(-20, 12, (m, k))
+    odd = rng.random((m, k))
+    rel[odd < 0.10] = 0.0
+    rel[(odd >= 0.10) & (odd < 0.13)] = -0.0
+    rel[(odd >= 0.13) & (odd < 0.15)] = math.nan
+    rel[(odd >= 0.15) & (odd < 0.16)] = -math.inf
+    measured = rng.random((m, k)) < 0.8
+    rel = np.where(measured, rel, 0.0)  # (a slot without a measurement holds 0.0)
+
+    def scalar(row: int) -> float:
+        try:
+            return law.input(0, 0.0, rel[row][measured[row]].tolist(), [])
+        except OverflowError:
+            return math.nan
+
+    want = np.array([scalar(i) for i in range(m)])
+    assert np.isnan(want).any() and np.isfinite(want).any()  # (both kinds of rows occur)
+    z = np.zeros(m)
+    for form in (law.inputs, law.inputs_at):
+        got = form(z, z, None, measured.sum(axis=1), np.zeros((m, 0), bool), np.zeros((m, 0)),
+                   rel=rel, measured=measured)  # fmt: skip
+        same = (got.view(np.int64) == want.view(np.int64)) | (np.isnan(got) & np.isnan(want))
+        assert same.all(), np.flatnonzero(~same)[:5]

@@ -84,18 +84,6 @@ def last_column(result: fd.Result) -> np.ndarray:
 
 
 @pytest.fixture
-def registries():
-    """What a test registers (or a plug-in it loads registers) is gone after it."""
-    before = {kind: set(r.user_items()) for kind, r in plugins.REGISTRIES.items()}
-    loaded = list(plugins._LOADED)
-    yield
-    for kind, registry in plugins.REGISTRIES.items():
-        for name in set(registry.user_items()) - before.get(kind, set()):
-            registry.unregister(name)
-    plugins._LOADED[:] = loaded
-
-
-@pytest.fixture
 def saturated(registries):
     for cls in (Saturated, SaturatedWithForms, SaturatedLinear):
         fd.register_law(cls)

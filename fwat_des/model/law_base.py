@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
+from itertools import repeat
 from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
 import numpy as np
@@ -84,6 +85,25 @@ def exps(values: np.ndarray) -> np.ndarray:
     return out
 
 
+def powers(values: np.ndarray, p: float) -> np.ndarray:
+    """``v ** p`` of each value, as the scalar laws compute it (Python's ``**``: the C
+    library's ``pow``; numpy's ``power`` may differ in the last bit), NaN where ``**``
+    overflows: it raises OverflowError there, which the agents engine reads as a non-finite
+    input (NaN), so the input the value is a term of is NaN either way."""
+    flat = values.tolist()
+    try:
+        return np.fromiter(map(pow, flat, repeat(p)), float, len(flat))
+    except OverflowError:
+        return np.array([_pow_or_nan(v, p) for v in flat], dtype=float)
+
+
+def _pow_or_nan(v: float, p: float) -> float:
+    try:
+        return v**p
+    except OverflowError:
+        return math.nan
+
+
 class Law:
     """Base class of a law: its parameters, and the time gain g = c/(tf − t) capped by
     ``gain_cap``.
@@ -94,7 +114,10 @@ class Law:
     (many agents at one instant, the scalar engine), ``inputs(t_ns, s, es, count, ok, esj)`` (the
     vector engine: ``s`` the agents' sums, ``es`` = e^s when ``uses_exp``, ``count`` how many
     relative measurements each made, ``ok``/``esj`` (agents × neighbour slots) which neighbours'
-    messages are usable and their e^{s_j}), ``inputs_at`` (the same with ``t_ns`` an array, one
+    messages are usable and their e^{s_j}; with ``uses_rel`` also the keywords ``rel`` and
+    ``measured`` (agents × neighbour slots, in neighbour order: each relative measurement, 0.0
+    in a slot without one, and which slots hold one) for a law that reads them one by one),
+    ``inputs_at`` (the same with ``t_ns`` an array, one
     instant per agent: the vector engine's windows with unsynchronised clocks, which step a law
     without it instant by instant), for ``order = 2`` ``inputs2`` (the vector engine, one
     coordinate: :class:`SecondOrderVectorLaw`; ``inputs2_at`` its windows' form, whose rows
@@ -112,6 +135,9 @@ class Law:
     order: ClassVar[int] = 1  # 1: single integrators (input), 2: double/unicycle (input2)
     sends: ClassVar[bool] = False
     uses_exp: ClassVar[bool] = False
+    #: whether the vectorised forms read the relative measurements one by one (``rel``), not
+    #: only their sum: the vector engine then passes ``rel`` and ``measured``
+    uses_rel: ClassVar[bool] = False
     prescribed_time: ClassVar[bool] = True  # u = 0 for t ≥ tf
     #: whether the vectorised form (``inputs``; ``inputs2`` for ``order = 2``) and ``matrix``
     #: are the law's own (set for each subclass)
@@ -202,6 +228,9 @@ class VectorLaw(Protocol):
     @property
     def uses_exp(self) -> bool: ...
 
+    @property
+    def uses_rel(self) -> bool: ...
+
     def inputs(
         self,
         t_ns: int,
@@ -210,6 +239,7 @@ class VectorLaw(Protocol):
         count: np.ndarray,
         ok: np.ndarray,
         esj: np.ndarray,
+        **measurements: np.ndarray,
     ) -> np.ndarray: ...
 
 
@@ -226,6 +256,7 @@ class WindowLaw(VectorLaw, Protocol):
         count: np.ndarray,
         ok: np.ndarray,
         esj: np.ndarray,
+        **measurements: np.ndarray,
     ) -> np.ndarray: ...
 
 

@@ -25,6 +25,7 @@ from .law_base import (
     exp,
     exps,
     in_order_totals,
+    powers,
 )
 from .params import Instant, LawParams, PosFloat
 from .plugins import PluginError, Registry
@@ -174,6 +175,8 @@ class FiniteTime(Law):
         k: PosFloat
         alpha: Annotated[StrictFloat, Field(gt=0, lt=1)]
 
+    uses_rel = True
+
     def input(self, t_ns, s, rel, received):
         alpha = self.params.alpha
         total = 0.0
@@ -181,6 +184,16 @@ class FiniteTime(Law):
             if r != 0.0:
                 total += math.copysign(abs(r) ** alpha, r)
         return self.params.k * total
+
+    def inputs(self, t_ns, s, es, count, ok, esj, *, rel, measured):
+        # the terms as input() makes them, 0.0 for a zero, a pad or a slot without one (which
+        # adds nothing: no partial sum is −0.0), added neighbour by neighbour
+        nz, r = _nonzero(rel, measured)
+        terms = np.zeros(rel.shape)
+        terms[nz] = np.copysign(powers(np.abs(r), self.params.alpha), r)
+        return self.params.k * in_order_totals(terms.T)
+
+    inputs_at = inputs  # (no time in it)
 
 
 class FixedTime(Law):
@@ -195,6 +208,8 @@ class FixedTime(Law):
         mu: Annotated[StrictFloat, Field(gt=0, lt=1)]
         nu: Annotated[StrictFloat, Field(gt=1)]
 
+    uses_rel = True
+
     def input(self, t_ns, s, rel, received):
         p = self.params
         a, b, mu, nu = p.a, p.b, p.mu, p.nu
@@ -207,6 +222,23 @@ class FixedTime(Law):
                 m = abs(r)
                 total += copysign(a * m**mu + b * m**nu, r)
         return total
+
+    def inputs(self, t_ns, s, es, count, ok, esj, *, rel, measured):
+        p = self.params
+        nz, r = _nonzero(rel, measured)
+        m = np.abs(r)
+        terms = np.zeros(rel.shape)  # (as FiniteTime.inputs)
+        terms[nz] = np.copysign(p.a * powers(m, p.mu) + p.b * powers(m, p.nu), r)
+        return in_order_totals(terms.T)
+
+    inputs_at = inputs  # (no time in it)
+
+
+def _nonzero(rel: np.ndarray, measured: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The slots whose relative measurement input() adds (made, and not 0.0: NaN is added),
+    and those measurements."""
+    nz = measured & (rel != 0.0)
+    return nz, rel[nz]
 
 
 class FwATDouble(Law):

@@ -168,13 +168,17 @@ class Cohorts(Joining):
 
     def summed(self, rel: np.ndarray, ok: np.ndarray, M: np.ndarray, count: np.ndarray):
         """Phase 1's sums ``s`` (with noise, pads and unusable slots 0) and e^s (None if the
-        law does not use it), from the members' relative measurements ``rel``."""
+        law does not use it), from the members' relative measurements ``rel``; and what the
+        law reads besides: for a law that ``uses_rel``, the measurements themselves (0.0 in a
+        slot without one) and which slots hold one (``Law.inputs``' keywords)."""
         exact_pads = not self.by_messages and self.noise_bank is None
         rel = self.noisy(rel, ok, M, count)
         if not (exact_pads and np.isfinite(rel).all()):
             rel = np.where(ok, rel, 0.0)
         s = in_order_totals(rel.T)  # (each row's terms in neighbour order, as agent.py)
-        return s, (exps(s) if self.law.uses_exp else None)
+        law = self.law
+        more = {"rel": rel, "measured": ok} if law.uses_rel else {}
+        return s, (exps(s) if law.uses_exp else None), more
 
     def guarded(self, t_ns: int, u: np.ndarray) -> np.ndarray:
         """The guards after the law (:meth:`Simulation.guarded`, element-wise):
@@ -234,7 +238,7 @@ class Cohorts(Joining):
             ok = g.ok
             rel = xt[g.nb] - xi[:, None]
             count = g.deg
-        s, es = self.summed(rel, ok, M, count)
+        s, es, more = self.summed(rel, ok, M, count)
         # phase 1: send ----------------------------------------------------------------
         if self.sends and len(g.send_row):
             e = es if es is not None else np.zeros(m)
@@ -247,7 +251,7 @@ class Cohorts(Joining):
             esj = net.held_pay[1][g.in_link]
         else:
             rok, esj = np.zeros((m, 0), dtype=bool), np.zeros((m, 0))
-        u = self.guarded(t, law.inputs(t, s, es, count, rok, esj))
+        u = self.guarded(t, law.inputs(t, s, es, count, rok, esj, **more))
         # (blowup is finite: NaN and ±inf states fail |x| ≤ blowup too)
         good = np.isfinite(u) & (np.abs(xi) <= sim.blowup)
         if not good.all():

@@ -345,7 +345,7 @@ class WindowCohorts(Cohorts):
             xi = X[:, 0]
             rel = X[:, 1:] - xi[:, None]
             count = deg[c0:c1]
-        s, es = self.summed(rel, ok, M, count)
+        s, es, more = self.summed(rel, ok, M, count)
         if self.sends:  # the payloads of this level's messages
             base = net.base
             net.pay[0][base + c0 : base + c1] = xi
@@ -356,7 +356,7 @@ class WindowCohorts(Cohorts):
             esj = net.pay[1][reads2[0][c0:c1]]
         else:
             rok, esj = np.zeros((m, 0), dtype=bool), np.zeros((m, 0))
-        w.U[c0:c1] = self.guarded_at(t, law.inputs_at(t, s, es, count, rok, esj))
+        w.U[c0:c1] = self.guarded_at(t, law.inputs_at(t, s, es, count, rok, esj, **more))
         AX[n + c0 : n + c1], AU[n + c0 : n + c1] = xi, w.U[c0:c1]
 
     def _verdicts(self, w: _Window) -> np.ndarray:
