@@ -183,7 +183,56 @@ def bench_configs(samples: int, repeats: int, keys: set[str], row, paired, floor
         )
         if key == "P13":
             out.append(_per_message_row(run, samples, repeats, row, paired))
+            out.append(_user_law_row(samples, repeats, row, paired, floor_seconds))
     return out
+
+
+def _user_law_row(samples: int, repeats: int, row, paired, floor_seconds):
+    """P13-user: what a user's law with ``input`` alone (fwat's formula, registered for the
+    row) runs on for P1 — the engine ``auto`` takes — ÷ the floor, for scale."""
+    import time
+
+    from fwat_des.model.law_base import EXP_MAX, exp
+    from fwat_des.model.laws import LAWS
+
+    class UserFwat(fd.Law):
+        name = "bench-user-fwat"
+        sends = True
+
+        class Params(fd.LawParams):
+            eta: float = 1.0
+
+        def input(self, t_ns, s, rel, received):
+            if t_ns >= self.tf_ns or not received:
+                return 0.0
+            es, total = exp(s), 0.0
+            for sj in received:
+                total += es - (math.exp(sj) if sj < EXP_MAX else math.inf)
+            return self.gain(t_ns) * total
+
+    n = N
+    fd.register_law(UserFwat)
+    try:
+        sc = single(n, samples, protocol={"law": UserFwat.name, "guard": {"gain_cap": 15.0}})
+        chosen = choose_engine(sc, make_law(sc.protocol, sc.time.tf), "auto")
+
+        def run() -> float:
+            t = time.perf_counter()
+            fd.simulate(sc)
+            return time.perf_counter() - t
+
+        e, f = paired(run, lambda: floor_seconds(n, samples), repeats)
+    finally:
+        LAWS.unregister(UserFwat.name)
+    per = n * samples
+    return row(
+        "P13-user",
+        f"a user's law with input() alone (fwat's formula) on P1 ({chosen} engine) ÷ SimPy "
+        f"floor, n = {n}",
+        f"{e / f:.2f}× ({1e6 * e / per:.2f} vs {1e6 * f / per:.2f} µs/agent-sample)",
+        "none (for scale)",
+        True,
+    )
 
 
 def _per_message_row(run, samples: int, repeats: int, row, paired):
