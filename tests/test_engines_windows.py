@@ -110,6 +110,17 @@ CASES: dict[str, dict[str, Any]] = {
         "sensing": {"noise": 0.05},
     },
     "linear-log-every-sample": {"protocol": {"law": "linear", "k": 3.0}, "log": {"every": 1}},
+    # the sign-power laws read each relative measurement (Law.uses_rel)
+    "finite-time-jitter-by-messages-noise": {
+        "protocol": {"law": "finite-time", "k": 1.0, "alpha": 0.5},
+        "sampling": {"period": 1e-3, "offsets": "random", "jitter": 3e-4},
+        "sensing": {"mode": "messages", "noise": 0.01},
+        "network": {"delay": {"model": "uniform", "low": 0.0, "high": 0.0025}, "max_age": 0.003},
+    },
+    "fixed-time-switching": {
+        "protocol": {"law": "fixed-time", "a": 1.0, "b": 0.5, "mu": 0.5, "nu": 1.5},
+        "topology": SWITCHING,
+    },
     "diverges-inside-a-window": {
         "agents": {"n": N, "x0": {"uniform": [0.0, 60.0]}},
         "log": {"every": 10, "messages": True, "blowup": 1e4},
