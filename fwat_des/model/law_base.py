@@ -135,8 +135,9 @@ class Law:
     order: ClassVar[int] = 1  # 1: single integrators (input), 2: double/unicycle (input2)
     sends: ClassVar[bool] = False
     uses_exp: ClassVar[bool] = False
-    #: whether the vectorised forms read the relative measurements one by one (``rel``), not
-    #: only their sum: the vector engine then passes ``rel`` and ``measured``
+    #: whether the first-order vectorised forms (``inputs``, ``inputs_at``) read the relative
+    #: measurements one by one, not only their sum: the vector engine then passes ``rel`` and
+    #: ``measured``
     uses_rel: ClassVar[bool] = False
     prescribed_time: ClassVar[bool] = True  # u = 0 for t ≥ tf
     #: whether the vectorised form (``inputs``; ``inputs2`` for ``order = 2``) and ``matrix``
