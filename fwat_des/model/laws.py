@@ -186,12 +186,8 @@ class FiniteTime(Law):
         return self.params.k * total
 
     def inputs(self, t_ns, s, es, count, ok, esj, *, rel, measured):
-        # the terms as input() makes them, 0.0 for a zero, a pad or a slot without one (which
-        # adds nothing: no partial sum is −0.0), added neighbour by neighbour
-        nz, r = _nonzero(rel, measured)
-        terms = np.zeros(rel.shape)
-        terms[nz] = np.copysign(powers(np.abs(r), self.params.alpha), r)
-        return self.params.k * in_order_totals(terms.T)
+        alpha = self.params.alpha
+        return self.params.k * _signed_sums(rel, measured, lambda m: powers(m, alpha))
 
     inputs_at = inputs  # (no time in it)
 
@@ -225,20 +221,20 @@ class FixedTime(Law):
 
     def inputs(self, t_ns, s, es, count, ok, esj, *, rel, measured):
         p = self.params
-        nz, r = _nonzero(rel, measured)
-        m = np.abs(r)
-        terms = np.zeros(rel.shape)  # (as FiniteTime.inputs)
-        terms[nz] = np.copysign(p.a * powers(m, p.mu) + p.b * powers(m, p.nu), r)
-        return in_order_totals(terms.T)
+        return _signed_sums(rel, measured, lambda m: p.a * powers(m, p.mu) + p.b * powers(m, p.nu))
 
     inputs_at = inputs  # (no time in it)
 
 
-def _nonzero(rel: np.ndarray, measured: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The slots whose relative measurement input() adds (made, and not 0.0: NaN is added),
-    and those measurements."""
+def _signed_sums(rel: np.ndarray, measured: np.ndarray, size) -> np.ndarray:
+    """Each row's ``Σ copysign(size(|r|), r)`` over its measured, nonzero slots (NaN counts:
+    ``r != 0.0``), as the sign-power laws' ``input`` adds them: neighbour by neighbour, a
+    skipped slot adding 0.0, which leaves every partial sum as it is (none is −0.0)."""
     nz = measured & (rel != 0.0)
-    return nz, rel[nz]
+    r = rel[nz]
+    terms = np.zeros(rel.shape)
+    terms[nz] = np.copysign(size(np.abs(r)), r)
+    return in_order_totals(terms.T)
 
 
 class FwATDouble(Law):
