@@ -192,28 +192,20 @@ def _user_law_row(samples: int, repeats: int, row, paired, floor_seconds):
     row) runs on for P1 — the engine ``auto`` takes — ÷ the floor, for scale."""
     import time
 
-    from fwat_des.model.law_base import EXP_MAX, exp
-    from fwat_des.model.laws import LAWS
+    from fwat_des.model.laws import LAWS, FwAT
 
-    class UserFwat(fd.Law):
+    class UserFwat(FwAT):  # its own input (FwAT's), so no vectorised form and no fused step
         name = "bench-user-fwat"
-        sends = True
-
-        class Params(fd.LawParams):
-            eta: float = 1.0
 
         def input(self, t_ns, s, rel, received):
-            if t_ns >= self.tf_ns or not received:
-                return 0.0
-            es, total = exp(s), 0.0
-            for sj in received:
-                total += es - (math.exp(sj) if sj < EXP_MAX else math.inf)
-            return self.gain(t_ns) * total
+            return super().input(t_ns, s, rel, received)
 
     n = N
     fd.register_law(UserFwat)
     try:
-        sc = single(n, samples, protocol={"law": UserFwat.name, "guard": {"gain_cap": 15.0}})
+        sc = single(
+            n, samples, protocol={"law": UserFwat.name, "eta": 1.0, "guard": {"gain_cap": 15.0}}
+        )
         chosen = choose_engine(sc, make_law(sc.protocol, sc.time.tf), "auto")
 
         def run() -> float:

@@ -40,16 +40,8 @@ def test_quick_benchmark_every_row(tmp_path):
     ids = {r["id"] for r in data["rows"]}
     assert {"P1", "P2", "P2-mem", "P3′", "P4", "P5", "P6′", "P7", "P8", "R1", "R1-imp"} <= ids
     assert {"S1", "S2", "S4", "S5"} <= ids  # the scale rows (benchmarks/bench_scale.py)
-    assert {
-        "P9",
-        "P10",
-        "P11",
-        "P12",
-        "P13",
-        "P13-msg",
-        "P13-user",
-        "P14",
-    } <= ids  # (bench_configs.py)
+    configs = {"P9", "P10", "P11", "P12", "P13", "P13-msg", "P13-user", "P14"}
+    assert configs <= ids  # (bench_configs.py)
 
 
 def test_the_configuration_rows_run_the_engines_they_name(monkeypatch):
